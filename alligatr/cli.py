@@ -1,0 +1,293 @@
+"""``alligatr-fsm``: the command line. The only module that prints or exits.
+
+Exit codes: 0 success, 1 the input is invalid (or a command failed), 2 usage error,
+3 an internal error (a bug in alligatr: please report it with the ``--debug`` output).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import traceback
+from collections.abc import Sequence
+from typing import TextIO
+
+from alligatr import __version__
+
+EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="alligatr-fsm",
+        description="Declarative mission state machines for autonomous drones.",
+    )
+    parser.add_argument("--version", action="version", version=f"alligatr {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    v = sub.add_parser("validate", help="check mission files like a compiler",
+                       description="Check mission files: YAML, schema, units, guards, the "
+                       "phase graph and plugins. Exit 0 valid, 1 invalid, 2 usage.")
+    v.add_argument("files", nargs="+", metavar="FILE", help="mission files (.yaml)")
+    v.add_argument("--format", choices=("text", "json"), default="text",
+                   help="text for people (default), json for tools")
+    v.add_argument("--strict", action="store_true", help="treat warnings as errors")
+    v.add_argument("-q", "--quiet", action="store_true",
+                   help="print problems only, not the summary of valid files")
+    v.add_argument("--debug", action="store_true",
+                   help="show tracebacks behind plugin failures")
+
+    sh = sub.add_parser("show", help="list a mission's phases and transitions",
+                        description="Validate a mission, then list its phases in order: each "
+                        "with its motion, the data it collects and its transitions in the order "
+                        "they are checked (safety rules first).")
+    sh.add_argument("file", metavar="FILE", help="a mission file (.yaml)")
+    sh.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
+
+    p = sub.add_parser("plugins", help="list installed plugins by kind",
+                       description="List the plugins installed in this environment, by kind, "
+                       "with the distribution each comes from.")
+    p.add_argument("--format", choices=("text", "json"), default="text")
+    p.add_argument("--debug", action="store_true", help="show tracebacks of broken plugins")
+
+    s = sub.add_parser("signals", help="list the signals and functions guards may use",
+                       description="Print the signal catalogue: every name a guard may read.")
+    s.add_argument("--format", choices=("text", "json", "markdown"), default="text")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (the console script exits with it)."""
+    args = _parser().parse_args(argv)
+    debug = bool(getattr(args, "debug", False))
+    try:
+        if args.command == "validate":
+            return _validate(args, sys.stdout)
+        if args.command == "show":
+            return _show(args, sys.stdout)
+        if args.command == "plugins":
+            return _plugins(args, sys.stdout)
+        if args.command == "signals":
+            return _signals(args, sys.stdout)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return EXIT_OK
+    except Exception as exc:  # a bug in alligatr, never the user's mistake
+        if debug:
+            traceback.print_exc()
+        else:
+            print(f"alligatr-fsm: internal error: {type(exc).__name__}: {exc}\n"
+                  "  this is a bug in alligatr; run again with --debug and report the output",
+                  file=sys.stderr)
+        return EXIT_INTERNAL
+    return EXIT_USAGE
+
+
+def _validate(args: argparse.Namespace, out: TextIO) -> int:
+    from alligatr.registry import Registry
+    from alligatr.validation import validate_path
+
+    registry = Registry()
+    results = [validate_path(f, registry) for f in args.files]
+    invalid = False
+    reports = []
+    for r in results:
+        errors = len(r.errors) + (len(r.warnings) if args.strict else 0)
+        invalid = invalid or errors > 0
+        reports.append((r, errors == 0))
+    if args.format == "json":
+        payload = {
+            "valid": not invalid,
+            "strict": args.strict,
+            "files": [_summary_json(r, ok) for r, ok in reports],
+            "diagnostics": [
+                _strictify(d.as_json(), args.strict)
+                for r, _ in reports for d in r.diagnostics
+            ],
+        }
+        json.dump(payload, out, indent=2)
+        out.write("\n")
+        return EXIT_INVALID if invalid else EXIT_OK
+    for r, ok in reports:
+        for d in r.diagnostics:
+            text = d.format(debug=args.debug)
+            if args.strict and d.severity == "warning":
+                text = text.replace(f"warning[{d.code}]", f"error[{d.code}]", 1)
+            print(text, file=out)
+        if ok and not args.quiet:
+            print(_summary_line(r), file=out)
+        elif not ok:
+            e, w = len(r.errors), len(r.warnings)
+            parts = [f"{e} error{'s' * (e != 1)}"] + ([f"{w} warning{'s' * (w != 1)}"] if w
+                                                     else [])
+            print(f"{r.file}: invalid: {', '.join(parts)}", file=out)
+    return EXIT_INVALID if invalid else EXIT_OK
+
+
+def _show(args: argparse.Namespace, out: TextIO) -> int:
+    from alligatr.registry import Registry
+    from alligatr.units import LENGTH, TIME, format_quantity
+    from alligatr.validation import validate_path
+
+    registry = Registry()
+    r = validate_path(args.file, registry)
+    for d in r.diagnostics:
+        print(d.format(debug=args.debug), file=out)
+    m = r.mission
+    if m is None:
+        print(f"{r.file}: invalid: {len(r.errors)} errors", file=out)
+        return EXIT_INVALID
+    f = m.field
+    print(f"mission {m.name}: {m.description}".rstrip(": "), file=out)
+    print(f"  field {format_quantity(f.width_m, LENGTH)} x {format_quantity(f.length_m, LENGTH)},"
+          f" band {format_quantity(f.altitude_min_m, LENGTH)} to "
+          f"{format_quantity(f.altitude_max_m, LENGTH)}, pad at "
+          f"({format_quantity(f.home_m[0], LENGTH)}, {format_quantity(f.home_m[1], LENGTH)})",
+          file=out)
+    print(f"  targets in order: {', '.join(m.targets)}; time limit "
+          f"{format_quantity(m.mission_time_s, TIME)} -> {m.timeout_phase}", file=out)
+    for name, phase in m.phases.items():
+        marks = [w for w, on in (("initial", name == m.initial), ("final", phase.final)) if on]
+        motion = phase.motion.label
+        params = _show_params(phase.motion, registry)
+        collect = (f"; collects {phase.collect.kind} data on {phase.collect.target} with "
+                   f"{phase.collect.sensor}" if phase.collect else "")
+        print(f"\n{name}{' (' + ', '.join(marks) + ')' if marks else ''}: {motion}"
+              f"{' (' + params + ')' if params else ''}{collect}", file=out)
+        for i, t in enumerate(m.transitions_from(name), 1):
+            kind = f"[{t.name}] " if t.safety else ""
+            focus = f"  (focus: {t.focus})" if t.focus else ""
+            print(f"  {i}. {kind}-> {t.dest} when {t.when}{focus}", file=out)
+    return EXIT_OK
+
+
+def _show_params(ref: object, registry: object) -> str:
+    """A plugin's parameters, quantities in SI units with their unit."""
+    from alligatr.mission.model import PluginRef
+    from alligatr.registry import Registry
+    from alligatr.units import DIMENSIONS_BY_NAME, format_quantity
+
+    assert isinstance(ref, PluginRef)
+    assert isinstance(registry, Registry)
+    props = registry.load(registry.find(ref.kind, ref.name, ref.distribution)).params_schema.get(
+        "properties", {})
+    parts = []
+    for key, value in ref.params.items():
+        if value is None:
+            continue
+        dim = props.get(key, {}).get("x-quantity")
+        if dim and isinstance(value, float):
+            parts.append(f"{key} {format_quantity(value, DIMENSIONS_BY_NAME[dim])}")
+        else:
+            parts.append(f"{key} {value}")
+    return ", ".join(parts)
+
+
+def _strictify(d: dict[str, object], strict: bool) -> dict[str, object]:
+    if strict and d.get("severity") == "warning":
+        return {**d, "severity": "error"}
+    return d
+
+
+def _summary_line(r: object) -> str:
+    from alligatr.mission.loader import LoadResult
+
+    assert isinstance(r, LoadResult)
+    assert r.mission is not None
+    m = r.mission
+    own = sum(len(p.transitions) for p in m.phases.values())
+    safety = m.transition_count - own
+    plugins = m.plugins
+    kinds = sorted({p.name for p in plugins})
+    warn = len(r.warnings)
+    tail = f", {warn} warning{'s' * (warn != 1)}" if warn else ""
+    return (f"{r.file}: ok: mission {m.name!r}: {len(m.phases)} phases, {own} transitions "
+            f"(+{safety} from {len(m.safety)} safety rules), {len(plugins)} plugins "
+            f"({', '.join(kinds)}){tail}")
+
+
+def _summary_json(r: object, ok: bool) -> dict[str, object]:
+    from alligatr.mission.loader import LoadResult
+
+    assert isinstance(r, LoadResult)
+    out: dict[str, object] = {"file": r.file, "valid": ok, "errors": len(r.errors),
+                              "warnings": len(r.warnings)}
+    if r.mission is not None:
+        m = r.mission
+        out.update({
+            "mission": m.name,
+            "phases": list(m.phases),
+            "transitions": sum(len(p.transitions) for p in m.phases.values()),
+            "safety_transitions": m.transition_count - sum(len(p.transitions)
+                                                           for p in m.phases.values()),
+            "plugins": [{"kind": p.kind, "name": p.name} for p in m.plugins],
+        })
+    return out
+
+
+def _plugins(args: argparse.Namespace, out: TextIO) -> int:
+    from alligatr.errors import PluginError
+    from alligatr.registry import KINDS, Registry
+
+    registry = Registry()
+    listing: dict[str, list[dict[str, object]]] = {}
+    broken = False
+    for kind in KINDS:
+        rows = []
+        for name, infos in registry.available(kind).items():
+            for info in infos:
+                row: dict[str, object] = {"name": name, "distribution": info.distribution,
+                                          "version": info.version, "value": info.value,
+                                          "ambiguous": len(infos) > 1}
+                try:
+                    row["description"] = registry.load(info).description
+                except PluginError as exc:
+                    broken = True
+                    row["error"] = str(exc)
+                    if args.debug and exc.details:
+                        row["details"] = exc.details
+                rows.append(row)
+        listing[kind] = rows
+    if args.format == "json":
+        json.dump(listing, out, indent=2)
+        out.write("\n")
+        return EXIT_OK
+    for kind, rows in listing.items():
+        print(f"{kind}:", file=out)
+        if not rows:
+            print("  (none installed)", file=out)
+            continue
+        width = max(len(str(r["name"])) for r in rows)
+        for r in rows:
+            source = f"{r['distribution']} {r['version']}"
+            text = r.get("description") or f"BROKEN: {r.get('error')}"
+            flag = "  [ambiguous: pin distribution:name]" if r["ambiguous"] else ""
+            print(f"  {str(r['name']).ljust(width)}  {text}  ({source}){flag}", file=out)
+            if r.get("details"):
+                for line in str(r["details"]).rstrip().splitlines():
+                    print(f"    | {line}", file=out)
+    if broken and not args.debug:
+        print("some plugins are broken; --debug shows why", file=out)
+    return EXIT_OK
+
+
+def _signals(args: argparse.Namespace, out: TextIO) -> int:
+    from alligatr.mission import reference
+
+    if args.format == "markdown":
+        out.write(reference.guards_markdown())
+        return EXIT_OK
+    if args.format == "json":
+        json.dump(reference.catalogue_json(), out, indent=2)
+        out.write("\n")
+        return EXIT_OK
+    out.write(reference.catalogue_text())
+    return EXIT_OK
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

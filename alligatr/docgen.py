@@ -1,0 +1,92 @@
+"""Write the generated reference pages of ``docs/``, or check that they are current.
+
+Usage: ``python -m alligatr.docgen [--check] [DOCS_DIR]``. With ``--check`` nothing is written;
+the exit code is 1 if any page differs from what the code generates. The test suite runs the
+check, so a change to the catalogue, the schema, the codes or a built-in plugin that is not
+followed by a regeneration fails CI.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from alligatr.mission import reference
+from alligatr.registry import KINDS, Registry
+
+
+def _plugin_kind(node: Mapping[str, Any]) -> str:
+    if "x-quantity" in node:
+        return str(node["x-quantity"])
+    if "enum" in node:
+        return " \\| ".join(f"`{v}`" for v in node["enum"])
+    return str(node.get("type", "any")).replace("string", "text")
+
+
+def plugins_markdown(registry: Registry | None = None) -> str:
+    """``docs/motions.md``: every plugin alligatr ships, with its parameters."""
+    registry = registry if registry is not None else Registry()
+    lines = [reference.GENERATED.rstrip(), "", "# Built-in plugins", "",
+             "Found through entry points like any other plugin; the name is the one a mission "
+             "uses. Parameters are written with units in the mission file and reach the plugin "
+             "in SI units.", ""]
+    for kind in KINDS:
+        infos = [i for offers in registry.available(kind).values() for i in offers
+                 if i.distribution == "alligatr"]
+        if not infos:
+            continue
+        lines += [f"## {kind.capitalize()}", ""]
+        for info in infos:
+            cls = registry.load(info)
+            schema = cls.params_schema
+            required = set(schema.get("required", []))
+            lines += [f"### `{info.name}`", "", str(cls.description), "",
+                      "| parameter | kind | required | default | meaning |",
+                      "|---|---|---|---|---|"]
+            for name, sub in schema.get("properties", {}).items():
+                default = sub.get("default")
+                lines.append(f"| `{name}` | {_plugin_kind(sub)} | "
+                             f"{'yes' if name in required else ''} | "
+                             f"{'' if default is None else f'`{default}`'} | "
+                             f"{sub.get('description', '')} |")
+            lines.append("")
+    return "\n".join(lines)
+
+
+PAGES: dict[str, Callable[[], str]] = {
+    "guards.md": reference.guards_markdown,
+    "mission-file.md": reference.mission_markdown,
+    "diagnostics.md": reference.diagnostics_markdown,
+    "motions.md": plugins_markdown,
+}
+
+
+def stale_pages(docs: Path) -> list[str]:
+    """The generated pages under ``docs`` that differ from what the code generates now."""
+    return [name for name, make in PAGES.items()
+            if not (docs / name).exists() or (docs / name).read_text("utf-8") != make()]
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write or check the generated pages; returns the exit code."""
+    parser = argparse.ArgumentParser(prog="python -m alligatr.docgen")
+    parser.add_argument("docs", nargs="?", default="docs", type=Path)
+    parser.add_argument("--check", action="store_true", help="only check; exit 1 if stale")
+    args = parser.parse_args(argv)
+    if args.check:
+        stale = stale_pages(args.docs)
+        for name in stale:
+            print(f"{args.docs / name} is stale: run python -m alligatr.docgen")
+        return 1 if stale else 0
+    args.docs.mkdir(parents=True, exist_ok=True)
+    for name, make in PAGES.items():
+        (args.docs / name).write_text(make(), "utf-8")
+        print(f"wrote {args.docs / name}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

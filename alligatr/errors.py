@@ -1,0 +1,159 @@
+"""Typed errors and the located diagnostics a person reads.
+
+Every problem with a mission file is a :class:`Diagnostic`: a code, a severity, a message, a
+source span and a hint. The loader and the checks collect them all rather than stopping at the
+first; :class:`MissionError` carries the collection when a caller asks for a mission that has
+errors. Only the CLI prints them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+Severity = Literal["error", "warning"]
+
+
+@dataclass(frozen=True, order=True)
+class Span:
+    """A place in a source file: 1-based line and column, as editors count them.
+
+    ``end_line`` and ``end_col`` (exclusive) are set where the extent is known.
+    """
+
+    file: str
+    line: int
+    col: int
+    end_line: int | None = None
+    end_col: int | None = None
+
+    def __str__(self) -> str:
+        return f"{self.file}:{self.line}:{self.col}"
+
+    def shifted(self, chars: int) -> Span:
+        """The span ``chars`` characters further right on the same line."""
+        return Span(self.file, self.line, self.col + chars)
+
+
+@dataclass(frozen=True)
+class Related:
+    """A second place that explains a diagnostic (the first of two duplicate keys, say)."""
+
+    span: Span
+    message: str
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    """One problem found in a mission file.
+
+    Attributes:
+        code: A stable identifier such as ``E203``; ``docs/diagnostics.md`` lists them all.
+        severity: ``error`` makes the mission invalid; ``warning`` does not, unless ``--strict``.
+        message: What is wrong, in one sentence without a trailing full stop.
+        span: Where it is, or None for problems with the file as a whole.
+        hint: How to fix it, in one line.
+        related: Other places worth showing.
+        details: A traceback behind the problem (a plugin that failed), shown with --debug.
+    """
+
+    code: str
+    severity: Severity
+    message: str
+    span: Span | None = None
+    hint: str | None = None
+    related: tuple[Related, ...] = field(default=())
+    details: str | None = field(default=None, compare=False)
+
+    def format(self, *, debug: bool = False) -> str:
+        """The diagnostic as a compiler prints it: ``FILE:LINE:COL: error[CODE]: message``.
+
+        With ``debug``, the underlying traceback (for plugin failures) follows.
+        """
+        where = f"{self.span}: " if self.span else ""
+        lines = [f"{where}{self.severity}[{self.code}]: {self.message}"]
+        for rel in self.related:
+            lines.append(f"  note: {rel.span}: {rel.message}")
+        if self.hint:
+            lines.append(f"  hint: {self.hint}")
+        if debug and self.details:
+            lines.extend("  | " + line for line in self.details.rstrip().splitlines())
+        return "\n".join(lines)
+
+    def as_json(self) -> dict[str, object]:
+        """A JSON-ready dictionary with file, line, column, code, severity, message and hint."""
+        out: dict[str, object] = {
+            "file": self.span.file if self.span else None,
+            "line": self.span.line if self.span else None,
+            "column": self.span.col if self.span else None,
+            "code": self.code,
+            "severity": self.severity,
+            "message": self.message,
+            "hint": self.hint,
+        }
+        if self.span and self.span.end_col is not None:
+            out["end_line"] = self.span.end_line
+            out["end_column"] = self.span.end_col
+        if self.related:
+            out["related"] = [
+                {
+                    "file": r.span.file,
+                    "line": r.span.line,
+                    "column": r.span.col,
+                    "message": r.message,
+                }
+                for r in self.related
+            ]
+        return out
+
+
+def sort_key(d: Diagnostic) -> tuple[str, int, int, str]:
+    """Order diagnostics by file, line, column and code, as a reader scans a file."""
+    if d.span is None:
+        return ("", 0, 0, d.code)
+    return (d.span.file, d.span.line, d.span.col, d.code)
+
+
+class AlligatrError(Exception):
+    """The base of every error alligatr raises on purpose."""
+
+
+class MissionError(AlligatrError):
+    """A mission file has errors; ``diagnostics`` holds every one found."""
+
+    def __init__(self, diagnostics: list[Diagnostic]) -> None:
+        self.diagnostics = diagnostics
+        errors = [d for d in diagnostics if d.severity == "error"]
+        first = errors[0].format().splitlines()[0] if errors else "mission is invalid"
+        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+        super().__init__(first + more)
+
+
+class PluginError(AlligatrError):
+    """A plugin could not be found, loaded, built or run.
+
+    Attributes:
+        kind: The entry-point group's short name (``motions``, ``detectors`` ...).
+        name: The name the mission used.
+        distribution: The distribution that offers it, when known.
+        details: The traceback text of the underlying failure, shown with ``--debug``.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        kind: str,
+        name: str,
+        distribution: str | None = None,
+        details: str | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.kind = kind
+        self.name = name
+        self.distribution = distribution
+        self.details = details
+
+
+class VehicleError(AlligatrError):
+    """A vehicle refused or failed a request; the message says what was asked and the answer."""

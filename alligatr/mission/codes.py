@@ -1,0 +1,88 @@
+"""Every diagnostic code, with a title and an explanation.
+
+``docs/diagnostics.md`` is generated from this table, and a test checks that every code the
+source emits is listed here. Codes never change meaning; retired codes are not reused.
+E-codes are errors, W-codes warnings (``--strict`` makes them errors).
+"""
+
+from __future__ import annotations
+
+CODES: dict[str, tuple[str, str]] = {
+    # Reading the file
+    "E001": ("cannot read file", "The path does not exist, is a directory or is unreadable."),
+    "E002": ("file too large", "Mission files are limited to 1 MiB."),
+    "E003": ("not UTF-8", "Mission files are UTF-8 text."),
+    "E004": ("YAML syntax", "The file is not well-formed YAML."),
+    "E005": ("YAML too large when expanded", "Aliases expand past the node limit, nest too "
+             "deeply, or refer to themselves."),
+    "E006": ("not one mission", "The file is empty, holds several documents, or its top level "
+             "is not a mapping."),
+    "E007": ("YAML tag not allowed", "Tags such as !!python/object are refused: mission files "
+             "hold plain values only."),
+    "E008": ("bad mapping key", "Keys are plain words; '<<' merges mappings only."),
+    "E009": ("duplicate key", "A key appears twice in one mapping; YAML would silently keep "
+             "the last. Both places are shown."),
+    # Shape and values
+    "E100": ("missing key", "A required key is absent."),
+    "E101": ("unknown key", "A key the schema does not define; often a misspelling."),
+    "E102": ("wrong type", "A value of the wrong kind (a list where a mapping belongs, say)."),
+    "E103": ("bad value", "A value outside its allowed set or range."),
+    "E110": ("unknown unit", "The unit is not one alligatr knows."),
+    "E111": ("wrong kind of quantity", "A quantity of the wrong dimension, such as a time where "
+             "a length belongs, or text that is not a quantity."),
+    "E112": ("missing unit", "A bare number where a quantity needs a unit: write 30 ft, not 30."),
+    # Mission structure
+    "E200": ("reserved name", "A target or phase name clashes with a signal group such as "
+             "drone or focus."),
+    "E201": ("unknown phase", "initial, final, a safety rule or limits.then names no phase."),
+    "E202": ("initial phase is final", "The mission would end before it starts."),
+    "E203": ("transition target is not a phase", "A transition's to: names no phase."),
+    "E204": ("unknown sensor", "A phase collects with, or a primitive uses, a sensor the "
+             "mission does not declare."),
+    "E205": ("unknown target", "collect.target or focus names no target."),
+    "E206": ("final phase has transitions", "Final phases end the mission; they have no "
+             "outgoing transitions."),
+    "E207": ("no way to finish", "From this phase no final phase can be reached, other than by "
+             "the time limit: the mission would be stuck."),
+    "E208": ("time limit leads to a non-final phase", "limits.then must be a final phase."),
+    "E209": ("bad vote", "The vote's majority must be more than half its window and no more "
+             "than the window."),
+    "E210": ("duplicate marker", "Two targets carry the same marker id."),
+    "W201": ("unreachable phase", "No transition leads to this phase from the initial phase."),
+    "W202": ("only safety exits", "A non-final phase with no transitions of its own: only a "
+             "safety rule or the time limit can leave it."),
+    "W203": ("focus may be unset", "The phase reads focus.*, collects for the focus or flies a "
+             "primitive that follows it, but can be entered before any transition sets a "
+             "focus."),
+    # Guards
+    "E300": ("guard syntax", "The guard is not a well-formed expression."),
+    "E301": ("unknown name", "The guard reads a name that is not in the signal catalogue."),
+    "E302": ("type or unit mismatch", "Incompatible operands: a length compared with a time, a "
+             "condition with a number, a number without its unit."),
+    "E303": ("guard is not a condition", "A guard must be true or false."),
+    "E304": ("not allowed in a guard", "A construct outside the guard language: text, lambda, "
+             "comprehensions, private names, calls outside the function list, ** ..."),
+    "E305": ("guard too large", "The guard exceeds a size, nesting or magnitude limit."),
+    "E306": ("bad function call", "An unknown function, or the wrong number of arguments."),
+    "W301": ("shadowed transition", "An earlier transition of the phase is always true, so this "
+             "one can never fire."),
+    "W302": ("overlapping guards", "Two transitions of a phase can both be true and lead to "
+             "different phases; the declared order decides. Make the guards exclusive to say "
+             "which you mean."),
+    "W303": ("guard never true", "The guard is false whatever the signals, so its transition "
+             "can never fire."),
+    # Plugins
+    "E400": ("unknown plugin", "No installed distribution offers a plugin of that name."),
+    "E401": ("bad plugin parameters", "The parameters do not match the plugin's schema."),
+    "E402": ("plugin failed", "The plugin could not be imported or built; --debug shows the "
+             "traceback."),
+    "E403": ("ambiguous plugin", "Two distributions offer the name; pin one as "
+             "distribution:name."),
+    "E404": ("parameter does not fit the mission", "A well-formed parameter that contradicts "
+             "the mission, such as an altitude outside the band."),
+    # Geometry
+    "E500": ("launch pad inside the field", "The pad must be outside the field (FR 3)."),
+    "E501": ("launch pad too close", "The pad is closer to the field than the standoff."),
+    "E502": ("bad altitude band", "The band's bottom must be above the ground and below its "
+             "top."),
+}

@@ -1,0 +1,876 @@
+"""The guard language: safe, typed, unit-aware conditions, compiled once into closures.
+
+A guard such as ``held(focus.speed < 0.2 m/s, 3 s) and not focus.lost`` is Python expression
+syntax with three additions: quantities (a number followed by a unit), the temporal functions
+``held`` and ``recently``, and three-valued logic. It is parsed with :mod:`ast` and checked
+against a whitelist of node types; it never reaches ``eval`` or ``exec``. Every name must be in
+the mission's :class:`~alligatr.mission.signals.SignalTable`, every function in
+:data:`FUNCTIONS`, and the whole expression must type-check as a boolean with consistent units.
+
+At run time a guard reads an immutable :class:`Snapshot`. A signal that is missing, or older
+than its catalogue's staleness bound, is *unknown*; unknown spreads through comparisons and
+arithmetic, ``and``/``or``/``not`` follow Kleene's rules (``false and unknown`` is false,
+``true or unknown`` is true), and a transition fires only when its guard is true. A guard that
+cannot be decided therefore never fires, and evaluation never raises.
+"""
+
+from __future__ import annotations
+
+import ast
+import math
+import operator
+import re
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from alligatr.mission.signals import BOOL, BoolType, GType, NumType, SignalTable
+from alligatr.units import (
+    MAX_MAGNITUDE,
+    NUMBER,
+    TIME,
+    UNIT_AFTER_NUMBER_RE,
+    UNITS,
+    Dimension,
+)
+
+MAX_GUARD_CHARS = 1000
+MAX_AST_NODES = 200
+MAX_NESTING = 32
+MAX_NUMBER_CHARS = 40
+
+Value = bool | float | None
+Evaluator = Callable[["Snapshot"], Value]
+
+
+class GuardError(Exception):
+    """A guard failed to compile.
+
+    Attributes:
+        code: The diagnostic code (``E300`` to ``E306``).
+        message: What is wrong.
+        hint: How to fix it.
+        offset: 0-based character offset into the guard's text where the problem starts.
+    """
+
+    def __init__(self, code: str, message: str, hint: str, offset: int = 0) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+        self.hint = hint
+        self.offset = offset
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """The world as the guards see it at one planner tick. Immutable by contract.
+
+    Attributes:
+        time_s: The clock's time of the tick, in seconds.
+        values: Signal name to value (a float in SI units, or a bool).
+        stamps: Signal name to the clock time its value was measured; a signal with no stamp
+            never ages.
+    """
+
+    time_s: float
+    values: Mapping[str, float | bool]
+    stamps: Mapping[str, float] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------------------------
+# The abstract form of a guard, for the validator's analysis of shadowed and overlapping guards.
+
+
+@dataclass(frozen=True)
+class Atom:
+    """An elementary condition, for the validator's analysis.
+
+    ``key`` identifies it: a boolean signal's name, or the text of an opaque sub-expression.
+    Comparisons of one signal with a constant carry ``signal``, ``op`` and ``bound`` so the
+    analysis can reason about intervals.
+    """
+
+    key: str
+    signal: str | None = None
+    op: str | None = None
+    bound: float | None = None
+
+
+@dataclass(frozen=True)
+class Logic:
+    """A boolean formula over atoms: ``kind`` is and, or, not, atom or const."""
+
+    kind: str
+    args: tuple[Logic, ...] = ()
+    atom: Atom | None = None
+    value: bool | None = None
+
+
+def _and(parts: Sequence[Logic]) -> Logic:
+    return Logic("and", tuple(parts))
+
+
+def _or(parts: Sequence[Logic]) -> Logic:
+    return Logic("or", tuple(parts))
+
+
+# ---------------------------------------------------------------------------------------------
+# Functions
+
+
+@dataclass(frozen=True)
+class Function:
+    """A function a guard may call: its signature for the docs and its arity."""
+
+    name: str
+    signature: str
+    doc: str
+    min_args: int
+    max_args: int
+
+
+FUNCTIONS: dict[str, Function] = {
+    f.name: f
+    for f in (
+        Function("held", "held(condition, duration) -> boolean",
+                 "True once `condition` has been true at every tick for `duration` (a constant "
+                 "time), counted from the later of the phase's entry and the last tick it was "
+                 "not true. Declares a debounce in the mission instead of in code.", 2, 2),
+        Function("recently", "recently(condition, duration) -> boolean",
+                 "True if `condition` was true at some tick within the last `duration` of this "
+                 "phase. Bridges short gaps, such as a target flickering out of view.", 2, 2),
+        Function("abs", "abs(x) -> same as x", "The magnitude of a number.", 1, 1),
+        Function("min", "min(a, b, ...) -> same as a", "The least of two or more numbers of one "
+                 "dimension.", 2, 8),
+        Function("max", "max(a, b, ...) -> same as a", "The greatest of two or more numbers of "
+                 "one dimension.", 2, 8),
+    )
+}
+
+_COMPARE_OPS: dict[type[ast.cmpop], tuple[str, Callable[[Any, Any], bool]]] = {
+    ast.Lt: ("<", operator.lt),
+    ast.LtE: ("<=", operator.le),
+    ast.Gt: (">", operator.gt),
+    ast.GtE: (">=", operator.ge),
+    ast.Eq: ("==", operator.eq),
+    ast.NotEq: ("!=", operator.ne),
+}
+_FLIPPED = {"<": ">", "<=": ">=", ">": "<", ">=": "<=", "==": "==", "!=": "!="}
+_FORBIDDEN_NODES: dict[type[ast.AST], str] = {
+    ast.Lambda: "lambda",
+    ast.IfExp: "a conditional expression (x if c else y); use and/or",
+    ast.ListComp: "a comprehension",
+    ast.SetComp: "a comprehension",
+    ast.DictComp: "a comprehension",
+    ast.GeneratorExp: "a generator expression",
+    ast.Subscript: "indexing",
+    ast.Starred: "star arguments",
+    ast.NamedExpr: "assignment (:=)",
+    ast.List: "a list",
+    ast.Tuple: "a tuple",
+    ast.Set: "a set",
+    ast.Dict: "a dictionary",
+    ast.JoinedStr: "an f-string",
+    ast.Await: "await",
+    ast.Yield: "yield",
+    ast.YieldFrom: "yield",
+    ast.Slice: "a slice",
+}
+
+
+# ---------------------------------------------------------------------------------------------
+# Compiled guards
+
+
+class _Temporal:
+    """State of one held()/recently() call: reset when its phase is entered."""
+
+    __slots__ = ("last_true", "since")
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+        self.last_true: float | None = None
+
+    def reset(self) -> None:
+        self.since = None
+        self.last_true = None
+
+
+@dataclass
+class Guard:
+    """A compiled guard.
+
+    Call it with a :class:`Snapshot` to get True, False or None (unknown); a transition fires
+    only on True. Call :meth:`reset` when the guard's phase is entered, so temporal functions
+    count from there.
+
+    Attributes:
+        source: The guard as the mission wrote it.
+        reads: Every signal name it reads (mission constants are folded away).
+        logic: The abstract form used by the validator's analysis.
+        constant: The guard's value if it reads no signal at all, else None.
+    """
+
+    source: str
+    reads: frozenset[str]
+    logic: Logic
+    constant: bool | None
+    _fn: Evaluator
+    _temporal: tuple[_Temporal, ...] = ()
+
+    def __call__(self, snapshot: Snapshot) -> bool | None:
+        """Evaluate on ``snapshot``: True, False, or None when it cannot be decided."""
+        result = self._fn(snapshot)
+        return None if result is None else bool(result)
+
+    def reset(self) -> None:
+        """Forget temporal history; the engine calls this on entry to the guard's phase."""
+        for t in self._temporal:
+            t.reset()
+
+
+@dataclass
+class _Node:
+    type: GType
+    fn: Evaluator
+    offset: int
+    const: Value = None
+    is_const: bool = False
+    bare: bool = False  # a plain number literal written without a unit
+    signal: str | None = None
+    logic: Logic | None = None
+
+
+_UNSIGNED_NUMBER = re.compile(r"(?<![\w.])(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+_PRIVATE_NAME = re.compile(r"(?<!\w)_\w*")
+_FORBIDDEN_CHARS = {
+    "'": "text literals are not part of the guard language",
+    '"': "text literals are not part of the guard language",
+    "#": "'#' would start a comment and silently drop the rest of the guard",
+    "\\": "backslashes are not part of the guard language",
+    ";": "a guard is one expression",
+    "`": "backticks are not part of the guard language",
+    "@": "'@' is not an operator of the guard language",
+    "{": "braces are not part of the guard language",
+    "}": "braces are not part of the guard language",
+    "[": "brackets are not part of the guard language",
+    "]": "brackets are not part of the guard language",
+}
+
+
+def _placeholder(index: int, width: int) -> str:
+    digits = "0123456789abcdefghijklmnopqrstuvwxyz"
+    text = ""
+    n = index
+    while True:
+        text = digits[n % 36] + text
+        n //= 36
+        if n == 0:
+            break
+    name = "_" + text
+    if len(name) > width:
+        raise GuardError("E305", "too many quantities in one guard", "split the guard", 0)
+    return name + "_" * (width - len(name))
+
+
+def _prepare(text: str) -> tuple[str, dict[str, tuple[float, Dimension, int]]]:
+    """Check the raw text and replace each quantity by a placeholder name.
+
+    Each placeholder has the length of the quantity it replaces, so that every column of the
+    parsed expression is a column of the original.
+    """
+    if not text.strip():
+        raise GuardError("E300", "empty guard", "write a condition, such as drone.in_bounds")
+    if len(text) > MAX_GUARD_CHARS:
+        raise GuardError("E305", f"guard is {len(text)} characters long; the limit is "
+                         f"{MAX_GUARD_CHARS}", "split the logic across phases or transitions")
+    for i, ch in enumerate(text):
+        if ch in _FORBIDDEN_CHARS:
+            raise GuardError("E304", f"character {ch!r} is not allowed here",
+                             _FORBIDDEN_CHARS[ch], i)
+    depth = 0
+    for i, ch in enumerate(text):
+        if ch == "(":
+            depth += 1
+            if depth > MAX_NESTING:
+                raise GuardError("E305", f"parentheses nest deeper than {MAX_NESTING} levels",
+                                 "simplify the expression", i)
+        elif ch == ")":
+            depth -= 1
+    m = _PRIVATE_NAME.search(text)
+    if m:
+        raise GuardError("E304", f"name {m.group(0)!r} is not allowed: names starting with '_' "
+                         "are private", "use a signal from docs/guards.md", m.start())
+    out: list[str] = []
+    quantities: dict[str, tuple[float, Dimension, int]] = {}
+    pos = 0
+    for m in _UNSIGNED_NUMBER.finditer(text):
+        if len(m.group(0)) > MAX_NUMBER_CHARS:
+            raise GuardError("E305", "number literal is too long",
+                             f"numbers are limited to magnitudes of {MAX_MAGNITUDE:g}", m.start())
+        unit_match = UNIT_AFTER_NUMBER_RE.match(text, m.end())
+        if not unit_match:
+            continue
+        try:
+            number = float(m.group(0))
+        except (ValueError, OverflowError):
+            continue
+        factor, dim = UNITS[unit_match.group(1)]
+        if not math.isfinite(number) or abs(number) > MAX_MAGNITUDE:
+            raise GuardError("E305", f"{m.group(0)} is too large",
+                             f"magnitudes up to {MAX_MAGNITUDE:g} are allowed", m.start())
+        span_end = unit_match.end()
+        name = _placeholder(len(quantities), span_end - m.start())
+        quantities[name] = (number * factor, dim, m.start())
+        out.append(text[pos:m.start()])
+        out.append(name)
+        pos = span_end
+    out.append(text[pos:])
+    prepared = "".join(out)
+    for i, ch in enumerate(prepared):
+        if ord(ch) > 127:
+            raise GuardError("E304", f"character {ch!r} is not allowed here",
+                             "guards are written in plain ASCII, apart from units such as m/s²",
+                             i)
+    return prepared.replace("\n", " ").replace("\r", " ").replace("\t", " "), quantities
+
+
+def compile_guard(text: str, table: SignalTable) -> Guard:
+    """Compile ``text`` against the mission's signal table.
+
+    Raises:
+        GuardError: The guard is malformed, reads an unknown name, calls a function outside
+            :data:`FUNCTIONS`, is ill-typed, mixes units, is not a boolean or is too large.
+            Nothing else is raised, whatever the text.
+    """
+    try:
+        return _Compiler(text, table).compile()
+    except GuardError:
+        raise
+    except (RecursionError, MemoryError, ValueError, OverflowError) as exc:
+        # ast.parse itself may give up on pathological input; it is still the user's guard.
+        raise GuardError("E305", f"guard is too complex to parse ({type(exc).__name__})",
+                         "simplify the expression") from None
+
+
+class _Compiler:
+    def __init__(self, text: str, table: SignalTable) -> None:
+        self.text = text
+        self.table = table
+        self.reads: set[str] = set()
+        self.temporal: list[_Temporal] = []
+        self.quantities: dict[str, tuple[float, Dimension, int]] = {}
+        self.src = text
+
+    def compile(self) -> Guard:
+        prepared, self.quantities = _prepare(self.text)
+        # ast rejects leading white space ("unexpected indent"): parse without it and shift
+        # every reported offset back.
+        lead = len(prepared) - len(prepared.lstrip())
+        self.src = self.text[lead:]
+        try:
+            return self.compile_body(prepared[lead:])
+        except GuardError as exc:
+            exc.offset += lead
+            raise
+
+    def compile_body(self, prepared: str) -> Guard:
+        self.quantities = {k: (v, d, o - (len(self.text) - len(self.src)))
+                           for k, (v, d, o) in self.quantities.items()}
+        try:
+            tree = ast.parse(prepared, mode="eval")
+        except SyntaxError as exc:
+            msg = (exc.msg or "invalid syntax").replace("'(' was never closed",
+                                                        "'(' is never closed")
+            if not exc.offset:  # Python reports the end of input as offset 0
+                offset = len(prepared.rstrip())
+                msg = "guard ends unexpectedly" if msg == "invalid syntax" else msg
+            else:
+                offset = exc.offset - 1
+            raise GuardError("E300", f"guard syntax: {msg}", _syntax_hint(self.text, msg),
+                             min(offset, len(self.src))) from None
+        count = sum(1 for _ in ast.walk(tree))
+        if count > MAX_AST_NODES:
+            raise GuardError("E305", f"guard has {count} parts; the limit is {MAX_AST_NODES}",
+                             "split the logic across phases or transitions")
+        node = self.visit(tree.body, 0)
+        if not isinstance(node.type, BoolType):
+            raise GuardError("E303", f"guard is {_a(node.type)}, not a condition",
+                             "compare it with something, such as drone.altitude >= 30 ft",
+                             node.offset)
+        logic = node.logic or Logic("const", value=bool(node.const))
+        constant = bool(node.const) if node.is_const and node.const is not None else None
+        return Guard(self.text, frozenset(self.reads), logic, constant, node.fn,
+                     tuple(self.temporal))
+
+    # -- dispatch ------------------------------------------------------------------------
+
+    def visit(self, node: ast.expr, depth: int) -> _Node:
+        if depth > MAX_NESTING:
+            raise GuardError("E305", f"expression nests deeper than {MAX_NESTING} levels",
+                             "simplify the expression", node.col_offset)
+        for kind, what in _FORBIDDEN_NODES.items():
+            if isinstance(node, kind):
+                raise GuardError("E304", f"{what} is not allowed in a guard",
+                                 "guards are comparisons, and/or/not and the functions in "
+                                 "docs/guards.md", node.col_offset)
+        if isinstance(node, ast.BoolOp):
+            return self.bool_op(node, depth)
+        if isinstance(node, ast.UnaryOp):
+            return self.unary(node, depth)
+        if isinstance(node, ast.Compare):
+            return self.compare(node, depth)
+        if isinstance(node, ast.BinOp):
+            return self.bin_op(node, depth)
+        if isinstance(node, ast.Call):
+            return self.call(node, depth)
+        if isinstance(node, (ast.Name, ast.Attribute)):
+            return self.name(node)
+        if isinstance(node, ast.Constant):
+            return self.constant(node)
+        raise GuardError("E304", f"{type(node).__name__} is not allowed in a guard",
+                         "guards are comparisons, and/or/not and the functions in docs/guards.md",
+                         getattr(node, "col_offset", 0))
+
+    # -- leaves --------------------------------------------------------------------------
+
+    def constant(self, node: ast.Constant) -> _Node:
+        value = node.value
+        if isinstance(value, bool):
+            return _const(BOOL, value, node.col_offset)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not math.isfinite(float(value)) or abs(value) > MAX_MAGNITUDE:
+                raise GuardError("E305", "number is too large",
+                                 f"magnitudes up to {MAX_MAGNITUDE:g} are allowed",
+                                 node.col_offset)
+            out = _const(NumType(NUMBER), float(value), node.col_offset)
+            out.bare = True
+            return out
+        what = "text" if isinstance(value, str) else type(value).__name__
+        raise GuardError("E304", f"{what} literals are not allowed in a guard",
+                         "guards compare numbers with units and conditions", node.col_offset)
+
+    def name(self, node: ast.Name | ast.Attribute) -> _Node:
+        parts: list[str] = []
+        cur: ast.expr = node
+        while isinstance(cur, ast.Attribute):
+            parts.append(cur.attr)
+            cur = cur.value
+        if not isinstance(cur, ast.Name):
+            raise GuardError("E304", "attributes may be read only from signal names",
+                             "write a signal name such as focus.speed", node.col_offset)
+        parts.append(cur.id)
+        dotted = ".".join(reversed(parts))
+        for part in parts:
+            if part.startswith("_"):
+                if part in self.quantities and len(parts) == 1:
+                    value, dim, offset = self.quantities[part]
+                    return _const(NumType(dim), value, offset)
+                raise GuardError("E304", f"name {part!r} is not allowed: names starting with '_' "
+                                 "are private", "use a signal from docs/guards.md",
+                                 node.col_offset)
+        if dotted in ("true", "True"):
+            return _const(BOOL, True, node.col_offset)
+        if dotted in ("false", "False"):
+            return _const(BOOL, False, node.col_offset)
+        entry = self.table.get(dotted)
+        if entry is None:
+            if dotted in FUNCTIONS:
+                raise GuardError("E306", f"{dotted} is a function", f"call it: "
+                                 f"{FUNCTIONS[dotted].signature}", node.col_offset)
+            if self.table.is_prefix(dotted):
+                fields = ", ".join(n.split(".")[-1] for n in self.table.fields_of(dotted)[:8])
+                raise GuardError("E301", f"{dotted!r} is a group of signals, not a signal",
+                                 f"pick one: {dotted}.{{{fields}}}", node.col_offset)
+            close = self.table.suggest(dotted)
+            hint = f"did you mean {close!r}?" if close else "signals are listed in docs/guards.md"
+            raise GuardError("E301", f"unknown name {dotted!r}", hint, node.col_offset)
+        if entry.is_constant:
+            assert entry.constant is not None
+            return _const(entry.type, entry.constant, node.col_offset)
+        self.reads.add(dotted)
+        assert entry.signal is not None
+        read = _reader(dotted, entry.signal.stale_after_s)
+        logic = Logic("atom", atom=Atom(dotted, signal=dotted)) if entry.type == BOOL else None
+        return _Node(entry.type, read, node.col_offset, signal=dotted, logic=logic)
+
+    # -- boolean structure ---------------------------------------------------------------
+
+    def bool_op(self, node: ast.BoolOp, depth: int) -> _Node:
+        parts = [self.visit(v, depth + 1) for v in node.values]
+        for p in parts:
+            self.expect_bool(p, "and" if isinstance(node.op, ast.And) else "or")
+        fns = tuple(p.fn for p in parts)
+        logic_parts = [p.logic or Logic("const", value=bool(p.const)) for p in parts]
+        if isinstance(node.op, ast.And):
+            def fn(s: Snapshot) -> Value:
+                unknown = False
+                for f in fns:
+                    v = f(s)
+                    if v is None:
+                        unknown = True
+                    elif not v:
+                        return False
+                return None if unknown else True
+            logic = _and(logic_parts)
+            folded = _fold_kleene([p for p in parts if p.is_const], all_true=True)
+        else:
+            def fn(s: Snapshot) -> Value:
+                unknown = False
+                for f in fns:
+                    v = f(s)
+                    if v is None:
+                        unknown = True
+                    elif v:
+                        return True
+                return None if unknown else False
+            logic = _or(logic_parts)
+            folded = _fold_kleene([p for p in parts if p.is_const], all_true=False)
+        if all(p.is_const for p in parts):
+            return _const(BOOL, folded, parts[0].offset, logic=logic)
+        return _Node(BOOL, fn, parts[0].offset, logic=logic)
+
+    def unary(self, node: ast.UnaryOp, depth: int) -> _Node:
+        inner = self.visit(node.operand, depth + 1)
+        if isinstance(node.op, ast.Not):
+            self.expect_bool(inner, "not")
+            f = inner.fn
+
+            def fn(s: Snapshot) -> Value:
+                v = f(s)
+                return None if v is None else not v
+            logic = Logic("not", (inner.logic or Logic("const", value=bool(inner.const)),))
+            if inner.is_const:
+                return _const(BOOL, not inner.const, node.col_offset, logic=logic)
+            return _Node(BOOL, fn, node.col_offset, logic=logic)
+        if isinstance(node.op, (ast.USub, ast.UAdd)):
+            self.expect_number(inner, "-" if isinstance(node.op, ast.USub) else "+")
+            sign = -1.0 if isinstance(node.op, ast.USub) else 1.0
+            g = inner.fn
+
+            def neg(s: Snapshot) -> Value:
+                v = g(s)
+                return None if v is None else sign * float(v)
+            if inner.is_const:
+                out = _const(inner.type, sign * float(inner.const or 0.0), node.col_offset)
+                out.bare = inner.bare
+                return out
+            return _Node(inner.type, neg, node.col_offset)
+        raise GuardError("E304", "operator ~ is not allowed in a guard", "use not",
+                         node.col_offset)
+
+    def expect_bool(self, node: _Node, op: str) -> None:
+        if not isinstance(node.type, BoolType):
+            raise GuardError("E302", f"'{op}' needs conditions, but this is {_a(node.type)}",
+                             "compare the value with something, such as x > 0 m", node.offset)
+
+    def expect_number(self, node: _Node, op: str) -> None:
+        if not isinstance(node.type, NumType):
+            raise GuardError("E302", f"'{op}' needs numbers, but this is a condition",
+                             "use and/or/not to combine conditions", node.offset)
+
+    # -- comparisons and arithmetic ----------------------------------------------------
+
+    def compare(self, node: ast.Compare, depth: int) -> _Node:
+        operands = [self.visit(node.left, depth + 1)]
+        operands += [self.visit(c, depth + 1) for c in node.comparators]
+        pairs: list[_Node] = []
+        for i, op in enumerate(node.ops):
+            left, right = operands[i], operands[i + 1]
+            kind = type(op)
+            if kind not in _COMPARE_OPS:
+                what = {ast.In: "in", ast.NotIn: "not in", ast.Is: "is", ast.IsNot: "is not"}
+                raise GuardError("E304", f"operator '{what.get(kind, '?')}' is not allowed in a "
+                                 "guard", "compare with <, <=, >, >=, == or !=", right.offset)
+            source = node.left if i == 0 else node.comparators[i - 1]
+            key = " ".join(self.src[source.col_offset:node.comparators[i].end_col_offset or 0]
+                           .split())
+            pairs.append(self.compare_pair(left, _COMPARE_OPS[kind], right, key))
+        if len(pairs) == 1:
+            return pairs[0]
+        fns = tuple(p.fn for p in pairs)
+
+        def chained(s: Snapshot) -> Value:
+            unknown = False
+            for f in fns:
+                v = f(s)
+                if v is None:
+                    unknown = True
+                elif not v:
+                    return False
+            return None if unknown else True
+        logic = _and([p.logic or Logic("const", value=bool(p.const)) for p in pairs])
+        if all(p.is_const for p in pairs):
+            return _const(BOOL, all(bool(p.const) for p in pairs), operands[0].offset, logic)
+        return _Node(BOOL, chained, operands[0].offset, logic=logic)
+
+    def compare_pair(self, left: _Node, op: tuple[str, Callable[[Any, Any], bool]],
+                     right: _Node, key: str) -> _Node:
+        symbol, func = op
+        if isinstance(left.type, BoolType) or isinstance(right.type, BoolType):
+            if not (isinstance(left.type, BoolType) and isinstance(right.type, BoolType)):
+                num = right if isinstance(left.type, BoolType) else left
+                raise GuardError("E302", f"cannot compare a condition with {_a(num.type)}",
+                                 "compare numbers with numbers; use the condition on its own "
+                                 "or with not", num.offset)
+            if symbol not in ("==", "!="):
+                raise GuardError("E302", f"conditions have no order; '{symbol}' needs numbers",
+                                 "use == or !=, or and/or/not", right.offset)
+        else:
+            self.check_dims(left, right, symbol)
+        lf, rf = left.fn, right.fn
+
+        def fn(s: Snapshot) -> Value:
+            a = lf(s)
+            if a is None:
+                return None
+            b = rf(s)
+            if b is None:
+                return None
+            return func(a, b)
+        atom = self.atom_for(left, symbol, right, key)
+        logic = Logic("atom", atom=atom)
+        if left.is_const and right.is_const:
+            return _const(BOOL, func(left.const, right.const), left.offset, logic=logic)
+        return _Node(BOOL, fn, left.offset, logic=logic)
+
+    def atom_for(self, left: _Node, symbol: str, right: _Node, key: str) -> Atom:
+        if left.signal and right.is_const and isinstance(right.const, float):
+            return Atom(f"{left.signal} {symbol} {right.const!r}", left.signal, symbol,
+                        right.const)
+        if right.signal and left.is_const and isinstance(left.const, float):
+            flipped = _FLIPPED[symbol]
+            return Atom(f"{right.signal} {flipped} {left.const!r}", right.signal, flipped,
+                        left.const)
+        if left.signal and right.is_const and isinstance(right.const, bool):
+            # `x == true` is the atom x, `x != true` its negation: keep them opaque but stable.
+            return Atom(f"{left.signal} {symbol} {right.const}")
+        # Anything else is opaque; the same text in two guards is the same condition.
+        return Atom(key)
+
+    def check_dims(self, left: _Node, right: _Node, what: str) -> None:
+        assert isinstance(left.type, NumType)
+        assert isinstance(right.type, NumType)
+        if left.type.dim == right.type.dim:
+            return
+        for bare, other in ((left, right), (right, left)):
+            if bare.bare and bare.type == NumType(NUMBER):
+                if bare.const == 0.0:
+                    return  # zero needs no unit
+                assert isinstance(other.type, NumType)
+                from alligatr.units import example_for
+                raise GuardError("E302", f"{_fmt(bare.const)} has no unit, but it is compared "
+                                 f"with {_a(other.type)}",
+                                 f"write the unit: {_fmt(bare.const)} "
+                                 f"{example_for(other.type.dim).split(', ')[0]}"
+                                 f" (units: {example_for(other.type.dim)})", bare.offset)
+        raise GuardError("E302", f"'{what}' mixes {_a(left.type)} with {_a(right.type)}",
+                         "both sides need the same kind of unit", right.offset)
+
+    def bin_op(self, node: ast.BinOp, depth: int) -> _Node:
+        left = self.visit(node.left, depth + 1)
+        right = self.visit(node.right, depth + 1)
+        ops: dict[type[ast.operator], str] = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*",
+                                              ast.Div: "/"}
+        kind = type(node.op)
+        if kind not in ops:
+            symbol = {ast.Pow: "**", ast.Mod: "%", ast.FloorDiv: "//", ast.BitAnd: "&",
+                      ast.BitOr: "|", ast.BitXor: "^", ast.LShift: "<<", ast.RShift: ">>",
+                      ast.MatMult: "@"}.get(kind, "?")
+            raise GuardError("E304", f"operator {symbol} is not allowed in a guard",
+                             "guards use + - * / and comparisons", right.offset)
+        symbol = ops[kind]
+        self.expect_number(left, symbol)
+        self.expect_number(right, symbol)
+        assert isinstance(left.type, NumType)
+        assert isinstance(right.type, NumType)
+        if symbol in "+-":
+            self.check_dims(left, right, symbol)
+            dim = left.type.dim if not left.bare or left.const != 0.0 else right.type.dim
+            func: Callable[[float, float], float] = operator.add if symbol == "+" else operator.sub
+        elif symbol == "*":
+            dim = left.type.dim * right.type.dim
+            func = operator.mul
+        else:
+            dim = left.type.dim / right.type.dim
+            func = _divide
+        lf, rf = left.fn, right.fn
+
+        def fn(s: Snapshot) -> Value:
+            a = lf(s)
+            if a is None:
+                return None
+            b = rf(s)
+            if b is None:
+                return None
+            r = func(float(a), float(b))
+            return r if math.isfinite(r) else None
+        if left.is_const and right.is_const:
+            value = func(float(left.const or 0.0), float(right.const or 0.0))
+            if not math.isfinite(value) or abs(value) > MAX_MAGNITUDE:
+                raise GuardError("E305", "arithmetic on constants overflows",
+                                 f"magnitudes up to {MAX_MAGNITUDE:g} are allowed", left.offset)
+            out = _const(NumType(dim), value, left.offset)
+            out.bare = left.bare and right.bare
+            return out
+        return _Node(NumType(dim), fn, left.offset)
+
+    # -- calls ---------------------------------------------------------------------------
+
+    def call(self, node: ast.Call, depth: int) -> _Node:
+        if not isinstance(node.func, ast.Name):
+            raise GuardError("E304", "only the guard language's functions may be called",
+                             "functions: " + ", ".join(FUNCTIONS), node.col_offset)
+        name = node.func.id
+        if name.startswith("_"):
+            raise GuardError("E304", f"name {name!r} is not allowed: names starting with '_' "
+                             "are private", "functions: " + ", ".join(FUNCTIONS), node.col_offset)
+        func = FUNCTIONS.get(name)
+        if func is None:
+            import difflib
+            close = difflib.get_close_matches(name, list(FUNCTIONS), n=1)
+            hint = f"did you mean {close[0]!r}?" if close else "functions: " + ", ".join(FUNCTIONS)
+            raise GuardError("E306", f"unknown function {name!r}", hint, node.col_offset)
+        if node.keywords:
+            raise GuardError("E304", f"{name}() takes its arguments by position",
+                             func.signature, node.keywords[0].value.col_offset)
+        n = len(node.args)
+        if not func.min_args <= n <= func.max_args:
+            want = (str(func.min_args) if func.min_args == func.max_args
+                    else f"{func.min_args} to {func.max_args}")
+            raise GuardError("E306", f"{name}() takes {want} arguments, not {n}", func.signature,
+                             node.col_offset)
+        args = [self.visit(a, depth + 1) for a in node.args]
+        if name in ("held", "recently"):
+            return self.temporal_call(name, args, node)
+        for a in args:
+            self.expect_number(a, name + "()")
+        if name == "abs":
+            a = args[0]
+            g = a.fn
+
+            def absolute(s: Snapshot) -> Value:
+                v = g(s)
+                return None if v is None else abs(float(v))
+            if a.is_const:
+                out = _const(a.type, abs(float(a.const or 0.0)), node.col_offset)
+                out.bare = a.bare
+                return out
+            return _Node(a.type, absolute, node.col_offset)
+        first = args[0]
+        for other in args[1:]:
+            self.check_dims(first, other, name + "()")
+        pick = min if name == "min" else max
+        fns = tuple(a.fn for a in args)
+        dim_type = next((a.type for a in args if not a.bare), first.type)
+
+        def extreme(s: Snapshot) -> Value:
+            values = []
+            for f in fns:
+                v = f(s)
+                if v is None:
+                    return None
+                values.append(float(v))
+            return pick(values)
+        if all(a.is_const for a in args):
+            return _const(dim_type, pick(float(a.const or 0.0) for a in args), node.col_offset)
+        return _Node(dim_type, extreme, node.col_offset)
+
+    def temporal_call(self, name: str, args: list[_Node], node: ast.Call) -> _Node:
+        cond, duration = args
+        self.expect_bool(cond, name + "()")
+        if duration.type != NumType(TIME):
+            if duration.bare:
+                raise GuardError("E302", f"{name}() needs a duration with a unit",
+                                 f"write {_fmt(duration.const)} s", duration.offset)
+            raise GuardError("E302", f"{name}() needs a duration, not {_a(duration.type)}",
+                             FUNCTIONS[name].signature, duration.offset)
+        if not duration.is_const:
+            raise GuardError("E302", f"{name}()'s duration must be a constant",
+                             "write a time such as 3 s, or a mission setting", duration.offset)
+        hold_s = float(duration.const or 0.0)
+        if hold_s <= 0:
+            raise GuardError("E302", f"{name}()'s duration must be positive",
+                             "write a time such as 3 s", duration.offset)
+        state = _Temporal()
+        self.temporal.append(state)
+        c = cond.fn
+        if name == "held":
+            def held(s: Snapshot) -> Value:
+                v = c(s)
+                if not v:
+                    state.since = None
+                    return None if v is None else False
+                if state.since is None:
+                    state.since = s.time_s
+                return s.time_s - state.since >= hold_s
+            # held(c, d) is true only while c is: the analysis sees c itself.
+            logic = cond.logic or Logic("const", value=bool(cond.const))
+            return _Node(BOOL, held, node.col_offset, logic=logic)
+
+        def recently(s: Snapshot) -> Value:
+            v = c(s)
+            if v:
+                state.last_true = s.time_s
+                return True
+            if state.last_true is not None and s.time_s - state.last_true <= hold_s:
+                return True
+            return None if v is None else False
+        atom = Atom(" ".join(self.src[node.col_offset:node.end_col_offset or 0].split()))
+        return _Node(BOOL, recently, node.col_offset, logic=Logic("atom", atom=atom))
+
+
+def _reader(name: str, stale_after_s: float | None) -> Evaluator:
+    """A closure reading one signal; a value older than ``stale_after_s`` is unknown."""
+    if stale_after_s is None:
+        def read(s: Snapshot) -> Value:
+            return s.values.get(name)
+        return read
+    bound = stale_after_s
+
+    def read_fresh(s: Snapshot) -> Value:
+        stamp = s.stamps.get(name)
+        if stamp is not None and s.time_s - stamp > bound:
+            return None
+        return s.values.get(name)
+    return read_fresh
+
+
+def _a(gtype: GType) -> str:
+    text = str(gtype)
+    return ("an " if text[0] in "aeiou" else "a ") + text
+
+
+def _divide(a: float, b: float) -> float:
+    return a / b if b != 0 else math.nan
+
+
+def _const(gtype: GType, value: Value, offset: int, logic: Logic | None = None) -> _Node:
+    def fn(s: Snapshot, _v: Value = value) -> Value:
+        return _v
+    if logic is None and isinstance(gtype, BoolType):
+        logic = Logic("const", value=bool(value))
+    return _Node(gtype, fn, offset, const=value, is_const=True, logic=logic)
+
+
+def _fold_kleene(consts: list[_Node], *, all_true: bool) -> bool:
+    values = [bool(c.const) for c in consts]
+    return all(values) if all_true else any(values)
+
+
+def _fmt(value: Value) -> str:
+    if isinstance(value, float) and value.is_integer():
+        return str(int(value))
+    return str(value)
+
+
+def _syntax_hint(text: str, msg: str) -> str:
+    if "never closed" in msg or "unmatched" in msg:
+        return "check that every '(' has its ')'"
+    if "=" in text and "==" not in text and re.search(r"[^<>!=]=[^=]", text):
+        return "compare with ==, not ="
+    if re.search(r"\b(&&|\|\|)", text) or "&&" in text or "||" in text:
+        return "write and / or, not && / ||"
+    if "!" in text and "!=" not in text:
+        return "write not, not !"
+    return "guards are expressions such as focus.coarse_time >= 60 s and not focus.lost"

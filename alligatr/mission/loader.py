@@ -1,0 +1,451 @@
+"""Load a mission file into the model, collecting every problem on the way.
+
+:func:`load_mission` is what programs call: it returns a :class:`~alligatr.mission.model.Mission`
+or raises :class:`~alligatr.errors.MissionError` with every diagnostic. :func:`check_path` and
+:func:`check_text` never raise for a user's mistake; they return a :class:`LoadResult` with
+the mission (None if it has errors) and the diagnostics, which is what ``validate`` prints.
+
+The mission layer knows no plugin registry: a :class:`PluginResolver` is passed in to check
+and convert each plugin's parameters (the registry is one).
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Protocol
+
+from alligatr.errors import Diagnostic, MissionError, Span
+from alligatr.mission import check, schema, yamlsrc
+from alligatr.mission.guards import Guard, GuardError, compile_guard
+from alligatr.mission.model import (
+    Collect,
+    Collection,
+    Field,
+    Mission,
+    Phase,
+    Planner,
+    PluginRef,
+    SafetyRule,
+    Sensor,
+    Target,
+    Transition,
+)
+from alligatr.mission.signals import RESERVED_ROOTS, TARGET_ALIASES, SignalTable
+from alligatr.mission.yamlsrc import Path_, SourceMap
+
+TIME_LIMIT_RULE = "time_limit"
+
+
+class PluginResolver(Protocol):
+    """Checks a plugin reference and converts its parameters (the registry implements it)."""
+
+    def resolve(
+        self, kind: str, name: str, distribution: str | None, raw: Mapping[str, Any],
+        source: SourceMap, path: Path_, name_span: Span,
+    ) -> tuple[dict[str, Any] | None, list[Diagnostic]]:
+        """The parameters in SI units with defaults filled, or None with diagnostics."""
+        ...
+
+
+@dataclass
+class LoadResult:
+    """What loading a mission file found.
+
+    Attributes:
+        file: The file's name as given.
+        mission: The mission, or None if there were errors.
+        diagnostics: Errors and warnings, in file order.
+        source: Where each part of the document stands (None if it could not be parsed).
+    """
+
+    file: str
+    mission: Mission | None
+    diagnostics: list[Diagnostic] = field(default_factory=list)
+    source: SourceMap | None = None
+
+    @property
+    def errors(self) -> list[Diagnostic]:
+        """The diagnostics of severity error."""
+        return [d for d in self.diagnostics if d.severity == "error"]
+
+    @property
+    def warnings(self) -> list[Diagnostic]:
+        """The diagnostics of severity warning."""
+        return [d for d in self.diagnostics if d.severity == "warning"]
+
+
+def load_mission(path: str | Path, resolver: PluginResolver | None = None) -> Mission:
+    """Load and check a mission file.
+
+    Raises:
+        MissionError: The file has errors (warnings alone do not raise).
+    """
+    result = check_path(path, resolver)
+    if result.mission is None:
+        raise MissionError(result.diagnostics)
+    return result.mission
+
+
+def check_path(path: str | Path, resolver: PluginResolver | None = None) -> LoadResult:
+    """Load ``path`` and report every problem; never raises for bad input."""
+    name = str(path)
+    text, diags = yamlsrc.read_file(path)
+    if text is None:
+        return LoadResult(name, None, diags)
+    return check_text(text, name, resolver)
+
+
+def check_text(text: str, file: str = "<mission>",
+               resolver: PluginResolver | None = None) -> LoadResult:
+    """Load a mission from ``text``, named ``file`` in diagnostics; never raises for bad input."""
+    doc = yamlsrc.parse(text, file)
+    result = LoadResult(file, None, list(doc.diagnostics), doc.source)
+    if doc.data is None or any(d.severity == "error" for d in doc.diagnostics):
+        return _finish(result)
+    if not isinstance(doc.data, dict):
+        result.diagnostics.append(Diagnostic(
+            "E006", "error", "the top level of a mission file must be a mapping",
+            doc.source.value(()), "start from missions/alligatr.yaml"))
+        return _finish(result)
+    problems = schema.validate(schema.mission_schema(), doc.data, doc.source)
+    if problems:
+        result.diagnostics.extend(problems)
+        return _finish(result)
+    data = schema.convert(schema.mission_schema(), doc.data)
+    builder = _Builder(file, data, doc.data, doc.source, resolver)
+    mission = builder.build()
+    result.diagnostics.extend(builder.diags)
+    if mission is not None:
+        result.diagnostics.extend(check.check_mission(mission, doc.source,
+                                                      structural_errors=bool(builder.errors)))
+    if any(d.severity == "error" for d in result.diagnostics):
+        mission = None
+    result.mission = mission
+    return _finish(result)
+
+
+def _finish(result: LoadResult) -> LoadResult:
+    from alligatr.errors import sort_key
+    result.diagnostics.sort(key=sort_key)
+    return result
+
+
+def guard_span(source: SourceMap, path: Path_, offset: int) -> Span:
+    """The file position of character ``offset`` of the guard at ``path``.
+
+    Exact for guards written on one line, plain or quoted (escapes aside); for block and
+    multi-line scalars it is the scalar's start.
+    """
+    span = source.value(path)
+    style = source.styles.get(tuple(path))
+    if (span.end_line is not None and span.end_line != span.line) or style in ("|", ">"):
+        return Span(span.file, span.line, span.col)
+    shift = 1 if style in ("'", '"') else 0
+    return Span(span.file, span.line, span.col + shift + offset)
+
+
+def _suggest(name: str, options: list[str]) -> str:
+    close = difflib.get_close_matches(name, options, n=1, cutoff=0.6)
+    listed = ", ".join(options)
+    return f"did you mean {close[0]!r}? known: {listed}" if close else f"known: {listed}"
+
+
+class _Builder:
+    """Builds the model from schema-valid, SI-converted data."""
+
+    def __init__(self, file: str, data: dict[str, Any], raw: dict[str, Any], source: SourceMap,
+                 resolver: PluginResolver | None) -> None:
+        self.file = file
+        self.data = data
+        self.raw = raw
+        self.source = source
+        self.resolver = resolver
+        self.diags: list[Diagnostic] = []
+
+    @property
+    def errors(self) -> list[Diagnostic]:
+        return [d for d in self.diags if d.severity == "error"]
+
+    def error(self, code: str, message: str, path: Path_, hint: str, *,
+              key: bool = False) -> None:
+        where = self.source.key(path) if key else self.source.value(path)
+        self.diags.append(Diagnostic(code, "error", message, where, hint))
+
+    # -- the whole mission -------------------------------------------------------------
+
+    def build(self) -> Mission | None:
+        d = self.data
+        fld = self.field(d["field"])
+        targets = self.targets(d["targets"])
+        constants = {
+            "field.width": fld.width_m, "field.length": fld.length_m,
+            "field.altitude.min": fld.altitude_min_m, "field.altitude.max": fld.altitude_max_m,
+            "field.standoff": fld.standoff_m,
+        }
+        collection_data = d.get("collection") or schema.convert(
+            schema.mission_schema()["properties"]["collection"], {})
+        collection = Collection(collection_data["coarse"], collection_data["fine"],
+                                collection_data["joint"])
+        limits = d.get("limits") or schema.convert(
+            schema.mission_schema()["properties"]["limits"], {})
+        constants.update({"collection.coarse": collection.coarse_s,
+                          "collection.fine": collection.fine_s,
+                          "collection.joint": collection.joint_s,
+                          "limits.mission_time": limits["mission_time"]})
+        self.table = SignalTable(targets, constants)
+        sensors = self.sensors(d["sensors"])
+        localizer = (self.plugin("localizers", d["localizer"], ("localizer",))
+                     if "localizer" in d else None)
+        planner = self.planner(d.get("planner") or {})
+        phase_names = list(d["phases"])
+        finals = self.phase_list(d["final"], ("final",), phase_names)
+        initial = d["initial"]
+        if initial not in phase_names:
+            self.error("E201", f"initial phase {initial!r} is not a phase", ("initial",),
+                       _suggest(initial, phase_names))
+        elif initial in finals:
+            self.error("E202", f"initial phase {initial!r} is also final", ("initial",),
+                       "start in a phase that does something, such as takeoff")
+        phases = {name: self.phase(name, spec, phase_names, finals, targets, sensors)
+                  for name, spec in d["phases"].items()}
+        safety, safety_transitions = self.safety(d.get("safety") or [], limits, phase_names,
+                                                 finals)
+        return Mission(
+            name=d["mission"], format=d["format"], description=d.get("description", ""),
+            path=self.file, field=fld, targets=MappingProxyType(targets),
+            sensors=MappingProxyType(sensors), localizer=localizer, planner=planner,
+            collection=collection, mission_time_s=limits["mission_time"],
+            timeout_phase=limits["then"], safety=tuple(safety),
+            safety_transitions=MappingProxyType(safety_transitions), initial=initial,
+            finals=frozenset(finals), phases=MappingProxyType(phases),
+        )
+
+    def field(self, f: dict[str, Any]) -> Field:
+        (width, length), (lo, hi), home = f["size"], f["altitude"], f["home"]
+        fld = Field(width, length, lo, hi, (home[0], home[1]), f["standoff"])
+        for i, (v, what) in enumerate(((width, "east-west size"), (length, "north-south size"))):
+            if v <= 0:
+                self.error("E103", f"the field's {what} must be positive", ("field", "size", i),
+                           "write a size such as 150 ft")
+        if lo <= 0:
+            self.error("E502", "the altitude band's bottom must be above the ground",
+                       ("field", "altitude", 0), "write a bottom such as 30 ft")
+        if hi <= lo:
+            self.error("E502", "the altitude band's top must be above its bottom",
+                       ("field", "altitude", 1), "write [bottom, top], such as [30 ft, 60 ft]")
+        if width > 0 and length > 0:
+            gap = fld.distance_to_field(*fld.home_m)
+            if fld.contains(*fld.home_m):
+                self.error("E500", "the launch pad is inside the field", ("field", "home"),
+                           "put the pad outside the field, at least the standoff away "
+                           "(FR 3), such as [-30 ft, -30 ft]")
+            elif gap + 1e-9 < fld.standoff_m:
+                self.error("E501", f"the launch pad is {gap:.2f} m from the field, closer than "
+                           f"the standoff of {fld.standoff_m:.2f} m", ("field", "home"),
+                           "move the pad further out or lower field.standoff")
+        return fld
+
+    def targets(self, t: dict[str, Any]) -> dict[str, Target]:
+        out: dict[str, Target] = {}
+        markers: dict[int, str] = {}
+        for index, (name, spec) in enumerate(t.items()):
+            spec = spec or {}
+            if name in RESERVED_ROOTS:
+                self.error("E200", f"target name {name!r} is reserved", ("targets", name),
+                           "reserved: " + ", ".join(sorted(RESERVED_ROOTS)), key=True)
+            marker = spec.get("marker")
+            if marker is not None:
+                if marker in markers:
+                    self.diags.append(Diagnostic(
+                        "E210", "error", f"targets {markers[marker]!r} and {name!r} both carry "
+                        f"marker {marker}", self.source.value(("targets", name, "marker")),
+                        "give each target its own marker id"))
+                markers[marker] = name
+            out[name] = Target(name, index, marker, spec.get("description", ""),
+                               self.source.key(("targets", name)))
+        return out
+
+    def sensors(self, s: dict[str, Any]) -> dict[str, Sensor]:
+        out: dict[str, Sensor] = {}
+        for name, spec in s.items():
+            mount = spec.get("mount") or {"roll": 0.0, "pitch": 0.0, "yaw": 0.0}
+            detector = (self.plugin("detectors", spec["detector"], ("sensors", name, "detector"))
+                        if "detector" in spec else None)
+            out[name] = Sensor(name, (spec["resolution"][0], spec["resolution"][1]),
+                               (spec["fov"][0], spec["fov"][1]), spec["rate"],
+                               (mount["roll"], mount["pitch"], mount["yaw"]), detector,
+                               self.source.key(("sensors", name)))
+        return out
+
+    def planner(self, p: dict[str, Any]) -> Planner:
+        vote = p.get("vote") or {}
+        window, majority = vote.get("window", 5), vote.get("majority", 3)
+        if majority > window or majority * 2 <= window:
+            self.error("E209", f"a majority of {majority} out of {window} is not a majority",
+                       ("planner", "vote", "majority") if "vote" in p else ("planner",),
+                       f"use a majority from {window // 2 + 1} to {window}")
+        return Planner(p.get("rate", 2.0), window, majority, p.get("estimate_window", 15))
+
+    def phase_list(self, names: list[str], path: Path_, phases: list[str]) -> list[str]:
+        good = []
+        for i, name in enumerate(names):
+            if name in phases:
+                good.append(name)
+            else:
+                self.error("E201", f"{name!r} is not a phase", (*path, i),
+                           _suggest(name, phases))
+        return good
+
+    # -- phases ----------------------------------------------------------------------
+
+    def phase(self, name: str, spec: dict[str, Any], phase_names: list[str],
+              finals: list[str], targets: Mapping[str, Target],
+              sensors: Mapping[str, Sensor]) -> Phase:
+        base: Path_ = ("phases", name)
+        if name in RESERVED_ROOTS:
+            self.error("E200", f"phase name {name!r} is reserved", base,
+                       "reserved: " + ", ".join(sorted(RESERVED_ROOTS)), key=True)
+        motion = self.plugin("motions", spec["motion"], (*base, "motion"))
+        collect = None
+        if "collect" in spec:
+            c = spec["collect"]
+            cpath = (*base, "collect")
+            target = c.get("target", "focus")
+            if target not in ("focus", "all") and target not in targets:
+                self.error("E205", f"collect.target {target!r} is not a target",
+                           (*cpath, "target"), _suggest(target, ["focus", "all", *targets]))
+            if c["sensor"] not in sensors:
+                self.error("E204", f"sensor {c['sensor']!r} is not declared", (*cpath, "sensor"),
+                           _suggest(c["sensor"], list(sensors)))
+            collect = Collect(c["kind"], target, c["sensor"], self.source.key(cpath))
+        transitions: list[Transition] = []
+        for i, t in enumerate(spec.get("transitions") or []):
+            tpath = (*base, "transitions", i)
+            dest = t["to"]
+            ok = True
+            if dest not in phase_names:
+                self.error("E203", f"transition target {dest!r} is not a phase", (*tpath, "to"),
+                           _suggest(dest, phase_names))
+                ok = False
+            focus = t.get("focus")
+            if focus is not None and focus not in targets and focus not in TARGET_ALIASES[1:]:
+                self.error("E205", f"focus {focus!r} is not a target", (*tpath, "focus"),
+                           _suggest(focus, [*targets, "next_target"]))
+                ok = False
+            guard = self.guard(t["when"], (*tpath, "when"))
+            if guard is None or not ok:
+                continue
+            transitions.append(Transition(
+                name, dest, guard, focus, i, False, "", self.source.value(tpath),
+                guard_span(self.source, (*tpath, "when"), 0)))
+        if name in finals and transitions:
+            self.error("E206", f"final phase {name!r} has transitions",
+                       (*base, "transitions"), "remove them, or take the phase out of final:",
+                       key=True)
+        return Phase(name, spec.get("description", ""), motion, collect, tuple(transitions),
+                     name in finals, self.source.key(base))
+
+    def guard(self, when: Any, path: Path_) -> Guard | None:
+        text = "true" if when is True else "false" if when is False else str(when)
+        try:
+            return compile_guard(text, self.table)
+        except GuardError as exc:
+            offset = exc.offset if isinstance(when, str) else 0
+            self.diags.append(Diagnostic(exc.code, "error", exc.message,
+                                         guard_span(self.source, path, offset), exc.hint))
+            return None
+
+    # -- safety rules and the time limit -------------------------------------------------
+
+    def safety(self, rules: list[dict[str, Any]], limits: dict[str, Any],
+               phase_names: list[str], finals: list[str]
+               ) -> tuple[list[SafetyRule], dict[str, tuple[Transition, ...]]]:
+        expanded: dict[str, list[Transition]] = {p: [] for p in phase_names}
+        out: list[SafetyRule] = []
+        names: set[str] = set()
+        # The time limit comes first: when the mission's time is up, it ends, whatever else.
+        then = limits["then"]
+        lpath: Path_ = ("limits", "then") if "limits" in self.raw and "then" in (
+            self.raw.get("limits") or {}) else ("limits",)
+        if then not in phase_names:
+            self.error("E201", f"the time limit leads to {then!r}, which is not a phase", lpath,
+                       _suggest(then, phase_names))
+        elif then not in finals:
+            self.error("E208", f"the time limit leads to {then!r}, which is not final", lpath,
+                       f"add {then} to final:, or name a final phase")
+        else:
+            span = self.source.value(("limits",)) if "limits" in self.raw else Span(
+                self.file, 1, 1)
+            rule = SafetyRule(TIME_LIMIT_RULE, then, "mission.elapsed >= limits.mission_time",
+                              frozenset(set(phase_names) - set(finals)), span, span)
+            out.append(rule)
+            for p in phase_names:
+                if p in rule.applies_to:
+                    expanded[p].append(self._safety_transition(rule, p, len(expanded[p])))
+        for i, r in enumerate(rules):
+            rpath: Path_ = ("safety", i)
+            if r["name"] in names or r["name"] == TIME_LIMIT_RULE:
+                self.error("E103", f"safety rule name {r['name']!r} is used twice"
+                           if r["name"] in names else f"{TIME_LIMIT_RULE!r} is reserved for "
+                           "the time limit", (*rpath, "name"), "give each rule its own name")
+            names.add(r["name"])
+            if r["to"] not in phase_names:
+                self.error("E203", f"safety rule target {r['to']!r} is not a phase",
+                           (*rpath, "to"), _suggest(r["to"], phase_names))
+                continue
+            except_ = self.phase_list(r.get("except", []), (*rpath, "except"), phase_names)
+            if "only" in r:
+                applies = set(self.phase_list(r["only"], (*rpath, "only"), phase_names))
+            else:
+                applies = set(phase_names) - set(except_)
+            applies -= set(finals)
+            guard = self.guard(r["when"], (*rpath, "when"))
+            if guard is None:
+                continue
+            rule = SafetyRule(r["name"], r["to"], guard.source, frozenset(applies),
+                              self.source.value(rpath), guard_span(self.source, (*rpath, "when"),
+                                                                   0))
+            out.append(rule)
+            for p in phase_names:
+                if p in applies:
+                    expanded[p].append(self._safety_transition(rule, p, len(expanded[p])))
+        return out, {p: tuple(ts) for p, ts in expanded.items() if ts}
+
+    def _safety_transition(self, rule: SafetyRule, phase: str, index: int) -> Transition:
+        # Each phase gets its own compiled guard, so temporal state is never shared.
+        guard = compile_guard(rule.when, self.table)
+        return Transition(phase, rule.dest, guard, None, index, True, rule.name, rule.span,
+                          rule.guard_span)
+
+    # -- plugins ---------------------------------------------------------------------
+
+    def plugin(self, kind: str, spec: Any, path: Path_) -> PluginRef:
+        if isinstance(spec, str):
+            label, raw, name_path = spec, {}, path
+        else:
+            label = spec["use"]
+            raw = {k: v for k, v in self._raw_at(path).items() if k != "use"}
+            name_path = (*path, "use")
+        distribution, _, name = label.rpartition(":")
+        name_span = self.source.value(name_path)
+        params: dict[str, Any] = dict(raw)
+        if self.resolver is not None:
+            resolved, diags = self.resolver.resolve(kind, name, distribution or None, raw,
+                                                    self.source, path, name_span)
+            self.diags.extend(diags)
+            if resolved is not None:
+                params = resolved
+        spans = {k: self.source.value((*path, k)) for k in raw}
+        return PluginRef(kind, name, distribution or None, MappingProxyType(params), name_span,
+                         MappingProxyType(spans))
+
+    def _raw_at(self, path: Path_) -> dict[str, Any]:
+        node: Any = self.raw
+        for part in path:
+            node = node[part]
+        assert isinstance(node, dict)
+        return node

@@ -1,0 +1,280 @@
+"""The mission model: immutable, typed, in SI units and the ENU field frame.
+
+The loader builds these objects from a mission file; the validator, the diagram and the engine
+all read the same ones. Lengths are metres, times seconds, angles radians, rates hertz. The
+frame is ENU with its origin at the field's south-west corner: x east, y north, z up from the
+launch pad's ground.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from alligatr.errors import Span
+from alligatr.geometry import Box
+from alligatr.mission.guards import Guard
+
+CollectKind = Literal["coarse", "fine", "joint"]
+
+@dataclass(frozen=True)
+class Field:
+    """The mission area: a rectangle from the origin, an altitude band and the launch pad.
+
+    Attributes:
+        width_m: East-west size.
+        length_m: North-south size.
+        altitude_min_m: Lowest altitude the mission may fly at inside the field.
+        altitude_max_m: Highest altitude.
+        home_m: The launch pad's (x, y), outside the field.
+        standoff_m: The least distance from the pad to the field's perimeter.
+    """
+
+    width_m: float
+    length_m: float
+    altitude_min_m: float
+    altitude_max_m: float
+    home_m: tuple[float, float]
+    standoff_m: float
+
+    @property
+    def center_m(self) -> tuple[float, float]:
+        """The field's centre (x, y)."""
+        return (self.width_m / 2.0, self.length_m / 2.0)
+
+    @property
+    def fence(self) -> Box:
+        """The geofence every setpoint is clamped to: the field and its altitude band."""
+        return Box(0.0, 0.0, self.altitude_min_m, self.width_m, self.length_m,
+                   self.altitude_max_m)
+
+    @property
+    def transit(self) -> Box:
+        """Where the legs between the pad and the field may fly.
+
+        The smallest box that holds the field and the pad, from the ground to the band's top.
+        """
+        hx, hy = self.home_m
+        return Box(min(0.0, hx), min(0.0, hy), 0.0, max(self.width_m, hx),
+                   max(self.length_m, hy), self.altitude_max_m)
+
+    def contains(self, x: float, y: float) -> bool:
+        """True if (x, y) is inside the field rectangle."""
+        return 0.0 <= x <= self.width_m and 0.0 <= y <= self.length_m
+
+    def distance_to_field(self, x: float, y: float) -> float:
+        """Distance from (x, y) to the field rectangle; 0 inside it."""
+        dx = max(0.0 - x, 0.0, x - self.width_m)
+        dy = max(0.0 - y, 0.0, y - self.length_m)
+        return math.hypot(dx, dy)
+
+
+@dataclass(frozen=True)
+class PluginRef:
+    """A plugin named by the mission, with its parameters converted to SI.
+
+    Attributes:
+        kind: ``motions``, ``detectors``, ``localizers`` or ``vehicles``.
+        name: The entry point's name.
+        distribution: The distribution pinned as ``distribution:name``, if any.
+        params: The parameters, in SI units.
+        span: Where the plugin is named.
+        param_spans: Where each parameter stands, for precise diagnostics.
+    """
+
+    kind: str
+    name: str
+    distribution: str | None
+    params: Mapping[str, Any]
+    span: Span
+    param_spans: Mapping[str, Span] = field(default_factory=dict)
+
+    @property
+    def label(self) -> str:
+        """The name as the mission wrote it, with the pinned distribution if any."""
+        return f"{self.distribution}:{self.name}" if self.distribution else self.name
+
+
+@dataclass(frozen=True)
+class Target:
+    """A ground vehicle to localize. ``index`` is its place in the pursuit order."""
+
+    name: str
+    index: int
+    marker: int | None
+    description: str
+    span: Span
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """A camera.
+
+    Attributes:
+        resolution: (width, height) in pixels.
+        fov_rad: (horizontal, vertical) field of view.
+        rate_hz: Frame rate.
+        mount_rad: (roll, pitch, yaw) of the camera relative to pointing straight down along
+            the body's z-axis with the image's x-axis along the body's x-axis.
+        detector: The detector plugin it feeds, if any.
+    """
+
+    name: str
+    resolution: tuple[int, int]
+    fov_rad: tuple[float, float]
+    rate_hz: float
+    mount_rad: tuple[float, float, float]
+    detector: PluginRef | None
+    span: Span
+
+    def footprint_m(self, altitude_m: float) -> tuple[float, float]:
+        """Ground footprint (along image x, along image y) from ``altitude_m``.
+
+        Looking straight down over flat ground.
+        """
+        return (2.0 * altitude_m * math.tan(self.fov_rad[0] / 2.0),
+                2.0 * altitude_m * math.tan(self.fov_rad[1] / 2.0))
+
+
+@dataclass(frozen=True)
+class Planner:
+    """The planner's rates and smoothing.
+
+    Attributes:
+        rate_hz: Ticks per second.
+        vote_window: How many recent proposals the phase vote looks at.
+        vote_majority: How many of them must agree for a transition to be taken.
+        estimate_window: Camera frames the target estimate smooths over.
+    """
+
+    rate_hz: float
+    vote_window: int
+    vote_majority: int
+    estimate_window: int
+
+
+@dataclass(frozen=True)
+class Collection:
+    """How much data of each kind completes a target (seconds)."""
+
+    coarse_s: float
+    fine_s: float
+    joint_s: float
+
+
+@dataclass(frozen=True)
+class Collect:
+    """The data a phase gathers: its kind, for which target, with which sensor.
+
+    The target is ``focus``, ``all`` or a target's name.
+    """
+
+    kind: CollectKind
+    target: str
+    sensor: str
+    span: Span
+
+
+@dataclass(frozen=True)
+class Transition:
+    """A guarded transition.
+
+    Attributes:
+        source: The phase it leaves (for a safety rule, the phase it was expanded for).
+        dest: The phase it enters.
+        guard: The compiled guard.
+        focus: The target that becomes the focus (a target's name or ``next_target``), if any.
+        index: Its place among the phase's transitions, from 0.
+        safety: True for safety rules and the time limit: checked first, never voted on.
+        name: The safety rule's name, or "" for an ordinary transition.
+        span: Where it is written.
+        guard_span: Where its guard's text starts.
+    """
+
+    source: str
+    dest: str
+    guard: Guard
+    focus: str | None
+    index: int
+    safety: bool
+    name: str
+    span: Span
+    guard_span: Span
+
+    @property
+    def when(self) -> str:
+        """The guard as written."""
+        return self.guard.source
+
+
+@dataclass(frozen=True)
+class SafetyRule:
+    """A transition that leaves many phases at once, written once (boundary, time limit)."""
+
+    name: str
+    dest: str
+    when: str
+    applies_to: frozenset[str]
+    span: Span
+    guard_span: Span
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One phase of the mission.
+
+    ``transitions`` are the phase's own, in declared order; :meth:`Mission.transitions_from`
+    adds the safety rules in the order the engine checks them.
+    """
+
+    name: str
+    description: str
+    motion: PluginRef
+    collect: Collect | None
+    transitions: tuple[Transition, ...]
+    final: bool
+    span: Span
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A whole mission, loaded and checked."""
+
+    name: str
+    format: int
+    description: str
+    path: str
+    field: Field
+    targets: Mapping[str, Target]
+    sensors: Mapping[str, Sensor]
+    localizer: PluginRef | None
+    planner: Planner
+    collection: Collection
+    mission_time_s: float
+    timeout_phase: str
+    safety: tuple[SafetyRule, ...]
+    safety_transitions: Mapping[str, tuple[Transition, ...]]
+    initial: str
+    finals: frozenset[str]
+    phases: Mapping[str, Phase]
+
+    def transitions_from(self, phase: str) -> tuple[Transition, ...]:
+        """Every transition out of ``phase`` in evaluation order: safety first, then its own."""
+        return self.safety_transitions.get(phase, ()) + self.phases[phase].transitions
+
+    @property
+    def plugins(self) -> tuple[PluginRef, ...]:
+        """Every plugin the mission names, phases first."""
+        refs = [p.motion for p in self.phases.values()]
+        refs += [s.detector for s in self.sensors.values() if s.detector is not None]
+        if self.localizer is not None:
+            refs.append(self.localizer)
+        return tuple(refs)
+
+    @property
+    def transition_count(self) -> int:
+        """Declared transitions plus the expanded safety transitions."""
+        own = sum(len(p.transitions) for p in self.phases.values())
+        return own + sum(len(t) for t in self.safety_transitions.values())

@@ -1,0 +1,351 @@
+"""JSON Schema checking with quantities, and the diagnostics that point at the source.
+
+Schemas (the mission's own, ``mission.schema.json``, and each plugin's ``params_schema``) mark
+a physical quantity with the keyword ``"x-quantity"``, whose value is a dimension name
+(``length``, ``time``, ``speed``, ``angle``, ``frequency``, ``angular rate``,
+``acceleration``, ``number``). Optional ``"x-min"``, ``"x-max"`` and ``"x-exclusive-min"``
+bound it, in SI units. :func:`validate` reports every problem as a located
+:class:`~alligatr.errors.Diagnostic`; :func:`convert` then turns quantity strings into SI
+floats and fills in defaults.
+"""
+
+from __future__ import annotations
+
+import difflib
+import json
+from collections.abc import Iterator, Mapping
+from functools import cache, lru_cache
+from importlib import resources
+from typing import Any
+
+import jsonschema
+from jsonschema import Draft202012Validator
+from jsonschema.exceptions import ValidationError
+
+from alligatr.errors import Diagnostic
+from alligatr.mission.yamlsrc import Path_, SourceMap
+from alligatr.units import DIMENSIONS_BY_NAME, UnitError, format_quantity, parse_quantity
+
+Schema = Mapping[str, Any]
+
+
+def _quantity_keyword(
+    validator: Any, dimension: str, instance: Any, schema: Schema
+) -> Iterator[ValidationError]:
+    dim = DIMENSIONS_BY_NAME[dimension]
+    if isinstance(instance, bool) or not isinstance(instance, (str, int, float)):
+        yield ValidationError(f"expected {_article(dim.name)} such as "
+                              f"{_example(dimension)}, got {_describe(instance)}",
+                              validator="x-quantity")
+        return
+    try:
+        parse_quantity(str(instance), dim)
+    except UnitError as exc:
+        err = ValidationError(exc.message, validator="x-quantity")
+        err.hint = exc.hint  # type: ignore[attr-defined]
+        yield err
+        return
+
+
+def _bound_keyword(key: str, words: str) -> Any:
+    def check(validator: Any, bound: float, instance: Any, schema: Schema) -> Iterator[
+            ValidationError]:
+        if isinstance(instance, bool) or not isinstance(instance, (str, int, float)):
+            return
+        try:
+            q = parse_quantity(str(instance))
+        except UnitError:
+            return  # x-quantity reports it
+        ok = {"x-min": q.value >= bound, "x-max": q.value <= bound,
+              "x-exclusive-min": q.value > bound}[key]
+        if not ok:
+            err = ValidationError(f"{str(instance).strip()} must be {words} "
+                                  f"{format_quantity(bound, q.dimension)}", validator="x-range")
+            err.hint = "change the value"  # type: ignore[attr-defined]
+            yield err
+    return check
+
+
+def _example(dimension: str) -> str:
+    return {"length": "30 ft", "time": "60 s", "speed": "2 m/s", "angle": "70 deg",
+            "frequency": "30 Hz", "angular rate": "20 deg/s", "acceleration": "2 m/s^2",
+            "number": "3"}.get(dimension, "1")
+
+
+def _article(word: str) -> str:
+    return ("an " if word[0] in "aeiou" else "a ") + word
+
+
+def _describe(value: Any) -> str:
+    if value is None:
+        return "nothing"
+    if isinstance(value, bool):
+        return f"the boolean {str(value).lower()}"
+    if isinstance(value, dict):
+        return "a mapping"
+    if isinstance(value, list):
+        return "a list"
+    if isinstance(value, str):
+        return f"the text {value!r}"
+    return f"the number {value}"
+
+
+_Validator = jsonschema.validators.extend(  # type: ignore[no-untyped-call]
+    Draft202012Validator,
+    {
+        "x-quantity": _quantity_keyword,
+        "x-min": _bound_keyword("x-min", "at least"),
+        "x-max": _bound_keyword("x-max", "at most"),
+        "x-exclusive-min": _bound_keyword("x-exclusive-min", "more than"),
+    },
+)
+
+
+@cache
+def mission_schema() -> Schema:
+    """The published mission schema (``alligatr/mission/mission.schema.json``)."""
+    text = resources.files("alligatr.mission").joinpath("mission.schema.json").read_text("utf-8")
+    schema: Schema = json.loads(text)
+    return schema
+
+
+@lru_cache(maxsize=64)
+def _validator_for(schema_json: str) -> Any:
+    return _Validator(json.loads(schema_json))
+
+
+def validator_for(schema: Schema) -> Any:
+    """A cached validator for ``schema`` with the quantity keywords."""
+    return _validator_for(json.dumps(schema, sort_keys=True))
+
+
+def check_schema(schema: Schema) -> str | None:
+    """None if ``schema`` is a valid JSON Schema, else the problem (for plugin authors)."""
+    try:
+        Draft202012Validator.check_schema(schema)
+    except jsonschema.SchemaError as exc:
+        return exc.message
+    except Exception as exc:  # a schema built from odd Python objects
+        return str(exc)
+    return None
+
+
+def validate(
+    schema: Schema, data: Any, source: SourceMap, base: Path_ = (), *, what: str = ""
+) -> list[Diagnostic]:
+    """Every problem of ``data`` (found at ``base`` in ``source``) against ``schema``.
+
+    Args:
+        schema: The schema.
+        data: The instance.
+        source: Where the instance's parts stand.
+        base: The instance's path in the document.
+        what: A prefix for messages, such as ``"orbit: "``.
+    """
+    errors = sorted(
+        validator_for(schema).iter_errors(data),
+        key=lambda e: [str(p) for p in e.absolute_path],
+    )
+    out: list[Diagnostic] = []
+    seen: set[tuple[Path_, str]] = set()
+    for err in errors:
+        for d in _diagnose(err, schema, source, base, what):
+            key = ((*base, *err.absolute_path), d.message)
+            if key not in seen:
+                seen.add(key)
+                out.append(d)
+    return out
+
+
+def _diagnose(
+    err: ValidationError, root: Schema, source: SourceMap, base: Path_, what: str
+) -> Iterator[Diagnostic]:
+    path: Path_ = (*base, *err.absolute_path)
+    where = source.value(path)
+    schema = err.schema if isinstance(err.schema, Mapping) else {}
+    name = _name(path)
+    kind = err.validator
+    if "x-quantity" in schema and kind in ("type", "pattern"):
+        return  # the x-quantity keyword explains the same problem better
+    if kind == "x-quantity":
+        message = err.message
+        hint = getattr(err, "hint", None) or "write a number and a unit"
+        code = "E112" if "has no unit" in message else "E111"
+        if "unknown unit" in message:
+            code = "E110"
+        yield Diagnostic(code, "error", f"{what}{name}: {message}", where, hint)
+        return
+    if kind == "x-range":
+        yield Diagnostic("E103", "error", f"{what}{name}: {err.message}", where,
+                         getattr(err, "hint", None))
+        return
+    if kind == "additionalProperties":
+        allowed = list(schema.get("properties", {}))
+        instance = err.instance if isinstance(err.instance, Mapping) else {}
+        for key in instance:
+            if key in allowed or _matches_pattern(schema, str(key)):
+                continue
+            close = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
+            hint = (f"did you mean {close[0]!r}?" if close
+                    else f"allowed here: {', '.join(allowed)}" if allowed else None)
+            yield Diagnostic("E101", "error", f"{what}unknown key {key!r} in {name}",
+                             source.key((*path, key)), hint)
+        return
+    if kind == "required":
+        missing = err.message.split("'")[1] if "'" in err.message else err.message
+        desc = schema.get("properties", {}).get(missing, {}).get("description", "")
+        yield Diagnostic("E100", "error", f"{what}{name} needs {missing!r}",
+                         source.key(path) if path else where,
+                         f"add {missing}: ..." + (f" ({desc})" if desc else ""))
+        return
+    if kind == "type":
+        want = err.validator_value
+        wants = " or ".join(want) if isinstance(want, list) else str(want)
+        wants = wants.replace("object", "mapping").replace("array", "list")
+        yield Diagnostic("E102", "error",
+                         f"{what}{name} must be {_a_type(wants)}, not {_describe(err.instance)}",
+                         where, _type_hint(wants, schema))
+        return
+    if kind == "enum":
+        allowed = [str(o) for o in schema.get("enum", [])]
+        options = ", ".join(allowed)
+        close = difflib.get_close_matches(str(err.instance), allowed, n=1)
+        hint = f"did you mean {close[0]!r}?" if close else f"choose one of: {options}"
+        yield Diagnostic("E103", "error",
+                         f"{what}{name}: {_describe(err.instance)} is not one of {options}",
+                         where, hint)
+        return
+    if kind == "const":
+        yield Diagnostic("E103", "error", f"{what}{name} must be {err.validator_value!r}",
+                         where, f"write {err.validator_value}")
+        return
+    if kind in ("minimum", "maximum", "exclusiveMinimum", "exclusiveMaximum"):
+        words = {"minimum": "at least", "maximum": "at most", "exclusiveMinimum": "more than",
+                 "exclusiveMaximum": "less than"}[kind]
+        yield Diagnostic("E103", "error",
+                         f"{what}{name} must be {words} {err.validator_value}, not {err.instance}",
+                         where, "change the value")
+        return
+    if kind in ("minItems", "maxItems"):
+        n = len(err.instance) if isinstance(err.instance, list) else 0
+        words = "at least" if kind == "minItems" else "at most"
+        yield Diagnostic("E102", "error",
+                         f"{what}{name} must have {words} {err.validator_value} items, not {n}",
+                         where, schema.get("description") or "check the list")
+        return
+    if kind in ("minProperties",):
+        yield Diagnostic("E102", "error", f"{what}{name} must not be empty", where,
+                         schema.get("description") or "add an entry")
+        return
+    if kind == "pattern":
+        yield Diagnostic("E103", "error", f"{what}{name}: {err.instance!r} is not a valid name",
+                         where, schema.get("x-hint") or "use lower-case letters, digits and _")
+        return
+    if kind == "propertyNames":
+        bad = err.instance
+        yield Diagnostic("E103", "error", f"{what}{_describe(bad)} is not a valid name in {name}",
+                         source.key(path) if path else where,
+                         "names use lower-case letters, digits and _, starting with a letter")
+        return
+    yield Diagnostic("E102", "error", f"{what}{name}: {err.message}", where,
+                     schema.get("description"))
+
+
+def _matches_pattern(schema: Schema, key: str) -> bool:
+    import re
+    return any(re.search(p, key) for p in schema.get("patternProperties", {}))
+
+
+def _a_type(wants: str) -> str:
+    return ("an " if wants[0] in "aeiou" else "a ") + wants
+
+
+def _type_hint(wants: str, schema: Schema) -> str | None:
+    desc = schema.get("description")
+    if desc:
+        return str(desc)
+    if wants == "string":
+        return "write it as text"
+    if wants == "integer":
+        return "write a whole number"
+    return None
+
+
+def _name(path: Path_) -> str:
+    if not path:
+        return "the mission"
+    text = ""
+    for part in path:
+        text += f"[{part}]" if isinstance(part, int) else (f".{part}" if text else str(part))
+    return text
+
+
+def convert(schema: Schema, data: Any, root: Schema | None = None) -> Any:
+    """``data`` with quantities in SI units and defaults filled in.
+
+    Every ``x-quantity`` string becomes an SI float; every absent property that has a
+    ``default`` gets it (converted too). ``data`` must be valid against ``schema``.
+    """
+    root = root if root is not None else schema
+    if "$ref" in schema:
+        ref = schema["$ref"]
+        target: Any = root
+        for part in ref.lstrip("#/").split("/"):
+            target = target[part]
+        merged = {**target, **{k: v for k, v in schema.items() if k != "$ref"}}
+        return convert(merged, data, root)
+    if "x-quantity" in schema:
+        if data is None:
+            return None
+        return parse_quantity(str(data), DIMENSIONS_BY_NAME[schema["x-quantity"]]).value
+    if isinstance(data, dict):
+        props = schema.get("properties", {})
+        extra = schema.get("additionalProperties")
+        out: dict[str, Any] = {}
+        for key, value in data.items():
+            sub = props.get(key, extra if isinstance(extra, Mapping) else {})
+            out[key] = convert(sub, value, root)
+        for key, sub in props.items():
+            if key not in out and isinstance(sub, Mapping):
+                resolved = _resolve(sub, root)
+                if "default" in resolved:
+                    out[key] = convert(sub, resolved["default"], root)
+        return out
+    if isinstance(data, list):
+        prefix = schema.get("prefixItems")
+        items = schema.get("items")
+        result = []
+        for i, value in enumerate(data):
+            if isinstance(prefix, list) and i < len(prefix):
+                sub = prefix[i]
+            else:
+                sub = items if isinstance(items, Mapping) else {}
+            result.append(convert(sub, value, root))
+        return result
+    return data
+
+
+def _resolve(schema: Schema, root: Schema) -> Schema:
+    if "$ref" not in schema:
+        return schema
+    target: Any = root
+    for part in schema["$ref"].lstrip("#/").split("/"):
+        target = target[part]
+    return {**target, **{k: v for k, v in schema.items() if k != "$ref"}}
+
+
+def resolve_params(schema: Schema, raw: Mapping[str, Any]) -> dict[str, Any]:
+    """Validate and convert a plugin's raw parameters (as a mission writes them).
+
+    A convenience for tests and for building plugins by hand.
+
+    Raises:
+        ValueError: The parameters do not match the schema; the message lists every problem.
+    """
+    source = SourceMap("<params>")
+    problems = validate(schema, dict(raw), source)
+    if problems:
+        raise ValueError("; ".join(p.message for p in problems))
+    converted = convert(schema, dict(raw))
+    assert isinstance(converted, dict)
+    return converted

@@ -1,0 +1,228 @@
+"""The signal catalogue: every name a guard may read, with its type, unit and meaning.
+
+This module is the contract between the world and the mission. The tracker and the vehicle
+fill a :class:`Snapshot` with these names; guards read nothing else. The guard-language
+reference in ``docs/guards.md`` is generated from this table, and so are the validator's
+"did you mean" suggestions, so neither can drift from what the engine provides.
+
+Target signals exist once per target of the mission (``rgv_a.in_view``), once for the target
+the current phase works on (``focus.in_view``) and once for the first target, in the declared
+order, that is in view and not yet localized (``next_target.in_view``). When there is no focus
+or no next target, their signals are unknown, and so is any comparison that reads them.
+"""
+
+from __future__ import annotations
+
+import difflib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+from alligatr.units import LENGTH, NUMBER, SPEED, TIME, Dimension
+
+ANGLE_DIM = Dimension(angle=1)
+
+
+@dataclass(frozen=True)
+class BoolType:
+    """The type of a condition."""
+
+    def __str__(self) -> str:
+        return "boolean"
+
+
+@dataclass(frozen=True)
+class NumType:
+    """The type of a number with a physical dimension (``NUMBER`` for a plain count)."""
+
+    dim: Dimension
+
+    def __str__(self) -> str:
+        return self.dim.name
+
+
+GType = BoolType | NumType
+BOOL = BoolType()
+
+
+@dataclass(frozen=True)
+class Signal:
+    """One entry of the catalogue.
+
+    Attributes:
+        name: The full name a guard writes; target signals use ``<target>`` as a placeholder.
+        type: Boolean, or a number of some dimension.
+        doc: One sentence: what it means, and when it is unknown.
+        stale_after_s: The age beyond which a value counts as unknown; None if it cannot age.
+        while_tracked: The value is unknown while its target is lost.
+        implies: For boolean signals, the sibling boolean signals (same target) that must then
+            hold the given value. Used by the validator's overlap analysis.
+    """
+
+    name: str
+    type: GType
+    doc: str
+    stale_after_s: float | None = None
+    while_tracked: bool = False
+    implies: Mapping[str, bool] = field(default_factory=dict)
+
+    @property
+    def unit(self) -> str:
+        """The SI unit of the value, or ``-`` for booleans and counts."""
+        if isinstance(self.type, NumType):
+            return self.type.dim.si_unit or "-"
+        return "-"
+
+
+TARGET = "<target>"
+TELEMETRY_STALE_S = 1.0
+
+DRONE_SIGNALS: tuple[Signal, ...] = (
+    Signal("drone.x", NumType(LENGTH), "East position in the field frame (origin at the field's "
+           "south-west corner).", TELEMETRY_STALE_S),
+    Signal("drone.y", NumType(LENGTH), "North position in the field frame.", TELEMETRY_STALE_S),
+    Signal("drone.altitude", NumType(LENGTH), "Height above the launch pad's ground.",
+           TELEMETRY_STALE_S),
+    Signal("drone.speed", NumType(SPEED), "Horizontal ground speed.", TELEMETRY_STALE_S),
+    Signal("drone.climb_rate", NumType(SPEED), "Vertical speed, positive up.", TELEMETRY_STALE_S),
+    Signal("drone.heading", NumType(ANGLE_DIM), "Compass heading of the body's x-axis, clockwise "
+           "from north.", TELEMETRY_STALE_S),
+    Signal("drone.in_field", BOOL, "The horizontal position is inside the field rectangle.",
+           TELEMETRY_STALE_S),
+    Signal("drone.in_band", BOOL, "The altitude is inside the field's altitude band.",
+           TELEMETRY_STALE_S),
+    Signal("drone.in_bounds", BOOL, "Both in_field and in_band: the drone is inside the geofence.",
+           TELEMETRY_STALE_S, implies={"in_field": True, "in_band": True}),
+    Signal("drone.home_distance", NumType(LENGTH), "Horizontal distance to the launch pad.",
+           TELEMETRY_STALE_S),
+    Signal("drone.armed", BOOL, "The autopilot reports its motors armed.", TELEMETRY_STALE_S),
+    Signal("drone.guided", BOOL, "The autopilot is in the mode that takes the engine's setpoints "
+           "(GUIDED on ArduPilot).", TELEMETRY_STALE_S),
+    Signal("drone.battery", NumType(NUMBER), "Remaining battery charge as a fraction from 0 to 1; "
+           "unknown when the autopilot does not report it.", 5.0),
+)
+
+TARGET_SIGNALS: tuple[Signal, ...] = (
+    Signal(f"{TARGET}.in_view", BOOL, "Detected by a camera within the planner's estimate "
+           "window.", implies={"lost": False, "seen": True}),
+    Signal(f"{TARGET}.seen", BOOL, "Observed at least once: the target has an estimate."),
+    Signal(f"{TARGET}.lost", BOOL, "Seen before but not for longer than the tracker's lost "
+           "timeout.", implies={"seen": True, "in_view": False}),
+    Signal(f"{TARGET}.x", NumType(LENGTH), "East position of the latest estimate; unknown before "
+           "the target is seen."),
+    Signal(f"{TARGET}.y", NumType(LENGTH), "North position of the latest estimate; unknown before "
+           "the target is seen."),
+    Signal(f"{TARGET}.distance", NumType(LENGTH), "Horizontal distance from the drone to the "
+           "latest estimate."),
+    Signal(f"{TARGET}.speed", NumType(SPEED), "Estimated ground speed; unknown while lost.",
+           while_tracked=True),
+    Signal(f"{TARGET}.stopped", BOOL, "Tracked and standing still, with hysteresis; false while "
+           "lost.", implies={"lost": False, "moving": False, "seen": True}),
+    Signal(f"{TARGET}.moving", BOOL, "Tracked and moving, with hysteresis; false while lost.",
+           implies={"lost": False, "stopped": False, "seen": True}),
+    Signal(f"{TARGET}.accuracy", NumType(LENGTH), "Predicted 2DRMS error of the current estimate; "
+           "unknown before enough observations.", while_tracked=False),
+    Signal(f"{TARGET}.coarse_time", NumType(TIME), "Coarse localization data gathered so far "
+           "(time in a phase collecting coarse data with the target in view of its sensor)."),
+    Signal(f"{TARGET}.fine_time", NumType(TIME), "Fine localization data gathered so far."),
+    Signal(f"{TARGET}.joint_time", NumType(TIME), "Joint localization data gathered so far."),
+    Signal(f"{TARGET}.coarse_done", BOOL, "coarse_time has reached the mission's "
+           "collection.coarse."),
+    Signal(f"{TARGET}.fine_done", BOOL, "fine_time has reached the mission's collection.fine."),
+    Signal(f"{TARGET}.localized", BOOL, "Both coarse_done and fine_done.",
+           implies={"coarse_done": True, "fine_done": True}),
+)
+
+GLOBAL_SIGNALS: tuple[Signal, ...] = (
+    Signal("phase.elapsed", NumType(TIME), "Time since the current phase was entered."),
+    Signal("mission.elapsed", NumType(TIME), "Time since the mission started (the take-off)."),
+    Signal("all_localized", BOOL, "Every target of the mission is localized."),
+    Signal("targets_in_view", NumType(NUMBER), "How many targets are in view now."),
+    Signal("joint_time", NumType(TIME), "Joint data gathered: time in a phase collecting joint "
+           "data with every target in view of its sensor at once."),
+    Signal("joint_done", BOOL, "joint_time has reached the mission's collection.joint."),
+)
+
+# Names that read a mission setting rather than the world: constant for a given mission, so a
+# guard such as `drone.altitude >= field.altitude.min` is folded to a number at load time.
+CONSTANT_DOCS: dict[str, tuple[GType, str]] = {
+    "field.width": (NumType(LENGTH), "East-west size of the field."),
+    "field.length": (NumType(LENGTH), "North-south size of the field."),
+    "field.altitude.min": (NumType(LENGTH), "Lowest altitude of the band."),
+    "field.altitude.max": (NumType(LENGTH), "Highest altitude of the band."),
+    "field.standoff": (NumType(LENGTH), "Least distance from the launch pad to the field."),
+    "collection.coarse": (NumType(TIME), "Coarse data that localizes a target."),
+    "collection.fine": (NumType(TIME), "Fine data that localizes a target."),
+    "collection.joint": (NumType(TIME), "Joint data that completes the mission."),
+    "limits.mission_time": (NumType(TIME), "The mission's time limit."),
+}
+
+TARGET_ALIASES = ("focus", "next_target")
+RESERVED_ROOTS = frozenset(
+    {"drone", "phase", "mission", "field", "collection", "limits", "true", "false"}
+    | {s.name for s in GLOBAL_SIGNALS}
+    | set(TARGET_ALIASES)
+)
+
+
+def catalogue() -> tuple[Signal, ...]:
+    """Every signal template, in documentation order."""
+    return DRONE_SIGNALS + TARGET_SIGNALS + GLOBAL_SIGNALS
+
+
+@dataclass(frozen=True)
+class Entry:
+    """A resolved name: a signal of the world, or a mission constant with its value."""
+
+    name: str
+    type: GType
+    signal: Signal | None = None
+    constant: float | None = None
+    target: str | None = None  # the target (or alias) a target signal belongs to
+
+    @property
+    def is_constant(self) -> bool:
+        """True for mission settings, which never change during a run."""
+        return self.signal is None
+
+
+class SignalTable:
+    """The names a given mission's guards may read: the catalogue expanded for its targets."""
+
+    def __init__(self, targets: Iterable[str], constants: Mapping[str, float]) -> None:
+        self.targets = tuple(targets)
+        entries: dict[str, Entry] = {}
+        for sig in DRONE_SIGNALS + GLOBAL_SIGNALS:
+            entries[sig.name] = Entry(sig.name, sig.type, sig)
+        for owner in (*self.targets, *TARGET_ALIASES):
+            for sig in TARGET_SIGNALS:
+                name = sig.name.replace(TARGET, owner)
+                entries[name] = Entry(name, sig.type, sig, target=owner)
+        for name, (gtype, _) in CONSTANT_DOCS.items():
+            if name in constants:
+                entries[name] = Entry(name, gtype, None, float(constants[name]))
+        self.entries = entries
+
+    def get(self, name: str) -> Entry | None:
+        """The entry for ``name``, or None."""
+        return self.entries.get(name)
+
+    def suggest(self, name: str) -> str | None:
+        """The closest known name to a misspelt ``name``."""
+        found = difflib.get_close_matches(name, list(self.entries), n=1, cutoff=0.7)
+        if found:
+            return found[0]
+        # A right field on a wrong owner ("rgv_c.in_view"): suggest the field on a real owner.
+        head, _, tail = name.rpartition(".")
+        if head and tail:
+            for candidate in self.entries:
+                if candidate.endswith("." + tail):
+                    return candidate
+        return None
+
+    def fields_of(self, owner: str) -> list[str]:
+        """The names under a prefix such as ``drone`` or ``rgv_a``."""
+        return [n for n in self.entries if n.startswith(owner + ".")]
+
+    def is_prefix(self, name: str) -> bool:
+        """True if ``name`` is an owner such as ``drone`` or ``field.altitude``, not a signal."""
+        return any(n.startswith(name + ".") for n in self.entries)

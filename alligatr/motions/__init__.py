@@ -1,0 +1,1 @@
+"""The built-in motion primitives, registered as ``alligatr.motions`` entry points."""

@@ -1,0 +1,77 @@
+"""``validate`` as a library call: load a mission with its plugins and check it all."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from alligatr.errors import Diagnostic, MissionError, PluginError, sort_key
+from alligatr.mission.loader import LoadResult, check_path, check_text
+from alligatr.mission.model import Mission, PluginRef
+from alligatr.registry import Registry
+
+
+def validate_path(path: str | Path, registry: Registry | None = None) -> LoadResult:
+    """Check a mission file completely: YAML, schema, units, guards, graph and plugins.
+
+    Never raises for a user's mistake; problems are in the result's ``diagnostics``.
+    """
+    registry = registry if registry is not None else Registry()
+    return _with_plugin_checks(check_path(path, registry), registry)
+
+
+def validate_text(text: str, file: str = "<mission>",
+                  registry: Registry | None = None) -> LoadResult:
+    """As :func:`validate_path`, for a mission held in memory."""
+    registry = registry if registry is not None else Registry()
+    return _with_plugin_checks(check_text(text, file, registry), registry)
+
+
+def load(path: str | Path, registry: Registry | None = None) -> Mission:
+    """Load a mission and its plugins' parameters, as ``run`` will.
+
+    Raises:
+        MissionError: The mission has errors.
+    """
+    result = validate_path(path, registry)
+    if result.mission is None:
+        raise MissionError(result.diagnostics)
+    return result.mission
+
+
+def _with_plugin_checks(result: LoadResult, registry: Registry) -> LoadResult:
+    mission = result.mission
+    if mission is None:
+        return result
+    problems: list[Diagnostic] = []
+    for ref in mission.plugins:
+        problems += _plugin_fit(ref, mission, registry)
+    if problems:
+        result.diagnostics.extend(problems)
+        result.diagnostics.sort(key=sort_key)
+        if any(d.severity == "error" for d in problems):
+            result.mission = None
+    return result
+
+
+def _plugin_fit(ref: PluginRef, mission: Mission, registry: Registry) -> list[Diagnostic]:
+    """Ask the plugin whether its parameters suit this mission (an altitude in the band...)."""
+    try:
+        info = registry.find(ref.kind, ref.name, ref.distribution)
+        plugin = registry.build(info, ref.params)
+    except PluginError:
+        return []  # already reported by the loader
+    check = getattr(plugin, "check", None)
+    if check is None:
+        return []
+    try:
+        found = list(check(mission))
+    except Exception as exc:  # a plugin's bug is reported, never raised at the user
+        return [Diagnostic("E402", "error", f"{ref.name}.check() failed: "
+                           f"{type(exc).__name__}: {exc}", ref.span,
+                           f"report this to the plugin's authors ({info.distribution})")]
+    out = []
+    for problem in found:
+        span = ref.param_spans.get(problem.param, ref.span)
+        out.append(Diagnostic("E404", "error", f"{ref.name}: {problem.message}", span,
+                              problem.hint))
+    return out
