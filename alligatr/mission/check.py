@@ -322,7 +322,7 @@ def _focus_checks(mission: Mission) -> list[Diagnostic]:
         if phase.collect is not None and phase.collect.target == "focus":
             reasons.append("collects for the focus")
         if any(_reads_focus(t.guard) for t in phase.transitions):
-            reasons.append("its guards read focus.*")
+            reasons.append("reads focus.* in its guards")
         if reasons:
             out.append(Diagnostic(
                 "W203", "warning", f"phase {name!r} {' and '.join(reasons)}, but it can be "

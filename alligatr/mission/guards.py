@@ -628,10 +628,9 @@ class _Compiler:
             if b is None:
                 return None
             return func(a, b)
-        atom = self.atom_for(left, symbol, right, key)
-        logic = Logic("atom", atom=atom)
         if left.is_const and right.is_const:
-            return _const(BOOL, func(left.const, right.const), left.offset, logic=logic)
+            return _const(BOOL, func(left.const, right.const), left.offset)
+        logic = Logic("atom", atom=self.atom_for(left, symbol, right, key))
         return _Node(BOOL, fn, left.offset, logic=logic)
 
     def atom_for(self, left: _Node, symbol: str, right: _Node, key: str) -> Atom:

@@ -186,12 +186,12 @@ class _Builder:
             "field.altitude.min": fld.altitude_min_m, "field.altitude.max": fld.altitude_max_m,
             "field.standoff": fld.standoff_m,
         }
+        root = schema.mission_schema()
         collection_data = d.get("collection") or schema.convert(
-            schema.mission_schema()["properties"]["collection"], {})
+            root["properties"]["collection"], {}, root)
         collection = Collection(collection_data["coarse"], collection_data["fine"],
                                 collection_data["joint"])
-        limits = d.get("limits") or schema.convert(
-            schema.mission_schema()["properties"]["limits"], {})
+        limits = d.get("limits") or schema.convert(root["properties"]["limits"], {}, root)
         constants.update({"collection.coarse": collection.coarse_s,
                           "collection.fine": collection.fine_s,
                           "collection.joint": collection.joint_s,
@@ -212,6 +212,8 @@ class _Builder:
                        "start in a phase that does something, such as takeoff")
         phases = {name: self.phase(name, spec, phase_names, finals, targets, sensors)
                   for name, spec in d["phases"].items()}
+        # Without a `then:`, the time limit leads to the first final phase.
+        limits = {**limits, "then": limits.get("then") or (finals[0] if finals else "")}
         safety, safety_transitions = self.safety(d.get("safety") or [], limits, phase_names,
                                                  finals)
         return Mission(

@@ -1,0 +1,181 @@
+import textwrap
+
+import pytest
+
+from alligatr.validation import validate_path, validate_text
+
+HEAD = """\
+mission: t
+format: 1
+field: {size: [150 ft, 150 ft], altitude: [30 ft, 60 ft], home: [-30 ft, -30 ft]}
+targets: {rgv_a: {marker: 1}, rgv_b: {marker: 2}}
+sensors: {primary: {resolution: [2304, 1296], fov: [102 deg, 67 deg]}}
+initial: start
+final: [done]
+phases:
+  start:
+    motion: {use: hold}
+    transitions:
+      - {to: a, when: drone.in_bounds, focus: rgv_a}
+"""
+DONE = "  done: {motion: {use: return_home, altitude: 30 ft}}\n"
+
+
+def phase_with(*guards, dests=None, extra=""):
+    """A mission whose phase `a` has one transition per guard (to b, c, ... unless given)."""
+    dests = dests or [chr(ord("b") + i) for i in range(len(guards))]
+    lines = ["  a:", "    motion: {use: hold}", "    transitions:"]
+    for guard, dest in zip(guards, dests, strict=True):
+        lines += [f"      - to: {dest}", f"        when: '{guard}'", "        focus: rgv_a"]
+    text = HEAD + "\n".join(lines) + "\n"
+    for dest in sorted(set(dests)):
+        text += (f"  {dest}:\n    motion: {{use: hold}}\n    transitions:\n"
+                 f"      - {{to: done, when: mission.elapsed > 1 s}}\n")
+    return text + DONE + extra
+
+
+def codes(text):
+    return [d.code for d in validate_text(textwrap.dedent(text), "t.yaml").diagnostics]
+
+
+def test_the_reference_mission_has_no_diagnostics_at_all():
+    result = validate_path("missions/alligatr.yaml")
+    assert result.diagnostics == []
+    assert result.mission is not None
+
+
+@pytest.mark.parametrize(
+    ("first", "second"),
+    [
+        ("focus.moving", "focus.coarse_done"),
+        ("drone.x < 5 m", "drone.x > 3 m"),
+        ("drone.in_bounds", "mission.elapsed > 3 s"),
+        ("recently(focus.moving, 2 s)", "focus.lost"),
+        ("not focus.lost", "focus.in_view"),
+    ],
+)
+def test_guards_that_can_both_hold_towards_different_phases_are_a_warning(first, second):
+    assert codes(phase_with(first, second)) == ["W302"]
+
+
+@pytest.mark.parametrize(
+    ("first", "second"),
+    [
+        ("focus.moving", "focus.lost"),
+        ("focus.stopped", "focus.moving"),
+        ("held(focus.speed < 0.2 m/s, 3 s)", "focus.lost"),
+        ("drone.x < 3 m", "drone.x >= 3 m"),
+        ("drone.x < 1 m", "drone.x > 1 m and drone.x < 2 m"),
+        ("focus.coarse_done", "focus.moving and not focus.coarse_done"),
+        ("all_localized", "next_target.in_view"),
+        ("all_localized", "not rgv_a.localized"),
+        ("focus.lost", "focus.in_view"),
+        ("rgv_a.localized", "not rgv_a.fine_done"),
+    ],
+)
+def test_exclusive_guards_raise_no_warning(first, second):
+    assert codes(phase_with(first, second)) == []
+
+
+def test_overlapping_guards_towards_the_same_phase_are_fine():
+    assert codes(phase_with("focus.moving", "focus.lost or focus.moving", dests=["b", "b"])) == []
+
+
+def test_a_transition_after_an_always_true_guard_is_shadowed():
+    assert codes(phase_with("true", "focus.lost")) == ["W301"]
+    assert codes(phase_with("drone.in_bounds or not drone.in_bounds", "focus.lost")) == ["W301"]
+    assert codes(phase_with("drone.x < 3 m or drone.x >= 3 m", "focus.lost")) == ["W301"]
+
+
+@pytest.mark.parametrize("guard", ["false", "drone.x < 3 m and drone.x > 5 m",
+                                   "focus.moving and focus.lost", "focus.lost and focus.in_view",
+                                   "1 m > 2 m"])
+def test_a_guard_that_can_never_be_true_is_a_warning(guard):
+    assert codes(phase_with(guard)) == ["W303"]
+
+
+def test_the_warning_points_at_the_later_guard_and_notes_the_earlier():
+    text = phase_with("focus.moving", "focus.coarse_done")
+    [d] = validate_text(text, "t.yaml").diagnostics
+    assert (d.span.line, d.span.col) == (20, 16)
+    assert (d.related[0].span.line, d.related[0].span.col) == (17, 16)
+
+
+def test_a_phase_with_no_way_to_finish_is_an_error():
+    text = HEAD + """\
+  a:
+    motion: {use: hold}
+    transitions:
+      - {to: trap, when: drone.in_bounds, focus: rgv_a}
+      - {to: done, when: joint_done}
+  trap:
+    motion: {use: hold}
+    transitions:
+      - {to: a, when: drone.in_bounds}
+      - {to: pit, when: focus.lost}
+  pit:
+    motion: {use: hold}
+    transitions:
+      - {to: pit2, when: focus.lost}
+  pit2:
+    motion: {use: hold}
+    transitions:
+      - {to: pit, when: focus.lost}
+""" + DONE
+    result = validate_text(text, "t.yaml")
+    assert sorted((d.code, d.span.line) for d in result.diagnostics
+                  if d.code.startswith("E")) == [("E207", 23), ("E207", 27)]
+    assert result.mission is None
+
+
+def test_unreachable_and_safety_only_phases_are_warnings():
+    text = HEAD + """\
+  a:
+    motion: {use: hold}
+    transitions:
+      - {to: done, when: joint_done, focus: rgv_a}
+  island:
+    motion: {use: hold}
+    transitions:
+      - {to: done, when: joint_done}
+  waiting:
+    motion: {use: hold}
+""" + DONE + """\
+safety:
+  - {name: back, to: a, when: drone.in_bounds, only: [waiting]}
+"""
+    text = text.replace("      - {to: done, when: joint_done, focus: rgv_a}",
+                        "      - {to: done, when: joint_done, focus: rgv_a}\n"
+                        "      - {to: waiting, when: not joint_done}")
+    assert sorted(codes(text)) == ["W201", "W202"]
+
+
+def test_a_phase_that_reads_the_focus_before_one_is_set_is_a_warning():
+    text = HEAD + """\
+  a:
+    motion: {use: hold}
+    transitions:
+      - {to: b, when: drone.in_bounds}
+  b:
+    motion: {use: hold}
+    transitions:
+      - {to: done, when: focus.lost}
+""" + DONE
+    text = text.replace("{to: a, when: drone.in_bounds, focus: rgv_a}", "{to: a, when: true}")
+    [d] = validate_text(text, "t.yaml").diagnostics
+    assert d.code == "W203"
+    assert "'b'" in d.message
+
+
+def test_a_final_phase_with_transitions_is_an_error():
+    text = HEAD + """\
+  a:
+    motion: {use: hold}
+    transitions:
+      - {to: done, when: joint_done}
+  done:
+    motion: {use: return_home, altitude: 30 ft}
+    transitions:
+      - {to: a, when: drone.in_bounds}
+"""
+    assert codes(text) == ["E206"]

@@ -1,0 +1,58 @@
+"""The project keeps its promises: docs current, README and CI agree, layers hold, lint clean."""
+
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from alligatr import docgen
+from alligatr.mission.codes import CODES
+
+ROOT = Path(__file__).parents[2]
+
+
+def test_generated_docs_are_current():
+    assert docgen.stale_pages(ROOT / "docs") == [], "run: python -m alligatr.docgen"
+
+
+def test_every_code_the_source_emits_is_documented_and_every_documented_code_is_used():
+    source = "\n".join(p.read_text() for p in (ROOT / "alligatr").rglob("*.py")
+                       if p.name != "codes.py")
+    used = set(re.findall(r'"([EW]\d{3})"', source))
+    assert used - set(CODES) == set()
+    assert set(CODES) - used == set()
+
+
+def test_ci_runs_exactly_the_readme_test_command():
+    readme = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```sh\n(.*?)\n```", readme, re.S)
+    [test_command] = [b for b in blocks if "pytest" in b]
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert test_command in ci
+
+
+def test_the_mission_layer_loads_without_heavy_dependencies():
+    code = ("import sys; from alligatr.validation import validate_path; "
+            "r = validate_path('missions/alligatr.yaml'); assert r.mission is not None; "
+            "heavy = {'cv2', 'numpy', 'scipy', 'pymavlink', 'transitions', 'graphviz'}; "
+            "print(sorted(heavy & set(sys.modules)))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.skipif(shutil.which("ruff") is None, reason="ruff is in the test extra")
+def test_ruff_is_clean():
+    out = subprocess.run(["ruff", "check", "--quiet", "."], cwd=ROOT, capture_output=True,
+                         text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+@pytest.mark.skipif(shutil.which("mypy") is None, reason="mypy is in the test extra")
+def test_mypy_strict_is_clean():
+    out = subprocess.run([sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True,
+                         text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
