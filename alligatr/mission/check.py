@@ -139,8 +139,8 @@ def _guard_checks(phase: Phase, table: SignalTable) -> list[Diagnostic]:
                     "W302", "warning", f"the guards of the transitions to {first.dest!r} and "
                     f"{second.dest!r} can both be true; the first listed wins",
                     second.guard_span,
-                    f"make them exclusive, for example add 'and not (...)' to the guard "
-                    f"to {second.dest!r}, if the order is not what you mean",
+                    f"to make the order explicit, add 'and not ({first.when})' to this guard; "
+                    "or reorder the transitions",
                     (Related(first.guard_span, f"the transition to {first.dest!r} comes "
                              "first"),)))
     return out

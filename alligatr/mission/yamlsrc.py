@@ -278,10 +278,15 @@ class _Builder:
             key = key_node.value
             kspan = _span(self.file, key_node)
             if key in key_spans:
+                where = ".".join(str(p) for p in path)
+                what = "phase" if path == ("phases",) else "key"
                 self.diags.append(Diagnostic(
-                    "E009", "error", f"duplicate key {str(key)!r}", kspan,
-                    "each key may appear once in a mapping; remove or rename one",
-                    (Related(key_spans[key], f"{str(key)!r} first defined here"),)))
+                    "E009", "error", f"duplicate {what} {key!r}" + (f" in {where}" if where
+                                                                   and what == "key" else ""),
+                    kspan,
+                    f"each {what} may be defined once; YAML would silently keep the last, so "
+                    "remove or rename one",
+                    (Related(key_spans[key], f"{key!r} first defined here"),)))
                 continue
             key_spans[key] = kspan
             self.source.keys.setdefault((*path, key), kspan)

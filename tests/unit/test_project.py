@@ -56,3 +56,13 @@ def test_mypy_strict_is_clean():
     out = subprocess.run([sys.executable, "-m", "mypy"], cwd=ROOT, capture_output=True,
                          text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_the_readme_shows_what_validate_prints_for_the_example():
+    readme = (ROOT / "README.md").read_text()
+    [shown] = re.findall(r"```\n\$ (alligatr-fsm validate .*?)\n(.*?)```", readme, re.S)
+    command, expected = shown
+    out = subprocess.run([sys.executable, "-m", "alligatr.cli", *command.split()[1:]], cwd=ROOT,
+                         capture_output=True, text=True)
+    assert out.returncode == 1
+    assert out.stdout == expected
