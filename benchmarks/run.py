@@ -47,29 +47,27 @@ def bench_guard_eval(repeats: int) -> tuple[float, float]:
     limit = mission.mission_time_s
 
     # The same decisions written by hand (no unknowns, no staleness, no temporal state).
-    def by_hand(v: dict[str, float | bool] = values) -> None:
-        for _ in range(2):  # the time limit and the boundary rule, in each of the phases
-            v["mission.elapsed"] >= limit  # noqa: B015
-            not v["drone.in_bounds"]  # noqa: B015
-        v["drone.in_band"]  # noqa: B015
-        v["drone.in_bounds"]  # noqa: B015
-        v["all_localized"]  # noqa: B015
-        v["next_target.coarse_done"]  # noqa: B015
-        v["next_target.in_view"] and not v["next_target.coarse_done"]  # noqa: B015
-        v["focus.speed"] < 0.2  # noqa: B015
-        v["focus.lost"]  # noqa: B015
-        v["focus.coarse_done"]  # noqa: B015
-        v["focus.moving"] and not v["focus.coarse_done"]  # noqa: B015
-        v["focus.lost"] and not v["focus.coarse_done"]  # noqa: B015
-        v["focus.fine_done"] and v["all_localized"]  # noqa: B015
-        v["focus.fine_done"] and not v["all_localized"]  # noqa: B015
-        v["focus.moving"] and not v["focus.fine_done"]  # noqa: B015
-        v["focus.lost"] and not v["focus.fine_done"]  # noqa: B015
-        v["joint_done"]  # noqa: B015
+    def by_hand(v: dict[str, float | bool] = values) -> list[object]:
+        return [
+            v["mission.elapsed"] >= limit, not v["drone.in_bounds"],  # safety, in each phase
+            v["mission.elapsed"] >= limit, not v["drone.in_bounds"],
+            v["drone.in_band"], v["drone.in_bounds"], v["all_localized"],
+            v["next_target.coarse_done"],
+            v["next_target.in_view"] and not v["next_target.coarse_done"],
+            v["focus.speed"] < 0.2, v["focus.lost"], v["focus.coarse_done"],
+            v["focus.moving"] and not v["focus.coarse_done"],
+            v["focus.lost"] and not v["focus.coarse_done"],
+            v["focus.fine_done"] and v["all_localized"],
+            v["focus.fine_done"] and not v["all_localized"],
+            v["focus.moving"] and not v["focus.fine_done"],
+            v["focus.lost"] and not v["focus.fine_done"],
+            v["joint_done"],
+        ]
 
+    # Per guard: the hand-written list holds one value per distinct guard of the mission.
     n = 2000
     measured = best_of(compiled, repeats, n) / len(guards)
-    baseline = best_of(by_hand, repeats, n) / len(guards)
+    baseline = best_of(by_hand, repeats, n) / 19
     return measured, baseline
 
 
