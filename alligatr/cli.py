@@ -139,7 +139,8 @@ def _show(args: argparse.Namespace, out: TextIO) -> int:
         print(d.format(debug=args.debug), file=out)
     m = r.mission
     if m is None:
-        print(f"{r.file}: invalid: {len(r.errors)} errors", file=out)
+        e = len(r.errors)
+        print(f"{r.file}: invalid: {e} error{'s' * (e != 1)}", file=out)
         return EXIT_INVALID
     f = m.field
     print(f"mission {m.name}: {m.description}".rstrip(": "), file=out)

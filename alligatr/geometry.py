@@ -40,8 +40,12 @@ def clamp_axis(value: float, low: float, high: float) -> float:
 
 
 def wrap_angle(angle_rad: float) -> float:
-    """``angle_rad`` wrapped to [-pi, pi)."""
-    return (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+    """``angle_rad`` wrapped to [-pi, pi); an angle already in range is returned exactly."""
+    if -math.pi <= angle_rad < math.pi:
+        return angle_rad
+    wrapped = (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
+    # Rounding can land on +pi (or just outside) for inputs a hair below -pi.
+    return wrapped if -math.pi <= wrapped < math.pi else -math.pi
 
 
 def rect_corners(width_m: float, length_m: float) -> list[tuple[float, float]]:

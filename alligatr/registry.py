@@ -26,6 +26,7 @@ from typing import Any
 from alligatr.errors import Diagnostic, PluginError, Span
 from alligatr.mission import schema as mschema
 from alligatr.mission.yamlsrc import Path_, SourceMap
+from alligatr.units import DIMENSIONS_BY_NAME
 
 KINDS = ("detectors", "localizers", "motions", "vehicles")
 GROUP_PREFIX = "alligatr."
@@ -130,7 +131,7 @@ class Registry:
                     f"distribution {distribution!r} offers no {_singular(kind)} {name!r}"
                     f" (offered by: {where})", kind=kind, name=name, distribution=distribution)
         if not offers:
-            names = list(self._scan()[kind])
+            names = sorted(self._scan()[kind])
             close = difflib.get_close_matches(name, names, n=1, cutoff=0.6)
             message = f"no {_singular(kind)} named {name!r} is installed"
             err = PluginError(message, kind=kind, name=name)
@@ -249,6 +250,10 @@ def _declaration_problem(obj: object) -> str | None:
     problem = mschema.check_schema(cls.params_schema)
     if problem:
         return f"declares an invalid params_schema: {problem}"
+    unknown = mschema.unknown_dimensions(cls.params_schema)
+    if unknown:
+        return (f"declares x-quantity {unknown[0]!r}, which is not a dimension (known: "
+                f"{', '.join(DIMENSIONS_BY_NAME)})")
     return None
 
 

@@ -119,6 +119,21 @@ def validator_for(schema: Schema) -> Any:
     return _validator_for(json.dumps(schema, sort_keys=True))
 
 
+def unknown_dimensions(schema: Any) -> list[str]:
+    """The ``x-quantity`` values in ``schema`` that name no dimension, in order."""
+    found: list[str] = []
+    if isinstance(schema, Mapping):
+        dim = schema.get("x-quantity")
+        if dim is not None and (not isinstance(dim, str) or dim not in DIMENSIONS_BY_NAME):
+            found.append(str(dim))
+        for value in schema.values():
+            found += unknown_dimensions(value)
+    elif isinstance(schema, list):
+        for value in schema:
+            found += unknown_dimensions(value)
+    return found
+
+
 def check_schema(schema: Schema) -> str | None:
     """None if ``schema`` is a valid JSON Schema, else the problem (for plugin authors)."""
     try:
