@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from alligatr.errors import Diagnostic, MissionError, PluginError, sort_key
+from alligatr.mission.check import focus_warning, phases_without_focus
 from alligatr.mission.loader import LoadResult, check_path, check_text
 from alligatr.mission.model import Mission, PluginRef
 from alligatr.registry import Registry
@@ -45,12 +46,33 @@ def _with_plugin_checks(result: LoadResult, registry: Registry) -> LoadResult:
     problems: list[Diagnostic] = []
     for ref in mission.plugins:
         problems += _plugin_fit(ref, mission, registry)
+    problems += _focus_followers(mission, registry, result.diagnostics)
     if problems:
         result.diagnostics.extend(problems)
         result.diagnostics.sort(key=sort_key)
         if any(d.severity == "error" for d in problems):
             result.mission = None
     return result
+
+
+def _focus_followers(mission: Mission, registry: Registry,
+                     found: list[Diagnostic]) -> list[Diagnostic]:
+    """W203 for phases whose motion follows the focus (``uses_focus``) but may have none."""
+    warned = {d.span for d in found if d.code == "W203"}
+    out = []
+    for name in sorted(phases_without_focus(mission), key=list(mission.phases).index):
+        phase = mission.phases[name]
+        if phase.final or phase.span in warned:
+            continue
+        try:
+            cls = registry.load(registry.find("motions", phase.motion.name,
+                                              phase.motion.distribution))
+        except PluginError:
+            continue
+        if getattr(cls, "uses_focus", False):
+            out.append(focus_warning(name, [f"flies {phase.motion.name}, which follows the "
+                                            "focus"], mission))
+    return out
 
 
 def _plugin_fit(ref: PluginRef, mission: Mission, registry: Registry) -> list[Diagnostic]:

@@ -297,11 +297,12 @@ def _reads_focus(guard: Guard) -> bool:
     return any(name.startswith("focus.") for name in guard.reads)
 
 
-def _focus_checks(mission: Mission) -> list[Diagnostic]:
-    """Warn where a phase relies on the focus but may be entered with none set."""
+def phases_without_focus(mission: Mission) -> set[str]:
+    """The phases that can be entered (or, the initial one, begun) before a focus is set."""
     if mission.initial not in mission.phases:
-        return []
+        return set()
     # may_lack[p]: p can be entered (or, for the initial phase, begun) with no focus.
+    # A transition's focus: sets it for good, so only transitions without one carry the lack.
     may_lack = {p: False for p in mission.phases}
     may_lack[mission.initial] = True
     changed = True
@@ -314,9 +315,23 @@ def _focus_checks(mission: Mission) -> list[Diagnostic]:
                 if t.focus is None and t.dest in may_lack and not may_lack[t.dest]:
                     may_lack[t.dest] = True
                     changed = True
+    return {p for p, lacking in may_lack.items() if lacking}
+
+
+def focus_warning(phase: str, reasons: list[str], mission: Mission) -> Diagnostic:
+    """W203 for ``phase``, which relies on the focus for ``reasons``."""
+    return Diagnostic(
+        "W203", "warning", f"phase {phase!r} {' and '.join(reasons)}, but it can be entered "
+        "before a focus is set", mission.phases[phase].span,
+        "give the transitions into it a focus: (a target or next_target)")
+
+
+def _focus_checks(mission: Mission) -> list[Diagnostic]:
+    """Warn where a phase relies on the focus but may be entered with none set."""
+    lacking = phases_without_focus(mission)
     out: list[Diagnostic] = []
     for name, phase in mission.phases.items():
-        if not may_lack[name] or phase.final:
+        if name not in lacking or phase.final:
             continue
         reasons = []
         if phase.collect is not None and phase.collect.target == "focus":
@@ -324,8 +339,5 @@ def _focus_checks(mission: Mission) -> list[Diagnostic]:
         if any(_reads_focus(t.guard) for t in phase.transitions):
             reasons.append("reads focus.* in its guards")
         if reasons:
-            out.append(Diagnostic(
-                "W203", "warning", f"phase {name!r} {' and '.join(reasons)}, but it can be "
-                "entered before a focus is set", phase.span,
-                "give the transitions into it a focus: (a target or next_target)"))
+            out.append(focus_warning(name, reasons, mission))
     return out

@@ -188,6 +188,9 @@ class _Motion(ABC):
     description: ClassVar[str]
     params_schema: ClassVar[Mapping[str, Any]]
     _entry_point: ClassVar[str]
+    # Flies relative to the focus target: validate warns (W203) where a phase flying it can be
+    # entered before a focus is set.
+    uses_focus: ClassVar[bool] = False
 
     def __init__(self, params: Mapping[str, Any]) -> None:
         self._params = dict(params)
@@ -446,6 +449,8 @@ class _OverFocus(_Motion):
     Without an estimate, hold where the drone was when it went missing.
     """
 
+    uses_focus = True
+
     _lead_s = 0.0
 
     def __init__(self, params: Mapping[str, Any]) -> None:
@@ -496,6 +501,8 @@ class Orbit(_Motion):
         theta_rad: The angle on the circle, from east, counter-clockwise, in [-pi, pi); None
             while there is no estimate to circle.
     """
+
+    uses_focus = True
 
     description = "Circle the focus target at a radius and speed."
     params_schema = _object({

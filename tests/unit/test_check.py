@@ -14,7 +14,7 @@ initial: start
 final: [done]
 phases:
   start:
-    motion: {use: hold}
+    motion: goto_center
     transitions:
       - {to: a, when: drone.in_bounds, focus: rgv_a}
 """
@@ -24,7 +24,7 @@ DONE = "  done: {motion: {use: return_home, altitude: 30 ft}}\n"
 def phase_with(*guards, dests=None, extra=""):
     """A mission whose phase `a` has one transition per guard (to b, c, ... unless given)."""
     dests = dests or [chr(ord("b") + i) for i in range(len(guards))]
-    lines = ["  a:", "    motion: {use: hold}", "    transitions:"]
+    lines = ["  a:", "    motion: goto_center", "    transitions:"]
     for guard, dest in zip(guards, dests, strict=True):
         lines += [f"      - to: {dest}", f"        when: '{guard}'", "        focus: rgv_a"]
     text = HEAD + "\n".join(lines) + "\n"
@@ -104,21 +104,21 @@ def test_the_warning_points_at_the_later_guard_and_notes_the_earlier():
 def test_a_phase_with_no_way_to_finish_is_an_error():
     text = HEAD + """\
   a:
-    motion: {use: hold}
+    motion: goto_center
     transitions:
       - {to: trap, when: drone.in_bounds, focus: rgv_a}
       - {to: done, when: joint_done}
   trap:
-    motion: {use: hold}
+    motion: goto_center
     transitions:
       - {to: a, when: drone.in_bounds}
       - {to: pit, when: focus.lost}
   pit:
-    motion: {use: hold}
+    motion: goto_center
     transitions:
       - {to: pit2, when: focus.lost}
   pit2:
-    motion: {use: hold}
+    motion: goto_center
     transitions:
       - {to: pit, when: focus.lost}
 """ + DONE
@@ -131,15 +131,15 @@ def test_a_phase_with_no_way_to_finish_is_an_error():
 def test_unreachable_and_safety_only_phases_are_warnings():
     text = HEAD + """\
   a:
-    motion: {use: hold}
+    motion: goto_center
     transitions:
       - {to: done, when: joint_done, focus: rgv_a}
   island:
-    motion: {use: hold}
+    motion: goto_center
     transitions:
       - {to: done, when: joint_done}
   waiting:
-    motion: {use: hold}
+    motion: goto_center
 """ + DONE + """\
 safety:
   - {name: back, to: a, when: drone.in_bounds, only: [waiting]}
@@ -153,11 +153,11 @@ safety:
 def test_a_phase_that_reads_the_focus_before_one_is_set_is_a_warning():
     text = HEAD + """\
   a:
-    motion: {use: hold}
+    motion: goto_center
     transitions:
       - {to: b, when: drone.in_bounds}
   b:
-    motion: {use: hold}
+    motion: goto_center
     transitions:
       - {to: done, when: focus.lost}
 """ + DONE
@@ -170,7 +170,7 @@ def test_a_phase_that_reads_the_focus_before_one_is_set_is_a_warning():
 def test_a_final_phase_with_transitions_is_an_error():
     text = HEAD + """\
   a:
-    motion: {use: hold}
+    motion: goto_center
     transitions:
       - {to: done, when: joint_done}
   done:
@@ -179,3 +179,18 @@ def test_a_final_phase_with_transitions_is_an_error():
       - {to: a, when: drone.in_bounds}
 """
     assert codes(text) == ["E206"]
+
+
+def test_a_phase_flying_a_primitive_that_follows_the_focus_needs_one():
+    text = HEAD.replace("{to: a, when: drone.in_bounds, focus: rgv_a}",
+                        "{to: a, when: drone.in_bounds}") + """\
+  a:
+    motion: {use: orbit, radius: 15 ft, speed: 2 m/s, altitude: 40 ft}
+    transitions:
+      - {to: done, when: joint_done}
+""" + DONE
+    [d] = validate_text(text, "t.yaml").diagnostics
+    assert d.code == "W203"
+    assert "flies orbit, which follows the focus" in d.message
+    assert codes(text.replace("{to: a, when: drone.in_bounds}",
+                              "{to: a, when: drone.in_bounds, focus: rgv_b}")) == []
