@@ -125,11 +125,14 @@ class ParamProblem:
         param: The parameter's name, or "" for the plugin as a whole.
         message: What is wrong.
         hint: How to fix it.
+        code: The diagnostic code: E404 (a parameter that does not fit the mission) unless a
+            more specific one applies, such as E204 for a sensor the mission does not declare.
     """
 
     param: str
     message: str
     hint: str
+    code: str = "E404"
 
 
 @runtime_checkable

@@ -158,7 +158,7 @@ def _show(args: argparse.Namespace, out: TextIO) -> int:
         collect = (f"; collects {phase.collect.kind} data on {phase.collect.target} with "
                    f"{phase.collect.sensor}" if phase.collect else "")
         print(f"\n{name}{' (' + ', '.join(marks) + ')' if marks else ''}: {motion}"
-              f"{' (' + params + ')' if params else ''}{collect}", file=out)
+              f"{' with ' + params if params else ''}{collect}", file=out)
         for i, t in enumerate(m.transitions_from(name), 1):
             kind = f"[{t.name}] " if t.safety else ""
             focus = f"  (focus: {t.focus})" if t.focus else ""
@@ -207,7 +207,8 @@ def _summary_line(r: object) -> str:
     warn = len(r.warnings)
     tail = f", {warn} warning{'s' * (warn != 1)}" if warn else ""
     return (f"{r.file}: ok: mission {m.name!r}: {len(m.phases)} phases, {own} transitions "
-            f"(+{safety} from {len(m.safety)} safety rules), {len(plugins)} plugins "
+            f"(+{safety} from {len(m.safety)} safety rule{'s' * (len(m.safety) != 1)}), "
+            f"{len(plugins)} plugin{'s' * (len(plugins) != 1)} "
             f"({', '.join(kinds)}){tail}")
 
 

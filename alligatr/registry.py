@@ -137,7 +137,7 @@ class Registry:
             err = PluginError(message, kind=kind, name=name)
             err.hint = (f"did you mean {close[0]!r}? " if close else "") + (  # type: ignore
                 f"installed: {', '.join(names)}" if names else
-                f"no {kind} plugins are installed yet")
+                f"no {_singular(kind)} plugins are installed yet")
             raise err
         if len(offers) > 1:
             listing = ", ".join(f"{i.distribution} {i.version}" for i in offers)

@@ -220,7 +220,12 @@ def _close_unit(unit: str) -> str | None:
 
 
 def format_quantity(value_si: float, dimension: Dimension) -> str:
-    """``value_si`` written in alligatr's SI unit for the dimension, trimmed: ``9.144 m``."""
+    """``value_si`` in alligatr's SI unit for the dimension: ``9.144 m``.
+
+    Lengths also show feet, as mission files often use them: ``24.384 m (80 ft)``.
+    """
     unit = dimension.si_unit
-    text = f"{value_si:.6g}"
-    return f"{text} {unit}".strip()
+    text = f"{value_si:.6g} {unit}".strip()
+    if dimension == LENGTH and value_si != 0:
+        text += f" ({value_si / _FT:.4g} ft)"
+    return text

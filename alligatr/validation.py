@@ -6,6 +6,7 @@ from pathlib import Path
 
 from alligatr.errors import Diagnostic, MissionError, PluginError, sort_key
 from alligatr.mission.check import focus_warning, phases_without_focus
+from alligatr.mission.codes import CODES
 from alligatr.mission.loader import LoadResult, check_path, check_text
 from alligatr.mission.model import Mission, PluginRef
 from alligatr.registry import Registry
@@ -94,6 +95,7 @@ def _plugin_fit(ref: PluginRef, mission: Mission, registry: Registry) -> list[Di
     out = []
     for problem in found:
         span = ref.param_spans.get(problem.param, ref.span)
-        out.append(Diagnostic("E404", "error", f"{ref.name}: {problem.message}", span,
+        code = problem.code if problem.code in CODES and problem.code.startswith("E") else "E404"
+        out.append(Diagnostic(code, "error", f"{ref.name}: {problem.message}", span,
                               problem.hint))
     return out

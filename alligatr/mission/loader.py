@@ -38,6 +38,8 @@ from alligatr.mission.signals import RESERVED_ROOTS, TARGET_ALIASES, SignalTable
 from alligatr.mission.yamlsrc import Path_, SourceMap
 
 TIME_LIMIT_RULE = "time_limit"
+# `all` names every target in collect.target, so no target may be called that.
+RESERVED_TARGETS = RESERVED_ROOTS | {"all"}
 
 
 class PluginResolver(Protocol):
@@ -256,9 +258,9 @@ class _Builder:
         markers: dict[int, str] = {}
         for index, (name, spec) in enumerate(t.items()):
             spec = spec or {}
-            if name in RESERVED_ROOTS:
+            if name in RESERVED_TARGETS:
                 self.error("E200", f"target name {name!r} is reserved", ("targets", name),
-                           "reserved: " + ", ".join(sorted(RESERVED_ROOTS)), key=True)
+                           "reserved: " + ", ".join(sorted(RESERVED_TARGETS)), key=True)
             marker = spec.get("marker")
             if marker is not None:
                 if marker in markers:

@@ -182,6 +182,8 @@ def _diagnose(
     kind = err.validator
     if "x-quantity" in schema and kind in ("type", "pattern"):
         return  # the x-quantity keyword explains the same problem better
+    if kind == "items" and err.validator_value is False:
+        return  # maxItems says the same in words
     if kind == "x-quantity":
         message = err.message
         hint = getattr(err, "hint", None) or "write a number and a unit"
@@ -275,15 +277,21 @@ def _a_type(wants: str) -> str:
     return ("an " if wants[0] in "aeiou" else "a ") + wants
 
 
-def _type_hint(wants: str, schema: Schema) -> str | None:
+def _type_hint(wants: str, schema: Schema) -> str:
+    fixes = {
+        "mapping": "write keys under it, one per line and indented (key: value), or {key: value}",
+        "mapping or null": "write keys under it, one per line and indented (key: value)",
+        "null or mapping": "write keys under it, one per line and indented (key: value)",
+        "list": "write a list, such as [a, b], or one '- item' per line",
+        "string": "write it as text",
+        "integer": "write a whole number",
+        "boolean": "write true or false",
+        "string or boolean": "write a condition, such as drone.in_bounds",
+        "string or mapping": "write a name, or a mapping with use: and its parameters",
+    }
+    fix = fixes.get(wants, f"write {_a_type(wants)}")
     desc = schema.get("description")
-    if desc:
-        return str(desc)
-    if wants == "string":
-        return "write it as text"
-    if wants == "integer":
-        return "write a whole number"
-    return None
+    return f"{fix} ({str(desc).rstrip('.')})" if desc else fix
 
 
 def _name(path: Path_) -> str:

@@ -131,7 +131,8 @@ def read_file(path: str | Path) -> tuple[str | None, list[Diagnostic]]:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
-        col = exc.start - (raw.rfind(b"\n", 0, exc.start) + 1) + 1
+        line_start = raw.rfind(b"\n", 0, exc.start) + 1
+        col = len(raw[line_start:exc.start].decode("utf-8", errors="replace")) + 1
         return None, [
             Diagnostic("E003", "error", f"byte 0x{raw[exc.start]:02x} is not valid UTF-8",
                        Span(name, line, col), "save the file as UTF-8")
@@ -161,9 +162,19 @@ def parse(text: str, file: str) -> Document:
         diags.append(Diagnostic("E004", "error", f"YAML syntax: {problem}{context}",
                                 Span(file, line, col), _syntax_hint(problem)))
         return Document(None, source, diags)
-    except yaml.YAMLError as exc:  # reader errors: control characters and the like
-        diags.append(Diagnostic("E004", "error", f"YAML syntax: {exc}", Span(file, 1, 1),
-                                "remove control characters from the file"))
+    except yaml.reader.ReaderError as exc:  # a character YAML does not allow
+        pos = exc.position
+        line = text.count("\n", 0, pos) + 1
+        col = pos - (text.rfind("\n", 0, pos) + 1) + 1
+        char = exc.character if isinstance(exc.character, str) else chr(exc.character)
+        diags.append(Diagnostic("E004", "error", f"character U+{ord(char):04X} is not allowed "
+                                "in YAML", Span(file, line, col),
+                                "remove it; it is a control character, invisible in most "
+                                "editors"))
+        return Document(None, source, diags)
+    except yaml.YAMLError as exc:
+        diags.append(Diagnostic("E004", "error", "YAML syntax: " + " ".join(str(exc).split()),
+                                Span(file, 1, 1), "check the file is YAML"))
         return Document(None, source, diags)
     except RecursionError:
         diags.append(Diagnostic("E005", "error", "YAML nesting is too deep", Span(file, 1, 1),
@@ -183,6 +194,9 @@ def parse(text: str, file: str) -> Document:
     except _Limit as limit:
         diags.append(limit.diagnostic)
         return Document(None, source, diags)
+    if data is None and not diags:
+        diags.append(Diagnostic("E006", "error", "file holds an empty document",
+                                Span(file, 1, 1), "start from missions/alligatr.yaml"))
     return Document(data, source, diags)
 
 
@@ -200,7 +214,7 @@ def _compose_all(text: str) -> Iterator[yaml.Node]:
 def _syntax_hint(problem: str) -> str:
     if "mapping values are not allowed" in problem:
         return "a value holding ': ' must be quoted, for example when: 'a: b'"
-    if "tab" in problem:
+    if "tab" in problem or "'\\t'" in problem:
         return "indent with spaces, not tabs"
     if ("found character" in problem and "'@'" in problem) or "'`'" in problem:
         return "quote values that start with @ or `"
@@ -239,9 +253,12 @@ class _Builder:
         # The first place a path is seen wins: an alias must not move its anchor's position.
         self.source.values.setdefault(path, span)
         if node.tag not in _CORE_TAGS:
+            hint = "mission files use plain YAML values; remove the tag"
+            if node.tag.startswith("!") and not node.tag.startswith("!!"):
+                hint = ("'!' starts a YAML tag; to negate a guard write not (for example "
+                        f"when: not {node.tag[1:] or '...'}), or quote the value")
             self.diags.append(Diagnostic(
-                "E007", "error", f"YAML tag {_short_tag(node.tag)} is not allowed", span,
-                "mission files use plain YAML values; remove the tag"))
+                "E007", "error", f"YAML tag {_short_tag(node.tag)} is not allowed", span, hint))
             return None
         if isinstance(node, yaml.ScalarNode):
             if isinstance(node.style, str) and node.style:

@@ -304,11 +304,11 @@ def _altitude_problems(field: Field, param: str, altitude_m: float) -> list[Para
 def _unknown_sensor(name: str, known: list[str]) -> ParamProblem:
     if not known:
         return ParamProblem("sensor", f"no sensor named {name!r}: the mission has none",
-                            "declare the camera under sensors:")
+                            "declare the camera under sensors:", code="E204")
     close = difflib.get_close_matches(name, known, n=1)
     listing = f"sensors: {', '.join(known)}"
     hint = f"did you mean {close[0]!r}? {listing}" if close else listing
-    return ParamProblem("sensor", f"no sensor named {name!r}", hint)
+    return ParamProblem("sensor", f"no sensor named {name!r}", hint, code="E204")
 
 
 # --- the primitives ------------------------------------------------------------------------

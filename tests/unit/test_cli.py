@@ -374,8 +374,9 @@ def test_show_numbers_each_phases_transitions_from_1_with_its_own_in_declared_or
 def test_show_prints_the_field_in_si_units(capsys: pytest.CaptureFixture[str]) -> None:
     _, out, _ = run(capsys, "show", REL_MISSION)
 
-    assert "field 45.72 m x 45.72 m, band 9.144 m to 18.288 m" in out
-    assert "pad at (-9.144 m, -9.144 m)" in out
+    assert ("field 45.72 m (150 ft) x 45.72 m (150 ft), band 9.144 m (30 ft) to 18.288 m (60 ft)"
+            in out)
+    assert "pad at (-9.144 m (-30 ft), -9.144 m (-30 ft))" in out
 
 
 def test_show_an_invalid_mission_prints_its_diagnostics_and_exits_1(

@@ -555,7 +555,8 @@ def test_check_reports_an_altitude_above_the_band() -> None:
     problems = build(Hold, altitude="70 ft").check(MISSION)
 
     assert [p.param for p in problems] == ["altitude"]
-    assert problems[0].message == "altitude 21.336 m is above the band's top, 18.288 m"
+    assert problems[0].message == ("altitude 21.336 m (70 ft) is above the band's top, "
+                                   "18.288 m (60 ft)")
     assert "9.144 m" in problems[0].hint
     assert "18.288 m" in problems[0].hint
 
@@ -563,8 +564,8 @@ def test_check_reports_an_altitude_above_the_band() -> None:
 def test_check_reports_an_altitude_below_the_band() -> None:
     problems = build(Orbit, radius="5 m", speed="1 m/s", altitude="20 ft").check(MISSION)
 
-    assert [p.message for p in problems] == ["altitude 6.096 m is below the band's bottom, "
-                                             "9.144 m"]
+    assert [p.message for p in problems] == ["altitude 6.096 m (20 ft) is below the band's "
+                                             "bottom, 9.144 m (30 ft)"]
 
 
 @pytest.mark.parametrize("cls", [Lawnmower, Joint])
@@ -588,7 +589,7 @@ def test_check_reports_an_orbit_radius_that_leaves_no_room(radius: str) -> None:
 
     assert [p.param for p in problems] == ["radius"]
     assert "leaves no room" in problems[0].message
-    assert problems[0].hint == "use a radius below 22.86 m"
+    assert problems[0].hint == "use a radius below 22.86 m (75 ft)"
 
 
 @pytest.mark.parametrize("cls", ALL_CLASSES)

@@ -526,7 +526,7 @@ def test_an_unknown_name_of_a_kind_with_no_plugins_says_none_are_installed(
     with pytest.raises(PluginError) as caught:
         registry.find("detectors", "zigzag")
 
-    assert "no detectors plugins are installed" in caught.value.hint  # type: ignore[attr-defined]
+    assert "no detector plugins are installed" in caught.value.hint  # type: ignore[attr-defined]
 
 
 # -- end to end through validate ---------------------------------------------------------
