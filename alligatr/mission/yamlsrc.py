@@ -9,6 +9,8 @@ YAML's core schema (``!!python/object`` and friends), aliases that expand past a
 
 from __future__ import annotations
 
+import bisect
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -84,9 +86,33 @@ class _Limit(Exception):
         self.diagnostic = diagnostic
 
 
-def _span(file: str, node: yaml.Node) -> Span:
-    start, end = node.start_mark, node.end_mark
-    return Span(file, start.line + 1, start.column + 1, end.line + 1, end.column + 1)
+class Lines:
+    """Line and column of a character offset, counted as editors count them.
+
+    PyYAML also breaks lines at U+0085, U+2028 and U+2029; editors and the Language Server
+    Protocol break only at LF, CR LF and CR, so positions are recomputed from the offset.
+    """
+
+    _BREAK = re.compile(r"\r\n|\r|\n")
+
+    def __init__(self, file: str, text: str) -> None:
+        self.file = file
+        self.starts = [0] + [m.end() for m in self._BREAK.finditer(text)]
+
+    def position(self, index: int) -> tuple[int, int]:
+        """1-based (line, column) of the character at ``index``."""
+        line = bisect.bisect_right(self.starts, index) - 1
+        return line + 1, index - self.starts[line] + 1
+
+    def at(self, index: int) -> Span:
+        """A span for the single place ``index``."""
+        return Span(self.file, *self.position(index))
+
+    def span(self, node: yaml.Node) -> Span:
+        """The span of a composed node."""
+        line, col = self.position(node.start_mark.index)
+        end_line, end_col = self.position(node.end_mark.index)
+        return Span(self.file, line, col, end_line, end_col)
 
 
 def read_file(path: str | Path) -> tuple[str | None, list[Diagnostic]]:
@@ -148,6 +174,7 @@ def parse(text: str, file: str) -> Document:
     """
     source = SourceMap(file)
     diags: list[Diagnostic] = []
+    lines = Lines(file, text)
     if len(text.encode("utf-8")) > MAX_FILE_BYTES:
         diags.append(Diagnostic("E002", "error", "document is larger than 1 MiB", Span(file, 1, 1),
                                 "mission files are small; check what was pasted in"))
@@ -156,16 +183,14 @@ def parse(text: str, file: str) -> Document:
         nodes = list(_compose_all(text))
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
-        line, col = (mark.line + 1, mark.column + 1) if mark else (1, 1)
+        line, col = lines.position(mark.index) if mark else (1, 1)
         problem = exc.problem or exc.context or "invalid YAML"
         context = f" ({exc.context})" if exc.context and exc.problem else ""
         diags.append(Diagnostic("E004", "error", f"YAML syntax: {problem}{context}",
                                 Span(file, line, col), _syntax_hint(problem)))
         return Document(None, source, diags)
     except yaml.reader.ReaderError as exc:  # a character YAML does not allow
-        pos = exc.position
-        line = text.count("\n", 0, pos) + 1
-        col = pos - (text.rfind("\n", 0, pos) + 1) + 1
+        line, col = lines.position(exc.position)
         char = exc.character if isinstance(exc.character, str) else chr(exc.character)
         diags.append(Diagnostic("E004", "error", f"character U+{ord(char):04X} is not allowed "
                                 "in YAML", Span(file, line, col),
@@ -186,9 +211,9 @@ def parse(text: str, file: str) -> Document:
         return Document(None, source, diags)
     if len(nodes) > 1:
         diags.append(Diagnostic("E006", "error", "file holds more than one YAML document",
-                                _span(file, nodes[1]), "put one mission in each file"))
+                                lines.span(nodes[1]), "put one mission in each file"))
         return Document(None, source, diags)
-    builder = _Builder(file, source, diags)
+    builder = _Builder(lines, source, diags)
     try:
         data = builder.build(nodes[0], (), 0, ())
     except _Limit as limit:
@@ -226,8 +251,9 @@ def _syntax_hint(problem: str) -> str:
 class _Builder:
     """Turns a composed node graph into plain data, checking limits and recording spans."""
 
-    def __init__(self, file: str, source: SourceMap, diags: list[Diagnostic]) -> None:
-        self.file = file
+    def __init__(self, lines: Lines, source: SourceMap, diags: list[Diagnostic]) -> None:
+        self.file = lines.file
+        self.lines = lines
         self.source = source
         self.diags = diags
         self.count = 0
@@ -239,17 +265,17 @@ class _Builder:
             raise _Limit(Diagnostic(
                 "E005", "error",
                 f"document expands to more than {MAX_NODES} nodes (aliases are followed)",
-                _span(self.file, node),
+                self.lines.span(node),
                 "YAML aliases (*name) may not multiply the document; write the values out"))
         if depth > MAX_DEPTH:
             raise _Limit(Diagnostic("E005", "error", "YAML nesting is too deep",
-                                    _span(self.file, node),
+                                    self.lines.span(node),
                                     f"mission files nest at most {MAX_DEPTH} levels"))
         if id(node) in stack:
             raise _Limit(Diagnostic("E005", "error", "recursive YAML alias",
-                                    _span(self.file, node),
+                                    self.lines.span(node),
                                     "an alias may not refer to a node that contains it"))
-        span = _span(self.file, node)
+        span = self.lines.span(node)
         # The first place a path is seen wins: an alias must not move its anchor's position.
         self.source.values.setdefault(path, span)
         if node.tag not in _CORE_TAGS:
@@ -284,16 +310,16 @@ class _Builder:
             if not isinstance(key_node, yaml.ScalarNode):
                 self.diags.append(Diagnostic(
                     "E008", "error", "mapping keys must be plain words",
-                    _span(self.file, key_node), "write the key as text, such as name:"))
+                    self.lines.span(key_node), "write the key as text, such as name:"))
                 continue
             if key_node.tag not in _CORE_TAGS:
                 self.diags.append(Diagnostic(
                     "E007", "error", f"YAML tag {_short_tag(key_node.tag)} is not allowed",
-                    _span(self.file, key_node),
+                    self.lines.span(key_node),
                     "mission files use plain YAML values; remove the tag"))
             # Keys are kept as written: `1:` and `yes:` are the words "1" and "yes".
             key = key_node.value
-            kspan = _span(self.file, key_node)
+            kspan = self.lines.span(key_node)
             if key in key_spans:
                 where = ".".join(str(p) for p in path)
                 what = "phase" if path == ("phases",) else "key"
@@ -319,7 +345,7 @@ class _Builder:
             value = self.build(src, (*path, "\0merge"), depth + 1, stack)
             if not isinstance(value, dict):
                 self.diags.append(Diagnostic("E008", "error", "'<<' merges only mappings",
-                                             _span(self.file, src),
+                                             self.lines.span(src),
                                              "write <<: *anchor where the anchor is a mapping"))
                 continue
             for k, v in value.items():
