@@ -16,6 +16,9 @@ from typing import TextIO
 from alligatr import __version__
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
+GRAPH_FORMATS = ("dot", "svg", "png", "pdf", "mermaid")
+_SUFFIXES = {".dot": "dot", ".gv": "dot", ".svg": "svg", ".png": "png", ".pdf": "pdf",
+             ".mmd": "mermaid", ".mermaid": "mermaid"}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -46,6 +49,22 @@ def _parser() -> argparse.ArgumentParser:
     sh.add_argument("file", metavar="FILE", help="a mission file (.yaml)")
     sh.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
 
+    gr = sub.add_parser(
+        "graph", help="draw a mission's state diagram",
+        description="Draw the mission's phases and transitions from the validated mission. The "
+        "format follows the output file's suffix (.svg, .png, .pdf, .dot, .mmd); without -o, DOT "
+        "goes to standard output. SVG, PNG and PDF need Graphviz's dot.")
+    gr.add_argument("file", metavar="MISSION", help="a mission file (.yaml)")
+    gr.add_argument("-o", "--output", metavar="OUT", help="the file to write")
+    gr.add_argument("--format", choices=GRAPH_FORMATS,
+                    help="the output format, if not the output file's suffix")
+    gr.add_argument("--phase", metavar="NAME",
+                    help="draw one phase's conditionals, in the order they are checked")
+    gr.add_argument("--highlight", metavar="NAME", help="mark one phase as current")
+    gr.add_argument("--expand", action="store_true",
+                    help="draw every safety transition instead of one box per rule")
+    gr.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
+
     p = sub.add_parser("plugins", help="list installed plugins by kind",
                        description="List the plugins installed in this environment, by kind, "
                        "with the distribution each comes from.")
@@ -67,6 +86,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _validate(args, sys.stdout)
         if args.command == "show":
             return _show(args, sys.stdout)
+        if args.command == "graph":
+            return _graph(args, sys.stdout)
         if args.command == "plugins":
             return _plugins(args, sys.stdout)
         if args.command == "signals":
@@ -163,6 +184,86 @@ def _show(args: argparse.Namespace, out: TextIO) -> int:
             kind = f"[{t.name}] " if t.safety else ""
             focus = f"  (focus: {t.focus})" if t.focus else ""
             print(f"  {i}. {kind}-> {t.dest} when {t.when}{focus}", file=out)
+    return EXIT_OK
+
+
+def _graph(args: argparse.Namespace, out: TextIO) -> int:
+    import os
+    import tempfile
+    from pathlib import Path
+
+    fmt = args.format
+    if fmt is None:
+        if args.output is None:
+            fmt = "dot"
+        else:
+            fmt = _SUFFIXES.get(Path(args.output).suffix.lower())
+            if fmt is None:
+                print(f"alligatr-fsm graph: cannot tell the format of {args.output!r} from its "
+                      "suffix\n  hint: name it .svg, .png, .pdf, .dot or .mmd, or pass --format",
+                      file=sys.stderr)
+                return EXIT_USAGE
+
+    from alligatr import graph
+    from alligatr.registry import Registry
+    from alligatr.validation import validate_path
+
+    result = validate_path(args.file, Registry())
+    if result.mission is None:
+        for d in result.diagnostics:
+            print(d.format(debug=args.debug), file=sys.stderr)
+        e = len(result.errors)
+        print(f"{result.file}: invalid: {e} error{'s' * (e != 1)}", file=sys.stderr)
+        return EXIT_INVALID
+    mission = result.mission
+    for option in ("phase", "highlight"):
+        name = getattr(args, option)
+        if name is not None and name not in mission.phases:
+            import difflib
+
+            close = difflib.get_close_matches(name, list(mission.phases), n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            print(f"alligatr-fsm graph: --{option} {name!r} is not a phase of {result.file}\n"
+                  f"  hint: {hint}phases: {', '.join(mission.phases)}", file=sys.stderr)
+            return EXIT_USAGE
+    if args.phase is not None:
+        diagram = graph.phase_diagram(mission, args.phase, highlight=args.highlight)
+    else:
+        diagram = graph.mission_diagram(mission, expand=args.expand, highlight=args.highlight)
+    if fmt == "mermaid":
+        data = graph.to_mermaid(diagram).encode()
+    else:
+        dot = graph.to_dot(diagram)
+        if fmt == "dot":
+            data = dot.encode()
+        else:
+            try:
+                data = graph.render(dot, fmt)
+            except graph.GraphvizMissing as exc:
+                print(f"alligatr-fsm graph: {exc}; {exc.HINT}", file=sys.stderr)
+                return EXIT_INVALID
+    if args.output is None:
+        if fmt in ("png", "pdf"):
+            sys.stdout.flush()
+            sys.stdout.buffer.write(data)
+        else:
+            out.write(data.decode())
+        return EXIT_OK
+    target = Path(args.output)
+    try:
+        # Written beside the target and renamed over it, so a failure never leaves half a file.
+        fd, tmp = tempfile.mkstemp(dir=target.parent if str(target.parent) else ".",
+                                   prefix=f".{target.name}.", suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
+        os.replace(tmp, target)
+    except OSError as exc:
+        print(f"alligatr-fsm graph: cannot write {args.output}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return EXIT_INVALID
     return EXIT_OK
 
 

@@ -14,7 +14,9 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from alligatr import graph
 from alligatr.mission import reference
+from alligatr.mission.model import Mission
 from alligatr.registry import KINDS, Registry
 
 
@@ -56,18 +58,72 @@ def plugins_markdown(registry: Registry | None = None) -> str:
     return "\n".join(lines)
 
 
+REFERENCE_MISSION = Path(__file__).resolve().parents[1] / "missions" / "alligatr.yaml"
+
+
+def _mission() -> Mission:
+    from alligatr.validation import load
+
+    return load(REFERENCE_MISSION)
+
+
+def diagram_sources(mission: Mission) -> dict[str, str]:
+    """The DOT source of each committed diagram, by its path under docs/."""
+    sources = {"mission.svg": graph.to_dot(graph.mission_diagram(mission))}
+    for name in mission.phases:
+        sources[f"phases/{name}.svg"] = graph.to_dot(graph.phase_diagram(mission, name))
+    return sources
+
+
+def diagrams_markdown() -> str:
+    """``docs/diagrams.md``: the reference mission's diagrams, and how to make them."""
+    mission = _mission()
+    lines = [reference.GENERATED.rstrip(), "", "# Diagrams of the reference mission", "",
+             "Drawn by `alligatr-fsm graph` from the validated `missions/alligatr.yaml`, the same "
+             "model the engine runs, so they cannot disagree with its behaviour. Regenerate "
+             "them (with Graphviz installed) with:", "", "```sh", "python -m alligatr.docgen",
+             "```", "", "or one at a time, for any mission:", "", "```sh",
+             "alligatr-fsm graph missions/alligatr.yaml -o docs/mission.svg",
+             "alligatr-fsm graph missions/alligatr.yaml --phase search -o docs/phases/search.svg",
+             "alligatr-fsm graph missions/alligatr.yaml --format mermaid",
+             "```", "", "## The whole mission", "",
+             "Each phase shows its motion primitive and the data it collects; each arrow is "
+             "labelled with its place among the phase's transitions and its guard as written, "
+             "in the colour of the phase it leaves. The dashed red boxes are the safety rules, "
+             "checked before every phase's own transitions (`--expand` draws each of their "
+             "edges).", "", "![The mission's state diagram](mission.svg)", "",
+             "The same diagram in Mermaid, which GitHub renders:", "", "```mermaid",
+             graph.to_mermaid(graph.mission_diagram(mission)).rstrip(), "```", "",
+             "## Each phase's conditionals", "",
+             "The transitions of one phase in the order the planner checks them: the first "
+             "guard that is true is the phase's proposal.", ""]
+    for name in mission.phases:
+        lines += [f"### {name}", "", f"![Conditionals of {name}](phases/{name}.svg)", ""]
+    return "\n".join(lines)
+
+
 PAGES: dict[str, Callable[[], str]] = {
     "guards.md": reference.guards_markdown,
     "mission-file.md": reference.mission_markdown,
     "diagnostics.md": reference.diagnostics_markdown,
     "motions.md": plugins_markdown,
+    "diagrams.md": diagrams_markdown,
 }
 
 
 def stale_pages(docs: Path) -> list[str]:
-    """The generated pages under ``docs`` that differ from what the code generates now."""
-    return [name for name, make in PAGES.items()
-            if not (docs / name).exists() or (docs / name).read_text("utf-8") != make()]
+    """The generated files under ``docs`` that differ from what the code generates now.
+
+    A diagram counts as current when the source digest it carries is that of the DOT the
+    mission gives now, whichever Graphviz version drew it; checking needs no Graphviz.
+    """
+    stale = [name for name, make in PAGES.items()
+             if not (docs / name).exists() or (docs / name).read_text("utf-8") != make()]
+    for name, dot in diagram_sources(_mission()).items():
+        path = docs / name
+        if not path.exists() or graph.svg_digest(path.read_bytes()) != graph.source_digest(dot):
+            stale.append(name)
+    return stale
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,6 +141,15 @@ def main(argv: list[str] | None = None) -> int:
     for name, make in PAGES.items():
         (args.docs / name).write_text(make(), "utf-8")
         print(f"wrote {args.docs / name}")
+    for name, dot in diagram_sources(_mission()).items():
+        path = args.docs / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            path.write_bytes(graph.render(dot, "svg"))
+        except graph.GraphvizMissing as exc:
+            print(f"{exc}; {exc.HINT}")
+            return 1
+        print(f"wrote {path}")
     return 0
 
 

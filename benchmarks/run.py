@@ -83,17 +83,29 @@ def bench_validate(repeats: int) -> tuple[float, float]:
     return measured, baseline
 
 
+def _process(*args: str) -> Callable[[], object]:
+    return lambda: subprocess.run([sys.executable, *args], check=True, cwd=ROOT,
+                                  stdout=subprocess.DEVNULL)
+
+
 def bench_validate_cli(repeats: int) -> tuple[float, float]:
-    def run(*args: str) -> Callable[[], object]:
-        return lambda: subprocess.run([sys.executable, *args], check=True, cwd=ROOT,
-                                      stdout=subprocess.DEVNULL)
-    measured = best_of(run("-m", "alligatr.cli", "validate", str(MISSION)), repeats, 3)
-    baseline = best_of(run("-c", "pass"), repeats, 3)
+    measured = best_of(_process("-m", "alligatr.cli", "validate", str(MISSION)), repeats, 3)
+    baseline = best_of(_process("-c", "pass"), repeats, 3)
+    return measured, baseline
+
+
+def bench_graph_cli(repeats: int) -> tuple[float, float]:
+    import tempfile
+
+    out = Path(tempfile.mkdtemp()) / "mission.svg"
+    measured = best_of(_process("-m", "alligatr.cli", "graph", str(MISSION), "-o", str(out)),
+                       repeats, 3)
+    baseline = best_of(_process("-c", "pass"), repeats, 3)
     return measured, baseline
 
 
 BENCHMARKS = {"guard_eval": bench_guard_eval, "validate": bench_validate,
-              "validate_cli": bench_validate_cli}
+              "validate_cli": bench_validate_cli, "graph_cli": bench_graph_cli}
 
 
 def main() -> int:

@@ -1,0 +1,18 @@
+"""Shared fixtures."""
+
+import os
+import shutil
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def graphviz_dot() -> str:
+    """The path of Graphviz's dot. Tests that render skip without it, except in CI, where
+    ``ALLIGATR_REQUIRE_GRAPHVIZ=1`` (set by .ci/run) makes its absence a failure."""
+    path = shutil.which("dot")
+    if path is None:
+        if os.environ.get("ALLIGATR_REQUIRE_GRAPHVIZ"):
+            pytest.fail("Graphviz's dot is not installed, but ALLIGATR_REQUIRE_GRAPHVIZ is set")
+        pytest.skip("Graphviz's dot is not installed (apt-get install graphviz)")
+    return path
