@@ -22,7 +22,8 @@ from html import escape
 from alligatr.mission.model import Mission, Phase, Transition
 from alligatr.units import TIME, format_quantity
 
-INITIAL_NODE = "__start__"
+# Generated nodes have upper-case ids, which no phase name can have (they are lower-case).
+INITIAL_NODE = "START"
 GUARD_WIDTH = 24  # characters per line of a guard label
 
 # Colours chosen to stay distinct in greyscale print as well.
@@ -202,7 +203,7 @@ def mission_diagram(mission: Mission, *, expand: bool = False,
     if not expand:
         for rule in mission.safety:
             when, scope = _rule_text(mission, rule.name)
-            rid = f"rule_{rule.name}"
+            rid = f"RULE_{rule.name}"
             nodes.append(Node(rid, f"{rule.name} (checked first)",
                               (scope, f"when {when}"), kind="rule",
                               safety=True))
@@ -229,25 +230,25 @@ def phase_diagram(mission: Mission, phase: str, *, highlight: str | None = None)
     previous = phase
     previous_label: tuple[str, ...] = ()
     for i, t in enumerate(mission.transitions_from(phase), 1):
-        did = f"q{i}"
+        did = f"Q{i}"
         when = t.when
         if t.name == "time_limit":
             when = f"mission.elapsed >= {_duration(mission.mission_time_s)}"
         title = f"{i}. {t.name}" if t.safety else f"{i}."
         nodes.append(Node(did, title, (when,), kind="decision", safety=t.safety))
         edges.append(Edge(previous, did, previous_label))
-        target = f"to_{i}"
+        target = f"TO{i}"
         dest = mission.phases[t.dest]
         nodes.append(Node(target, t.dest, phase_lines(mission, dest), final=dest.final,
                           highlight=t.dest == highlight, safety=t.safety))
         yes = ("yes",) + ((f"focus := {t.focus}",) if t.focus else ())
         edges.append(Edge(did, target, yes, safety=t.safety))
         previous, previous_label = did, ("no",)
-    stay = "stay"
+    stay = "STAY"
     nodes.append(Node(stay, f"stay in {phase}", ("propose no transition",) if not p.final
                       else ("the mission is over",), kind="stay"))
     edges.append(Edge(previous, stay, previous_label))
-    rows = tuple((f"q{i}", f"to_{i}") for i in range(1, len(mission.transitions_from(phase)) + 1))
+    rows = tuple((f"Q{i}", f"TO{i}") for i in range(1, len(mission.transitions_from(phase)) + 1))
     return Diagram(f"phase {phase} of mission {mission.name}", tuple(nodes), tuple(edges),
                    direction="TB", rows=rows)
 
