@@ -1,24 +1,17 @@
 import textwrap
 
 import pytest
+from support import DONE, PREAMBLE
 
 from alligatr.validation import validate_path, validate_text
 
-HEAD = """\
-mission: t
-format: 1
-field: {size: [150 ft, 150 ft], altitude: [30 ft, 60 ft], home: [-30 ft, -30 ft]}
-targets: {rgv_a: {marker: 1}, rgv_b: {marker: 2}}
-sensors: {primary: {resolution: [2304, 1296], fov: [102 deg, 67 deg]}}
-initial: start
-final: [done]
+HEAD = PREAMBLE + """\
 phases:
   start:
     motion: goto_center
     transitions:
       - {to: a, when: drone.in_bounds, focus: rgv_a}
 """
-DONE = "  done: {motion: {use: return_home, altitude: 30 ft}}\n"
 
 
 def phase_with(*guards, dests=None, extra=""):

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from support import DONE, PREAMBLE
 
 from alligatr import graph
 from alligatr.graph import (
@@ -41,16 +42,7 @@ RAW = yaml.safe_load(REFERENCE_PATH.read_text(encoding="utf-8"))
 PHASES = list(RAW["phases"])  # in file order
 REFERENCE_SAFETY_TRANSITIONS = 12  # time limit from 7 phases, boundary from 5
 
-HEAD = """\
-mission: t
-format: 1
-field: {size: [150 ft, 150 ft], altitude: [30 ft, 60 ft], home: [-30 ft, -30 ft]}
-targets: {rgv_a: {marker: 1}, rgv_b: {marker: 2}}
-sensors: {primary: {resolution: [2304, 1296], fov: [102 deg, 67 deg]}}
-initial: start
-final: [done]
-"""
-DONE = "  done: {motion: {use: return_home, altitude: 30 ft}}\n"
+HEAD = PREAMBLE
 
 # Guards with <, >= and >; two transitions to one phase; a rule with an exception; every kind
 # of collection, amounts of the mission's own.

@@ -1,0 +1,14 @@
+"""Text shared by tests that write small missions."""
+
+# The top of a small valid mission: two targets, one camera, initial `start`, final `done`.
+PREAMBLE = """\
+mission: t
+format: 1
+field: {size: [150 ft, 150 ft], altitude: [30 ft, 60 ft], home: [-30 ft, -30 ft]}
+targets: {rgv_a: {marker: 1}, rgv_b: {marker: 2}}
+sensors: {primary: {resolution: [2304, 1296], fov: [102 deg, 67 deg]}}
+initial: start
+final: [done]
+"""
+# The final phase that PREAMBLE names.
+DONE = "  done: {motion: {use: return_home, altitude: 30 ft}}\n"
