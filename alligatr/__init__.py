@@ -6,26 +6,71 @@ A mission is a YAML file of phases, guarded transitions, motion primitives and s
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 __version__ = "0.1.0"
 
-from alligatr.errors import (
-    AlligatrError,
-    Diagnostic,
-    MissionError,
-    PluginError,
-    Span,
-    VehicleError,
-)
-from alligatr.mission.guards import Guard, Snapshot, compile_guard
-from alligatr.mission.loader import LoadResult, check_path, check_text, load_mission
-from alligatr.mission.model import Mission, Phase, Transition
-from alligatr.registry import Registry
-from alligatr.validation import load, validate_path, validate_text
+if TYPE_CHECKING:  # what type checkers and editors see; at run time, __getattr__ below
+    from alligatr.errors import (
+        AlligatrError,
+        Diagnostic,
+        MissionError,
+        PluginError,
+        Span,
+        VehicleError,
+    )
+    from alligatr.mission.guards import Guard, GuardState, Snapshot, compile_guard
+    from alligatr.mission.loader import LoadResult, check_path, check_text, load_mission
+    from alligatr.mission.model import Mission, Phase, Transition
+    from alligatr.registry import Registry
+    from alligatr.validation import load, validate_path, validate_text
+
+# The public names are imported on first use (PEP 562), so `alligatr-fsm --version` and tools
+# that need one corner of the package do not pay for loading all of it.
+_EXPORTS = {
+    "AlligatrError": "alligatr.errors",
+    "Diagnostic": "alligatr.errors",
+    "MissionError": "alligatr.errors",
+    "PluginError": "alligatr.errors",
+    "Span": "alligatr.errors",
+    "VehicleError": "alligatr.errors",
+    "Guard": "alligatr.mission.guards",
+    "GuardState": "alligatr.mission.guards",
+    "Snapshot": "alligatr.mission.guards",
+    "compile_guard": "alligatr.mission.guards",
+    "LoadResult": "alligatr.mission.loader",
+    "check_path": "alligatr.mission.loader",
+    "check_text": "alligatr.mission.loader",
+    "load_mission": "alligatr.mission.loader",
+    "Mission": "alligatr.mission.model",
+    "Phase": "alligatr.mission.model",
+    "Transition": "alligatr.mission.model",
+    "Registry": "alligatr.registry",
+    "load": "alligatr.validation",
+    "validate_path": "alligatr.validation",
+    "validate_text": "alligatr.validation",
+}
+
+
+def __getattr__(name: str) -> object:
+    if name in _EXPORTS:
+        import importlib
+
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'alligatr' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
+
 
 __all__ = [
     "AlligatrError",
     "Diagnostic",
     "Guard",
+    "GuardState",
     "LoadResult",
     "Mission",
     "MissionError",

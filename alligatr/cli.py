@@ -143,6 +143,8 @@ def _validate(args: argparse.Namespace, out: TextIO) -> int:
             print(_summary_line(r), file=out)
         elif not ok:
             e, w = len(r.errors), len(r.warnings)
+            if args.strict:  # the warnings were printed as errors; count them so
+                e, w = e + w, 0
             parts = [f"{e} error{'s' * (e != 1)}"] + ([f"{w} warning{'s' * (w != 1)}"] if w
                                                      else [])
             print(f"{r.file}: invalid: {', '.join(parts)}", file=out)

@@ -152,6 +152,9 @@ class Registry:
     def load(self, info: PluginInfo) -> type[Any]:
         """Import the plugin class behind ``info`` (once) and check its declarations.
 
+        Whatever the plugin's module does while it is imported (raise, even call
+        ``sys.exit``) becomes a :class:`PluginError`; only ``KeyboardInterrupt`` goes through.
+
         Raises:
             PluginError: The import failed, or the object is not a plugin class.
         """
@@ -160,13 +163,22 @@ class Registry:
             return self._loaded[key]
         try:
             obj = info.entry_point.load()
-        except Exception as exc:
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # SystemExit too: a plugin must not end the command
             raise PluginError(
                 f"{_singular(info.kind)} {info.name!r} from {info.distribution} "
-                f"{info.version} failed to import: {type(exc).__name__}: {exc}",
+                f"{info.version} failed to import: {_describe_exception(exc)}",
                 kind=info.kind, name=info.name, distribution=info.distribution,
                 details=traceback.format_exc()) from exc
-        problem = _declaration_problem(obj)
+        try:
+            problem = _declaration_problem(obj)
+        except Exception as exc:  # an object whose attributes raise when read
+            raise PluginError(
+                f"{_singular(info.kind)} {info.name!r} from {info.distribution} "
+                f"({info.value}) cannot be inspected: {_describe_exception(exc)}",
+                kind=info.kind, name=info.name, distribution=info.distribution,
+                details=traceback.format_exc()) from exc
         if problem:
             raise PluginError(f"{_singular(info.kind)} {info.name!r} from {info.distribution} "
                               f"({info.value}) {problem}", kind=info.kind, name=info.name,
@@ -178,17 +190,37 @@ class Registry:
     def build(self, info: PluginInfo, params: Mapping[str, Any]) -> Any:
         """Construct the plugin from SI parameters (offline, as every plugin must allow).
 
+        The one place a plugin is constructed. As for :meth:`load`, anything the constructor
+        raises but ``KeyboardInterrupt`` (``SystemExit`` included) becomes a PluginError.
+
         Raises:
             PluginError: The class could not be loaded or its constructor raised.
         """
         cls = self.load(info)
         try:
             return cls(params)
-        except Exception as exc:
+        except KeyboardInterrupt:
+            raise
+        except BaseException as exc:  # SystemExit too: a plugin must not end the command
             raise PluginError(
                 f"{_singular(info.kind)} {info.name!r} from {info.distribution} could not be "
-                f"built: {type(exc).__name__}: {exc}", kind=info.kind, name=info.name,
+                f"built: {_describe_exception(exc)}", kind=info.kind, name=info.name,
                 distribution=info.distribution, details=traceback.format_exc()) from exc
+
+    def follows_focus(self, kind: str, name: str, distribution: str | None) -> bool:
+        """Whether the plugin declares ``uses_focus = True`` (it flies relative to the focus).
+
+        Loads the class but does not construct it. False for a plugin that cannot be found or
+        loaded: that is reported where the mission names it.
+        """
+        try:
+            cls = self.load(self.find(kind, name, distribution))
+        except PluginError:
+            return False
+        try:
+            return getattr(cls, "uses_focus", False) is True
+        except Exception:  # a class attribute that raises when read
+            return False
 
     # -- the loader's resolver -------------------------------------------------------------
 
@@ -197,6 +229,9 @@ class Registry:
         source: SourceMap, path: Path_, name_span: Span,
     ) -> tuple[dict[str, Any] | None, list[Diagnostic]]:
         """Find, import and check one plugin the mission names; convert its parameters.
+
+        The plugin is not constructed here: ``validate`` builds each plugin once (with
+        :meth:`build`) to ask it whether its parameters suit the mission.
 
         Implements :class:`alligatr.mission.loader.PluginResolver`.
         """
@@ -211,15 +246,18 @@ class Registry:
         except PluginError as exc:
             return None, [_plugin_failed(exc, name_span)]
         what = f"{name}: "
-        problems = mschema.validate(cls.params_schema, dict(raw), source, path, what=what)
-        problems = [_as_plugin_problem(p) for p in problems]
-        if problems:
-            return None, problems
-        params = mschema.convert(cls.params_schema, dict(raw))
         try:
-            self.build(info, params)
-        except PluginError as exc:
-            return None, [_plugin_failed(exc, name_span)]
+            problems = mschema.validate(cls.params_schema, dict(raw), source, path, what=what)
+            params = None if problems else mschema.convert(cls.params_schema, dict(raw))
+        except Exception as exc:  # a schema that fails on these parameters (a dangling $ref)
+            err = PluginError(
+                f"{_singular(kind)} {name!r} from {info.distribution} ({info.value}) "
+                f"{_unusable(exc)}", kind=kind, name=name, distribution=info.distribution,
+                details=traceback.format_exc())
+            return None, [_plugin_failed(err, name_span)]
+        if problems:
+            return None, [_as_plugin_problem(p) for p in problems]
+        assert isinstance(params, dict)
         return params, []
 
 
@@ -254,7 +292,29 @@ def _declaration_problem(obj: object) -> str | None:
     if unknown:
         return (f"declares x-quantity {unknown[0]!r}, which is not a dimension (known: "
                 f"{', '.join(DIMENSIONS_BY_NAME)})")
+    # A valid schema may still fail when used: a $ref to nowhere, say. Use it once on
+    # nothing, as validate and convert will on the mission's parameters.
+    try:
+        for _ in mschema.validator_for(cls.params_schema).iter_errors({}):
+            pass
+        mschema.convert(cls.params_schema, {})
+    except Exception as exc:
+        return _unusable(exc)
     return None
+
+
+def _unusable(exc: Exception) -> str:
+    return f"declares a params_schema that cannot be used: {_describe_exception(exc)}"
+
+
+def _describe_exception(exc: BaseException, limit: int = 200) -> str:
+    """``Type: message`` on one line, cut to ``limit`` characters."""
+    text = " ".join(str(exc).split())
+    name = type(exc).__name__
+    # jsonschema wraps referencing's errors in a private class whose text names the real one.
+    described = text if name.startswith("_") and text else f"{name}: {text}"
+    described = described.rstrip(": ")
+    return described if len(described) <= limit else described[:limit - 3] + "..."
 
 
 def _singular(kind: str) -> str:

@@ -189,7 +189,7 @@ def parse_quantity(text: str, expected: Dimension | None = None) -> Quantity:
             f" (units: {example_for(expected)})".replace("  ", " "),
         )
     if unit not in UNITS:
-        close = _close_unit(unit)
+        close = close_unit(unit)
         hint = f"did you mean '{close}'?" if close else "units: " + ", ".join(UNITS)
         raise UnitError(f"unknown unit {unit!r}", hint)
     factor, dimension = UNITS[unit]
@@ -201,7 +201,8 @@ def parse_quantity(text: str, expected: Dimension | None = None) -> Quantity:
     return Quantity(value * factor, dimension)
 
 
-def _close_unit(unit: str) -> str | None:
+def close_unit(unit: str) -> str | None:
+    """The unit a misspelt ``unit`` most likely means (``feet`` -> ``ft``), or None."""
     import difflib
 
     lowered = {u.lower(): u for u in UNITS}

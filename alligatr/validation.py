@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
+import traceback
 from pathlib import Path
 
+from alligatr.api import ParamProblem
 from alligatr.errors import Diagnostic, MissionError, PluginError, sort_key
-from alligatr.mission.check import focus_warning, phases_without_focus
 from alligatr.mission.codes import CODES
 from alligatr.mission.loader import LoadResult, check_path, check_text
 from alligatr.mission.model import Mission, PluginRef
@@ -47,7 +48,6 @@ def _with_plugin_checks(result: LoadResult, registry: Registry) -> LoadResult:
     problems: list[Diagnostic] = []
     for ref in mission.plugins:
         problems += _plugin_fit(ref, mission, registry)
-    problems += _focus_followers(mission, registry, result.diagnostics)
     if problems:
         result.diagnostics.extend(problems)
         result.diagnostics.sort(key=sort_key)
@@ -56,44 +56,39 @@ def _with_plugin_checks(result: LoadResult, registry: Registry) -> LoadResult:
     return result
 
 
-def _focus_followers(mission: Mission, registry: Registry,
-                     found: list[Diagnostic]) -> list[Diagnostic]:
-    """W203 for phases whose motion follows the focus (``uses_focus``) but may have none."""
-    warned = {d.span for d in found if d.code == "W203"}
-    out = []
-    for name in sorted(phases_without_focus(mission), key=list(mission.phases).index):
-        phase = mission.phases[name]
-        if phase.final or phase.span in warned:
-            continue
-        try:
-            cls = registry.load(registry.find("motions", phase.motion.name,
-                                              phase.motion.distribution))
-        except PluginError:
-            continue
-        if getattr(cls, "uses_focus", False):
-            out.append(focus_warning(name, [f"flies {phase.motion.name}, which follows the "
-                                            "focus"], mission))
-    return out
-
-
 def _plugin_fit(ref: PluginRef, mission: Mission, registry: Registry) -> list[Diagnostic]:
-    """Ask the plugin whether its parameters suit this mission (an altitude in the band...)."""
+    """Build the plugin (as ``run`` will) and ask whether its parameters suit this mission.
+
+    An altitude outside the band, say. Any failure of the plugin's is reported, never raised
+    at the user.
+    """
     try:
         info = registry.find(ref.kind, ref.name, ref.distribution)
-        plugin = registry.build(info, ref.params)
     except PluginError:
         return []  # already reported by the loader
+    try:
+        plugin = registry.build(info, ref.params)
+    except PluginError as exc:
+        return [Diagnostic("E402", "error", str(exc), ref.span,
+                           "run with --debug for the traceback", details=exc.details)]
     check = getattr(plugin, "check", None)
     if check is None:
         return []
     try:
         found = list(check(mission))
-    except Exception as exc:  # a plugin's bug is reported, never raised at the user
+    except (KeyboardInterrupt, MemoryError):
+        raise
+    except BaseException as exc:  # a plugin's bug is reported, never raised at the user
         return [Diagnostic("E402", "error", f"{ref.name}.check() failed: "
                            f"{type(exc).__name__}: {exc}", ref.span,
-                           f"report this to the plugin's authors ({info.distribution})")]
+                           f"report this to the plugin's authors ({info.distribution})",
+                           details=traceback.format_exc())]
     out = []
     for problem in found:
+        if not isinstance(problem, ParamProblem):
+            return [Diagnostic("E402", "error", f"{ref.name}.check() returned "
+                               f"{type(problem).__name__}, not ParamProblem", ref.span,
+                               f"report this to the plugin's authors ({info.distribution})")]
         span = ref.param_spans.get(problem.param, ref.span)
         code = problem.code if problem.code in CODES and problem.code.startswith("E") else "E404"
         out.append(Diagnostic(code, "error", f"{ref.name}: {problem.message}", span,

@@ -18,28 +18,29 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from alligatr.errors import Diagnostic, Related
 from alligatr.mission.guards import Atom, Guard, Logic
-from alligatr.mission.model import Mission, Phase, Transition
+from alligatr.mission.model import Mission, Phase, PluginRef
 from alligatr.mission.signals import Entry, SignalTable
-from alligatr.mission.yamlsrc import SourceMap
 
-# Enumeration grows as 3^atoms; beyond this many choice groups the pair is not analysed.
-MAX_GROUPS = 10
+# Enumeration grows as 3^atoms: guards whose atoms combine in more ways than this are not
+# analysed (no warning rather than a slow validate).
+MAX_COMBINATIONS = 4096
 
 T, F, U = True, False, None
 
 
-def check_mission(mission: Mission, source: SourceMap, *,
-                  structural_errors: bool = False) -> list[Diagnostic]:
+def check_mission(mission: Mission, *, structural_errors: bool = False,
+                  follows_focus: Callable[[PluginRef], bool] | None = None) -> list[Diagnostic]:
     """Every semantic problem of ``mission``.
 
     Args:
         mission: The mission as built by the loader (possibly with some parts left out).
-        source: The document's source map, for positions.
+        follows_focus: Says whether a motion plugin flies relative to the focus target (the
+            registry knows); phases flying one need a focus (W203).
         structural_errors: The loader already reported errors that change the graph; the
             reachability checks are then skipped, as their findings would be noise.
     """
@@ -48,8 +49,9 @@ def check_mission(mission: Mission, source: SourceMap, *,
         out += _graph_checks(mission)
     table = SignalTable(mission.targets, {})
     for phase in mission.phases.values():
-        out += _guard_checks(phase, table)
-    out += _focus_checks(mission)
+        out += _guard_checks(mission, phase, table)
+    out += _rule_checks(mission, table, structural_errors=structural_errors)
+    out += _focus_checks(mission, follows_focus)
     return out
 
 
@@ -110,39 +112,84 @@ def _graph_checks(mission: Mission) -> list[Diagnostic]:
 # The guards
 
 
-def _guard_checks(phase: Phase, table: SignalTable) -> list[Diagnostic]:
+def _guard_checks(mission: Mission, phase: Phase, table: SignalTable) -> list[Diagnostic]:
+    """Dead, never-true and overlapping transitions of one phase."""
     out: list[Diagnostic] = []
-    ts = phase.transitions
-    always: Transition | None = None
-    for t in ts:
-        if always is not None:
-            out.append(Diagnostic(
-                "W301", "warning", f"transition to {t.dest!r} can never fire: the guard of the "
-                f"transition to {always.dest!r} before it is always true", t.guard_span,
-                "reorder the transitions or tighten the earlier guard",
-                (Related(always.guard_span, "this guard is always true"),)))
-            continue
-        analysis = _Analysis(table, t.guard.logic)
-        if analysis.never_true():
+    ordered = mission.transitions_from(phase.name)  # safety rules first, as the engine checks
+    dead: set[int] = set()
+    for j, t in enumerate(ordered):
+        if t.safety:
+            continue  # rules are checked once, for the mission (_rule_checks)
+        alone = _Analysis(table, t.guard.logic)
+        if alone.decided and alone.never_true():
             out.append(Diagnostic("W303", "warning", f"the guard of the transition to {t.dest!r} "
                                   "is never true", t.guard_span,
                                   "check the comparisons; this transition can never fire"))
-        elif analysis.always_true():
-            always = t
-    for i, first in enumerate(ts):
-        for second in ts[i + 1:]:
-            if first.dest == second.dest or (always is not None and ts.index(always) < ts.index(
-                    second)):
+            dead.add(j)
+            continue
+        earlier = ordered[:j]
+        if not earlier:
+            continue
+        analysis = _Analysis(table, t.guard.logic, *(e.guard.logic for e in earlier))
+        if analysis.decided and not analysis.first_alone():
+            # Name the earlier guards that shadow it on their own; failing that, every earlier
+            # guard that can be true together with it.
+            blamed = [e for e in earlier
+                      if not _Analysis(table, t.guard.logic, e.guard.logic).first_alone()]
+            blamed = blamed or [e for e in earlier
+                                if _Analysis(table, t.guard.logic, e.guard.logic).both_true()]
+            names = ", ".join(repr(e.name) if e.safety else f"to {e.dest!r}" for e in blamed)
+            out.append(Diagnostic(
+                "W301", "warning", f"transition to {t.dest!r} can never fire: whenever its guard "
+                f"is true, an earlier one is too ({names})", t.guard_span,
+                "reorder the transitions, or tighten the earlier guard",
+                tuple(Related(e.guard_span, "this earlier guard is true then") for e in blamed)))
+            dead.add(j)
+    own = [(j, t) for j, t in enumerate(ordered) if not t.safety]
+    for a, (i, first) in enumerate(own):
+        for j, second in own[a + 1:]:
+            if first.dest == second.dest or i in dead or j in dead:
                 continue
             if _Analysis(table, first.guard.logic, second.guard.logic).both_true():
                 out.append(Diagnostic(
                     "W302", "warning", f"the guards of the transitions to {first.dest!r} and "
                     f"{second.dest!r} can both be true; the first listed wins",
                     second.guard_span,
-                    f"to make the order explicit, add 'and not ({first.when})' to this guard; "
-                    "or reorder the transitions",
+                    f"if that is what you mean, say so with 'and not ({first.when})' on this "
+                    "guard (it then also waits while that guard is unknown); otherwise "
+                    "reorder the transitions",
                     (Related(first.guard_span, f"the transition to {first.dest!r} comes "
                              "first"),)))
+    return out
+
+
+def _rule_checks(mission: Mission, table: SignalTable, *,
+                 structural_errors: bool) -> list[Diagnostic]:
+    """Safety rules that never fire, fire always, or leave the phase they lead to."""
+    out: list[Diagnostic] = []
+    for rule in mission.safety:
+        sample = next((t for ts in mission.safety_transitions.values() for t in ts
+                       if t.name == rule.name), None)
+        if sample is None:
+            continue
+        analysis = _Analysis(table, sample.guard.logic)
+        if not analysis.decided:
+            continue
+        if analysis.never_true():
+            out.append(Diagnostic("W303", "warning", f"safety rule {rule.name!r} is never true",
+                                  rule.guard_span, "check the comparisons; the rule can never "
+                                  "fire"))
+        elif analysis.always_true():
+            out.append(Diagnostic(
+                "W304", "warning", f"safety rule {rule.name!r} is always true: every phase it "
+                f"covers would leave for {rule.dest!r} at once", rule.guard_span,
+                "check the guard; a safety rule says when something has gone wrong"))
+        # A misspelt except: would make this a consequence of an error already reported.
+        if rule.dest in rule.applies_to and not structural_errors:
+            out.append(Diagnostic(
+                "W305", "warning", f"safety rule {rule.name!r} leaves {rule.dest!r}, the phase "
+                "it leads to, so it would enter that phase again on every tick it holds",
+                rule.span, f"add {rule.dest} to the rule's except:"))
     return out
 
 
@@ -204,6 +251,12 @@ class _Analysis:
                 atoms.setdefault(a.key, a)
         self.atoms = atoms
         self.groups = self._groups()
+        combinations = 1
+        for group in self.groups:
+            combinations *= len(group.choices)
+            if combinations > MAX_COMBINATIONS:
+                break
+        self.decided = combinations <= MAX_COMBINATIONS
 
     def _groups(self) -> list[_Group]:
         numeric: dict[str, list[Atom]] = {}
@@ -227,7 +280,7 @@ class _Analysis:
         return groups
 
     def assignments(self, *, allow_unknown: bool = True) -> Iterator[dict[str, bool | None]]:
-        if len(self.groups) > MAX_GROUPS:
+        if not self.decided:
             return
         for combo in itertools.product(*(g.choices for g in self.groups)):
             values: dict[str, bool | None] = {}
@@ -273,20 +326,30 @@ class _Analysis:
         return True
 
     def never_true(self) -> bool:
-        if len(self.groups) > MAX_GROUPS:
-            return False
-        return not any(_eval(self.guards[0], v) is True for v in self.assignments())
+        """The first guard is true under no assignment (False if undecided)."""
+        return self.decided and not any(_eval(self.guards[0], v) is True
+                                        for v in self.assignments())
 
     def always_true(self) -> bool:
-        if len(self.groups) > MAX_GROUPS:
-            return False
-        return all(_eval(self.guards[0], v) is True
-                   for v in self.assignments(allow_unknown=False))
+        """The first guard is true whenever every signal is known (False if undecided)."""
+        return self.decided and all(_eval(self.guards[0], v) is True
+                                    for v in self.assignments(allow_unknown=False))
 
     def both_true(self) -> bool:
-        if len(self.groups) > MAX_GROUPS:
-            return False
-        return any(all(_eval(g, v) is True for g in self.guards) for v in self.assignments())
+        """Some assignment makes every guard true (False if undecided)."""
+        return self.decided and any(all(_eval(g, v) is True for g in self.guards)
+                                    for v in self.assignments())
+
+    def first_alone(self) -> bool:
+        """Some assignment makes the first guard true and none of the others.
+
+        True if undecided: only a proof of the contrary makes a transition dead.
+        """
+        if not self.decided:
+            return True
+        first, rest = self.guards[0], self.guards[1:]
+        return any(_eval(first, v) is True and not any(_eval(g, v) is True for g in rest)
+                   for v in self.assignments())
 
 
 # ---------------------------------------------------------------------------------------------
@@ -318,15 +381,8 @@ def phases_without_focus(mission: Mission) -> set[str]:
     return {p for p, lacking in may_lack.items() if lacking}
 
 
-def focus_warning(phase: str, reasons: list[str], mission: Mission) -> Diagnostic:
-    """W203 for ``phase``, which relies on the focus for ``reasons``."""
-    return Diagnostic(
-        "W203", "warning", f"phase {phase!r} {' and '.join(reasons)}, but it can be entered "
-        "before a focus is set", mission.phases[phase].span,
-        "give the transitions into it a focus: (a target or next_target)")
-
-
-def _focus_checks(mission: Mission) -> list[Diagnostic]:
+def _focus_checks(mission: Mission,
+                  follows_focus: Callable[[PluginRef], bool] | None) -> list[Diagnostic]:
     """Warn where a phase relies on the focus but may be entered with none set."""
     lacking = phases_without_focus(mission)
     out: list[Diagnostic] = []
@@ -334,10 +390,15 @@ def _focus_checks(mission: Mission) -> list[Diagnostic]:
         if name not in lacking or phase.final:
             continue
         reasons = []
+        if follows_focus is not None and follows_focus(phase.motion):
+            reasons.append(f"flies {phase.motion.name}, which follows the focus")
         if phase.collect is not None and phase.collect.target == "focus":
             reasons.append("collects for the focus")
         if any(_reads_focus(t.guard) for t in phase.transitions):
             reasons.append("reads focus.* in its guards")
         if reasons:
-            out.append(focus_warning(name, reasons, mission))
+            out.append(Diagnostic(
+                "W203", "warning", f"phase {name!r} {' and '.join(reasons)}, but it can be "
+                "entered before a focus is set", phase.span,
+                "give the transitions into it a focus: (a target or next_target)"))
     return out

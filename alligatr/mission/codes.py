@@ -64,13 +64,17 @@ CODES: dict[str, tuple[str, str]] = {
              "comprehensions, private names, calls outside the function list, ** ..."),
     "E305": ("guard too large", "The guard exceeds a size, nesting or magnitude limit."),
     "E306": ("bad function call", "An unknown function, or the wrong number of arguments."),
-    "W301": ("shadowed transition", "An earlier transition of the phase is always true, so this "
-             "one can never fire."),
+    "W301": ("transition can never fire", "Whenever its guard is true, the guard of an earlier "
+             "transition of the phase (or of a safety rule, checked first) is true too."),
     "W302": ("overlapping guards", "Two transitions of a phase can both be true and lead to "
              "different phases; the declared order decides. Make the guards exclusive to say "
              "which you mean."),
     "W303": ("guard never true", "The guard is false whatever the signals, so its transition "
-             "can never fire."),
+             "(or safety rule) can never fire."),
+    "W304": ("safety rule always true", "The rule's guard is true whenever its signals are "
+             "known, so every phase it covers would leave at once."),
+    "W305": ("safety rule leaves its own destination", "The rule covers the phase it leads to, "
+             "so while it holds that phase is entered again on every tick."),
     # Plugins
     "E400": ("unknown plugin", "No installed distribution offers a plugin of that name."),
     "E401": ("bad plugin parameters", "The parameters do not match the plugin's schema."),

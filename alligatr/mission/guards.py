@@ -17,9 +17,12 @@ cannot be decided therefore never fires, and evaluation never raises.
 from __future__ import annotations
 
 import ast
+import difflib
 import math
+import numbers
 import operator
 import re
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,6 +35,8 @@ from alligatr.units import (
     UNIT_AFTER_NUMBER_RE,
     UNITS,
     Dimension,
+    close_unit,
+    example_for,
 )
 
 MAX_GUARD_CHARS = 1000
@@ -67,14 +72,21 @@ class Snapshot:
 
     Attributes:
         time_s: The clock's time of the tick, in seconds.
-        values: Signal name to value (a float in SI units, or a bool).
-        stamps: Signal name to the clock time its value was measured; a signal with no stamp
-            never ages.
+        values: Signal name to value (a float in SI units, or a bool). A value of the wrong
+            kind (text, a number for a boolean signal, NaN or an infinity) reads as unknown.
+        stamps: Signal name to the clock time its value was measured. A signal that can go
+            stale (the catalogue gives it a bound) is unknown without a stamp, or with one
+            older than its bound.
     """
 
     time_s: float
     values: Mapping[str, float | bool]
     stamps: Mapping[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def at(cls, time_s: float, values: Mapping[str, float | bool]) -> Snapshot:
+        """A snapshot whose every value was measured at ``time_s`` (fresh)."""
+        return cls(time_s, values, dict.fromkeys(values, time_s))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -138,7 +150,10 @@ FUNCTIONS: dict[str, Function] = {
                  "not true. Declares a debounce in the mission instead of in code.", 2, 2),
         Function("recently", "recently(condition, duration) -> boolean",
                  "True if `condition` was true at some tick within the last `duration` of this "
-                 "phase. Bridges short gaps, such as a target flickering out of view.", 2, 2),
+                 "phase; unknown while the phase is younger than `duration` and the condition "
+                 "has not been true, since what came before the phase is not known. Bridges "
+                 "short gaps, such as a target flickering out of view; `not recently(c, 5 s)` "
+                 "reads \"c has been false for 5 s\".", 2, 2),
         Function("abs", "abs(x) -> same as x", "The magnitude of a number.", 1, 1),
         Function("min", "min(a, b, ...) -> same as a", "The least of two or more numbers of one "
                  "dimension.", 2, 8),
@@ -183,50 +198,108 @@ _FORBIDDEN_NODES: dict[type[ast.AST], str] = {
 
 
 class _Temporal:
-    """State of one held()/recently() call: reset when its phase is entered."""
+    """History of one held()/recently() call in one run of one guard."""
 
-    __slots__ = ("last_true", "since")
+    __slots__ = ("first", "last_true", "since", "value")
 
     def __init__(self) -> None:
-        self.since: float | None = None
-        self.last_true: float | None = None
+        self.first: float | None = None  # the first tick since the phase was entered
+        self.since: float | None = None  # held: when the condition became true
+        self.last_true: float | None = None  # recently: the last tick it was true
+        self.value: Value = None  # this tick's result
 
     def reset(self) -> None:
-        self.since = None
-        self.last_true = None
+        self.first = self.since = self.last_true = self.value = None
 
 
-@dataclass
+class GuardState:
+    """The temporal history of one guard for one run; the engine owns one per guard.
+
+    Compiled guards are pure: everything ``held`` and ``recently`` remember lives here, so one
+    loaded mission can be flown, simulated and replayed any number of times at once.
+    """
+
+    __slots__ = ("slots",)
+
+    def __init__(self, size: int) -> None:
+        self.slots = [_Temporal() for _ in range(size)]
+
+    def reset(self) -> None:
+        """Forget the history: the engine calls this when the guard's phase is entered."""
+        for slot in self.slots:
+            slot.reset()
+
+
+class _Cell:
+    """Where a guard's closures find the state of the evaluation in progress."""
+
+    __slots__ = ("slots",)
+
+    def __init__(self) -> None:
+        self.slots: list[_Temporal] = []
+
+
+_Updater = Callable[[Snapshot, "list[_Temporal]"], None]
+
+
 class Guard:
     """A compiled guard.
 
-    Call it with a :class:`Snapshot` to get True, False or None (unknown); a transition fires
-    only on True. Call :meth:`reset` when the guard's phase is entered, so temporal functions
-    count from there.
+    Call it with a :class:`Snapshot` (and the run's :class:`GuardState`) to get True, False or
+    None (unknown); a transition fires only on True. The engine evaluates every guard of the
+    current phase on every tick, in order, so temporal functions see every tick, and resets
+    their state when the phase is entered. Without a state argument a guard uses a private
+    one, which suits one-off evaluation and tests.
+
+    Guards compare by identity: two compilations of one text are two guards.
 
     Attributes:
         source: The guard as the mission wrote it.
         reads: Every signal name it reads (mission constants are folded away).
         logic: The abstract form used by the validator's analysis.
         constant: The guard's value if it reads no signal at all, else None.
+        temporal: How many held()/recently() calls it holds (the size of its state).
     """
 
-    source: str
-    reads: frozenset[str]
-    logic: Logic
-    constant: bool | None
-    _fn: Evaluator
-    _temporal: tuple[_Temporal, ...] = ()
+    __slots__ = ("_cell", "_default", "_fn", "_updaters", "constant", "logic", "reads",
+                 "source", "temporal")
 
-    def __call__(self, snapshot: Snapshot) -> bool | None:
-        """Evaluate on ``snapshot``: True, False, or None when it cannot be decided."""
+    def __init__(self, source: str, reads: frozenset[str], logic: Logic, constant: bool | None,
+                 fn: Evaluator, updaters: tuple[_Updater, ...], cell: _Cell) -> None:
+        self.source = source
+        self.reads = reads
+        self.logic = logic
+        self.constant = constant
+        self.temporal = len(updaters)
+        self._fn = fn
+        self._updaters = updaters
+        self._cell = cell
+        self._default = GuardState(len(updaters))
+
+    def __repr__(self) -> str:
+        return f"Guard({self.source!r})"
+
+    def new_state(self) -> GuardState:
+        """A fresh history for one run of this guard."""
+        return GuardState(self.temporal)
+
+    def __call__(self, snapshot: Snapshot, state: GuardState | None = None) -> bool | None:
+        """Evaluate on ``snapshot``: True, False, or None when it cannot be decided.
+
+        Every temporal call is brought up to date first, whether or not ``and``/``or`` would
+        reach it, so its history never skips a tick. Never raises.
+        """
+        if self._updaters:
+            slots = (state or self._default).slots
+            self._cell.slots = slots
+            for update in self._updaters:
+                update(snapshot, slots)
         result = self._fn(snapshot)
         return None if result is None else bool(result)
 
     def reset(self) -> None:
-        """Forget temporal history; the engine calls this on entry to the guard's phase."""
-        for t in self._temporal:
-            t.reset()
+        """Forget the private state's history (see :meth:`GuardState.reset`)."""
+        self._default.reset()
 
 
 @dataclass
@@ -241,7 +314,7 @@ class _Node:
     logic: Logic | None = None
 
 
-_UNSIGNED_NUMBER = re.compile(r"(?<![\w.])(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?")
+_UNSIGNED_NUMBER = re.compile(r"(?<![\w.])(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 _PRIVATE_NAME = re.compile(r"(?<!\w)_\w*")
 _FORBIDDEN_CHARS = {
     "'": "text literals are not part of the guard language",
@@ -316,7 +389,7 @@ def _prepare(text: str) -> tuple[str, dict[str, tuple[float, Dimension, int]]]:
         except (ValueError, OverflowError):
             continue
         factor, dim = UNITS[unit_match.group(1)]
-        if not math.isfinite(number) or abs(number) > MAX_MAGNITUDE:
+        if not math.isfinite(number) or max(abs(number), abs(number * factor)) > MAX_MAGNITUDE:
             raise GuardError("E305", f"{m.group(0)} is too large",
                              f"magnitudes up to {MAX_MAGNITUDE:g} are allowed", m.start())
         span_end = unit_match.end()
@@ -358,7 +431,8 @@ class _Compiler:
         self.text = text
         self.table = table
         self.reads: set[str] = set()
-        self.temporal: list[_Temporal] = []
+        self.updaters: list[_Updater] = []
+        self.cell = _Cell()
         self.quantities: dict[str, tuple[float, Dimension, int]] = {}
         self.src = text
 
@@ -378,7 +452,10 @@ class _Compiler:
         self.quantities = {k: (v, d, o - (len(self.text) - len(self.src)))
                            for k, (v, d, o) in self.quantities.items()}
         try:
-            tree = ast.parse(prepared, mode="eval")
+            with warnings.catch_warnings():
+                # "invalid decimal literal" and the like are warnings to Python, errors here.
+                warnings.simplefilter("error", SyntaxWarning)
+                tree = ast.parse(prepared, mode="eval")
         except SyntaxError as exc:
             msg = (exc.msg or "invalid syntax").replace("'(' was never closed",
                                                         "'(' is never closed")
@@ -401,7 +478,7 @@ class _Compiler:
         logic = node.logic or Logic("const", value=bool(node.const))
         constant = bool(node.const) if node.is_const and node.const is not None else None
         return Guard(self.text, frozenset(self.reads), logic, constant, node.fn,
-                     tuple(self.temporal))
+                     tuple(self.updaters), self.cell)
 
     # -- dispatch ------------------------------------------------------------------------
 
@@ -439,7 +516,7 @@ class _Compiler:
         if isinstance(value, bool):
             return _const(BOOL, value, node.col_offset)
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            if not math.isfinite(float(value)) or abs(value) > MAX_MAGNITUDE:
+            if abs(value) > MAX_MAGNITUDE or not math.isfinite(float(value)):
                 raise GuardError("E305", "number is too large",
                                  f"magnitudes up to {MAX_MAGNITUDE:g} are allowed",
                                  node.col_offset)
@@ -466,6 +543,10 @@ class _Compiler:
                 if part in self.quantities and len(parts) == 1:
                     value, dim, offset = self.quantities[part]
                     return _const(NumType(dim), value, offset)
+                if part in self.quantities:
+                    raise GuardError("E304", "attributes may be read only from signal names",
+                                     "a quantity such as 5 m has no attributes",
+                                     node.col_offset)
                 raise GuardError("E304", f"name {part!r} is not allowed: names starting with '_' "
                                  "are private", "use a signal from docs/guards.md",
                                  node.col_offset)
@@ -490,7 +571,7 @@ class _Compiler:
             return _const(entry.type, entry.constant, node.col_offset)
         self.reads.add(dotted)
         assert entry.signal is not None
-        read = _reader(dotted, entry.signal.stale_after_s)
+        read = _reader(dotted, entry.type, entry.signal.stale_after_s)
         logic = Logic("atom", atom=Atom(dotted, signal=dotted)) if entry.type == BOOL else None
         return _Node(entry.type, read, node.col_offset, signal=dotted, logic=logic)
 
@@ -630,8 +711,17 @@ class _Compiler:
             return func(a, b)
         if left.is_const and right.is_const:
             return _const(BOOL, func(left.const, right.const), left.offset)
-        logic = Logic("atom", atom=self.atom_for(left, symbol, right, key))
+        logic = self.bool_compare_logic(left, symbol, right) or Logic(
+            "atom", atom=self.atom_for(left, symbol, right, key))
         return _Node(BOOL, fn, left.offset, logic=logic)
+
+    def bool_compare_logic(self, left: _Node, symbol: str, right: _Node) -> Logic | None:
+        """``x == true`` is x itself, ``x == false`` and ``x != true`` are not x."""
+        for sig, const in ((left, right), (right, left)):
+            if sig.logic is not None and const.is_const and isinstance(const.const, bool):
+                positive = const.const == (symbol == "==")
+                return sig.logic if positive else Logic("not", (sig.logic,))
+        return None
 
     def atom_for(self, left: _Node, symbol: str, right: _Node, key: str) -> Atom:
         if left.signal and right.is_const and isinstance(right.const, float):
@@ -641,9 +731,6 @@ class _Compiler:
             flipped = _FLIPPED[symbol]
             return Atom(f"{right.signal} {flipped} {left.const!r}", right.signal, flipped,
                         left.const)
-        if left.signal and right.is_const and isinstance(right.const, bool):
-            # `x == true` is the atom x, `x != true` its negation: keep them opaque but stable.
-            return Atom(f"{left.signal} {symbol} {right.const}")
         # Anything else is opaque; the same text in two guards is the same condition.
         return Atom(key)
 
@@ -657,7 +744,6 @@ class _Compiler:
                 if bare.const == 0.0:
                     return  # zero needs no unit
                 assert isinstance(other.type, NumType)
-                from alligatr.units import example_for
                 raise GuardError("E302", f"{_fmt(bare.const)} has no unit, but it is compared "
                                  f"with {_a(other.type)}",
                                  f"write the unit: {_fmt(bare.const)} "
@@ -721,12 +807,15 @@ class _Compiler:
             raise GuardError("E304", "only the guard language's functions may be called",
                              "functions: " + ", ".join(FUNCTIONS), node.col_offset)
         name = node.func.id
+        if name in self.quantities:
+            raise GuardError("E304", "a quantity cannot be called",
+                             "write an operator between a quantity and a parenthesis, such as "
+                             "5 m * (...)", node.col_offset)
         if name.startswith("_"):
             raise GuardError("E304", f"name {name!r} is not allowed: names starting with '_' "
                              "are private", "functions: " + ", ".join(FUNCTIONS), node.col_offset)
         func = FUNCTIONS.get(name)
         if func is None:
-            import difflib
             close = difflib.get_close_matches(name, list(FUNCTIONS), n=1)
             hint = f"did you mean {close[0]!r}?" if close else "functions: " + ", ".join(FUNCTIONS)
             raise GuardError("E306", f"unknown function {name!r}", hint, node.col_offset)
@@ -791,47 +880,88 @@ class _Compiler:
         if hold_s <= 0:
             raise GuardError("E302", f"{name}()'s duration must be positive",
                              "write a time such as 3 s", duration.offset)
-        state = _Temporal()
-        self.temporal.append(state)
+        k = len(self.updaters)
+        cell = self.cell
         c = cond.fn
+        text = " ".join(self.src[node.col_offset:node.end_col_offset or 0].split())
+
+        def value(s: Snapshot) -> Value:
+            return cell.slots[k].value
+
         if name == "held":
-            def held(s: Snapshot) -> Value:
+            def update_held(s: Snapshot, slots: list[_Temporal]) -> None:
+                t = slots[k]
                 v = c(s)
                 if not v:
-                    state.since = None
-                    return None if v is None else False
-                if state.since is None:
-                    state.since = s.time_s
-                return s.time_s - state.since >= hold_s
-            # held(c, d) is true only while c is: the analysis sees c itself.
-            logic = cond.logic or Logic("const", value=bool(cond.const))
-            return _Node(BOOL, held, node.col_offset, logic=logic)
+                    t.since = None
+                    t.value = None if v is None else False
+                    return
+                if t.since is None:
+                    t.since = s.time_s
+                t.value = s.time_s - t.since >= hold_s
+            self.updaters.append(update_held)
+            # held(c, d) is true only while c is, and only once c has lasted d: the analysis
+            # sees c and a warm-up of its own.
+            warm = Logic("atom", atom=Atom(f"warm-up of {text}"))
+            logic = _and([cond.logic or Logic("const", value=bool(cond.const)), warm])
+            return _Node(BOOL, value, node.col_offset, logic=logic)
 
-        def recently(s: Snapshot) -> Value:
+        def update_recently(s: Snapshot, slots: list[_Temporal]) -> None:
+            t = slots[k]
+            if t.first is None:
+                t.first = s.time_s
             v = c(s)
             if v:
-                state.last_true = s.time_s
-                return True
-            if state.last_true is not None and s.time_s - state.last_true <= hold_s:
-                return True
-            return None if v is None else False
-        atom = Atom(" ".join(self.src[node.col_offset:node.end_col_offset or 0].split()))
-        return _Node(BOOL, recently, node.col_offset, logic=Logic("atom", atom=atom))
+                t.last_true = s.time_s
+                t.value = True
+            elif t.last_true is not None and s.time_s - t.last_true <= hold_s:
+                t.value = True
+            elif v is None or s.time_s - t.first < hold_s:
+                # Unknown now, or the phase is younger than the window: whether the condition
+                # was true within it cannot be known.
+                t.value = None
+            else:
+                t.value = False
+        self.updaters.append(update_recently)
+        return _Node(BOOL, value, node.col_offset, logic=Logic("atom", atom=Atom(text)))
 
 
-def _reader(name: str, stale_after_s: float | None) -> Evaluator:
-    """A closure reading one signal; a value older than ``stale_after_s`` is unknown."""
+def _reader(name: str, gtype: GType, stale_after_s: float | None) -> Evaluator:
+    """A closure reading one signal.
+
+    A value of the wrong kind for the signal (text, an array, a number for a boolean, a
+    boolean for a number, NaN, an infinity) is unknown; so is a value that can go stale and
+    has no stamp, or a stamp older than ``stale_after_s``.
+    """
+    boolean = isinstance(gtype, BoolType)
+
+    isfinite = math.isfinite
+
+    def coerce(v: object) -> Value:
+        if boolean:
+            return v if v is True or v is False else None
+        if type(v) is float:  # the common case first: this runs for every read of every tick
+            return v if isfinite(v) else None
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            return None
+        f = float(v)
+        return f if isfinite(f) else None
+
     if stale_after_s is None:
         def read(s: Snapshot) -> Value:
-            return s.values.get(name)
+            return coerce(s.values.get(name))
         return read
     bound = stale_after_s
 
     def read_fresh(s: Snapshot) -> Value:
-        stamp = s.stamps.get(name)
-        if stamp is not None and s.time_s - stamp > bound:
+        stamp: object = s.stamps.get(name)
+        if type(stamp) is not float and (isinstance(stamp, bool)
+                                         or not isinstance(stamp, numbers.Real)):
             return None
-        return s.values.get(name)
+        age = s.time_s - float(stamp)
+        if not age <= bound:  # also false for NaN
+            return None
+        return coerce(s.values.get(name))
     return read_fresh
 
 
@@ -864,6 +994,12 @@ def _fmt(value: Value) -> str:
 
 
 def _syntax_hint(text: str, msg: str) -> str:
+    for m in re.finditer(r"[0-9](?:\s*)([A-Za-z%°][A-Za-z%°/]*)", text):
+        word = m.group(1)
+        if word not in UNITS and word not in ("and", "or", "not"):
+            close = close_unit(word)
+            if close:
+                return f"{word!r} is not a unit; did you mean {close!r}?"
     if "never closed" in msg or "unmatched" in msg:
         return "check that every '(' has its ')'"
     if "=" in text and "==" not in text and re.search(r"[^<>!=]=[^=]", text):

@@ -38,6 +38,13 @@ from alligatr.mission.signals import RESERVED_ROOTS, TARGET_ALIASES, SignalTable
 from alligatr.mission.yamlsrc import Path_, SourceMap
 
 TIME_LIMIT_RULE = "time_limit"
+# The mission settings a guard may read, as the schema's defaults give them: enough to check a
+# guard's names and units when the mission itself could not be read.
+_DEFAULT_CONSTANTS = {
+    "field.width": 45.72, "field.length": 45.72, "field.altitude.min": 9.144,
+    "field.altitude.max": 18.288, "field.standoff": 9.144, "collection.coarse": 60.0,
+    "collection.fine": 30.0, "collection.joint": 20.0, "limits.mission_time": 480.0,
+}
 # `all` names every target in collect.target, so no target may be called that.
 RESERVED_TARGETS = RESERVED_ROOTS | {"all"}
 
@@ -116,18 +123,67 @@ def check_text(text: str, file: str = "<mission>",
     problems = schema.validate(schema.mission_schema(), doc.data, doc.source)
     if problems:
         result.diagnostics.extend(problems)
+        # The model cannot be built, but guards and plugin names stand on their own: check
+        # them too, so one misspelt key does not hide every other mistake.
+        result.diagnostics.extend(_salvage(doc.data, doc.source, resolver, problems))
         return _finish(result)
     data = schema.convert(schema.mission_schema(), doc.data)
     builder = _Builder(file, data, doc.data, doc.source, resolver)
     mission = builder.build()
     result.diagnostics.extend(builder.diags)
     if mission is not None:
-        result.diagnostics.extend(check.check_mission(mission, doc.source,
-                                                      structural_errors=bool(builder.errors)))
+        follows = getattr(resolver, "follows_focus", None)
+        result.diagnostics.extend(check.check_mission(
+            mission, structural_errors=bool(builder.errors),
+            follows_focus=(lambda ref: bool(follows(ref.kind, ref.name, ref.distribution)))
+            if follows is not None else None))
     if any(d.severity == "error" for d in result.diagnostics):
         mission = None
     result.mission = mission
     return _finish(result)
+
+
+def _salvage(raw: dict[str, Any], source: SourceMap, resolver: PluginResolver | None,
+             problems: list[Diagnostic]) -> list[Diagnostic]:
+    """Guard and plugin-name problems of a document the schema rejected.
+
+    Only parts the schema did not complain about are looked at, and only checks that need no
+    model: compiling each guard against the targets' names, and finding each motion plugin.
+    """
+    flagged = {d.span for d in problems}
+    targets = raw.get("targets")
+    names = [t for t in targets if isinstance(t, str)] if isinstance(targets, dict) else []
+    table = SignalTable(names, _DEFAULT_CONSTANTS)
+    out: list[Diagnostic] = []
+    phases = raw.get("phases")
+    if not isinstance(phases, dict):
+        return out
+    for pname, phase in phases.items():
+        if not isinstance(phase, dict):
+            continue
+        for i, t in enumerate(phase.get("transitions") or []):
+            path: Path_ = ("phases", pname, "transitions", i, "when")
+            when = t.get("when") if isinstance(t, dict) else None
+            if isinstance(when, str) and source.value(path) not in flagged:
+                try:
+                    compile_guard(when, table)
+                except GuardError as exc:
+                    out.append(Diagnostic(exc.code, "error", exc.message,
+                                          guard_span(source, path, exc.offset), exc.hint))
+        motion = phase.get("motion")
+        use = motion.get("use") if isinstance(motion, dict) else motion
+        find = getattr(resolver, "find", None)
+        if isinstance(use, str) and find is not None:
+            mpath: Path_ = ("phases", pname, "motion") + (("use",) if isinstance(motion, dict)
+                                                          else ())
+            distribution, _, name = use.rpartition(":")
+            try:
+                find("motions", name, distribution or None)
+            except Exception as exc:  # the registry's PluginError, reported as validate does
+                hint = getattr(exc, "hint", None) or "run alligatr-fsm plugins to list them"
+                code = "E403" if "distributions:" in str(exc) else "E400"
+                out.append(Diagnostic(code, "error", str(exc), source.value(mpath), hint))
+    return out
 
 
 def _finish(result: LoadResult) -> LoadResult:
@@ -139,15 +195,9 @@ def _finish(result: LoadResult) -> LoadResult:
 def guard_span(source: SourceMap, path: Path_, offset: int) -> Span:
     """The file position of character ``offset`` of the guard at ``path``.
 
-    Exact for guards written on one line, plain or quoted (escapes aside); for block and
-    multi-line scalars it is the scalar's start.
+    Exact in every YAML style: plain, quoted, block, over several lines, with escapes.
     """
-    span = source.value(path)
-    style = source.styles.get(tuple(path))
-    if (span.end_line is not None and span.end_line != span.line) or style in ("|", ">"):
-        return Span(span.file, span.line, span.col)
-    shift = 1 if style in ("'", '"') else 0
-    return Span(span.file, span.line, span.col + shift + offset)
+    return source.char_span(path, offset)
 
 
 def _suggest(name: str, options: list[str]) -> str:
@@ -401,6 +451,10 @@ class _Builder:
                 self.error("E203", f"safety rule target {r['to']!r} is not a phase",
                            (*rpath, "to"), _suggest(r["to"], phase_names))
                 continue
+            if "only" in r and "except" in r:
+                self.error("E103", f"safety rule {r['name']!r} has both only: and except:",
+                           (*rpath, "except"), "keep one: only: lists the phases the rule "
+                           "leaves, except: the phases it does not", key=True)
             except_ = self.phase_list(r.get("except", []), (*rpath, "except"), phase_names)
             if "only" in r:
                 applies = set(self.phase_list(r["only"], (*rpath, "only"), phase_names))

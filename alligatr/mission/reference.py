@@ -100,7 +100,9 @@ def guards_markdown() -> str:
     lines += [
         "",
         "Temporal functions count only ticks spent in the current phase: their history starts "
-        "again each time the phase is entered.",
+        "again each time the phase is entered. The engine evaluates every guard of the current "
+        "phase on every tick, and a temporal function is brought up to date even where `and` or "
+        "`or` would not need its value, so its history never skips a tick.",
         "",
         "## Signals of the drone",
         "",

@@ -205,6 +205,9 @@ def _diagnose(
             close = difflib.get_close_matches(str(key), allowed, n=1, cutoff=0.6)
             hint = (f"did you mean {close[0]!r}?" if close
                     else f"allowed here: {', '.join(allowed)}" if allowed else None)
+            if _split_guard_tail(instance, str(key)):
+                hint = ("a comma inside {...} ended the guard; quote it "
+                        "(when: 'held(..., 3 s)') or write the transition in block style")
             yield Diagnostic("E101", "error", f"{what}unknown key {key!r} in {name}",
                              source.key((*path, key)), hint)
         return
@@ -266,6 +269,17 @@ def _diagnose(
         return
     yield Diagnostic("E102", "error", f"{what}{name}: {err.message}", where,
                      schema.get("description"))
+
+
+def _split_guard_tail(mapping: Mapping[Any, Any], key: str) -> bool:
+    """Whether ``key`` looks like the rest of a guard that a flow mapping's comma cut off.
+
+    ``{to: coarse, when: held(focus.speed < 0.2 m/s, 3 s)}`` reads as the guard
+    ``held(focus.speed < 0.2 m/s`` and a key ``3 s)``.
+    """
+    if "when" not in mapping and "to" not in mapping:
+        return False
+    return ")" in key or key[:1].isdigit() or key.startswith(" ")
 
 
 def _matches_pattern(schema: Schema, key: str) -> bool:

@@ -13,6 +13,7 @@ or no next target, their signals are unknown, and so is any comparison that read
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -74,7 +75,11 @@ class Signal:
 
 
 TARGET = "<target>"
+# Telemetry older than this is unknown: the autopilot streams it at 4 Hz or more.
 TELEMETRY_STALE_S = 1.0
+# What the tracker computes is refreshed every planner tick; older than this, the tracker has
+# stopped, and its last word must not keep a transition firing.
+TRACKER_STALE_S = 2.0
 
 DRONE_SIGNALS: tuple[Signal, ...] = (
     Signal("drone.x", NumType(LENGTH), "East position in the field frame (origin at the field's "
@@ -101,11 +106,15 @@ DRONE_SIGNALS: tuple[Signal, ...] = (
            "unknown when the autopilot does not report it.", 5.0),
 )
 
-TARGET_SIGNALS: tuple[Signal, ...] = (
+def _from_tracker(*signals: Signal) -> tuple[Signal, ...]:
+    return tuple(dataclasses.replace(s, stale_after_s=TRACKER_STALE_S) for s in signals)
+
+
+TARGET_SIGNALS: tuple[Signal, ...] = _from_tracker(
     Signal(f"{TARGET}.in_view", BOOL, "Detected by a camera within the planner's estimate "
            "window.", implies={"lost": False, "seen": True}),
     Signal(f"{TARGET}.seen", BOOL, "Observed at least once: the target has an estimate."),
-    Signal(f"{TARGET}.lost", BOOL, "Seen before but not for longer than the tracker's lost "
+    Signal(f"{TARGET}.lost", BOOL, "Seen before, but not for longer than the tracker's lost "
            "timeout.", implies={"seen": True, "in_view": False}),
     Signal(f"{TARGET}.x", NumType(LENGTH), "East position of the latest estimate; unknown before "
            "the target is seen."),
@@ -133,13 +142,16 @@ TARGET_SIGNALS: tuple[Signal, ...] = (
 )
 
 GLOBAL_SIGNALS: tuple[Signal, ...] = (
+    # The engine's own timers: present on every tick, never stale.
     Signal("phase.elapsed", NumType(TIME), "Time since the current phase was entered."),
     Signal("mission.elapsed", NumType(TIME), "Time since the mission started (the take-off)."),
-    Signal("all_localized", BOOL, "Every target of the mission is localized."),
-    Signal("targets_in_view", NumType(NUMBER), "How many targets are in view now."),
-    Signal("joint_time", NumType(TIME), "Joint data gathered: time in a phase collecting joint "
-           "data with every target in view of its sensor at once."),
-    Signal("joint_done", BOOL, "joint_time has reached the mission's collection.joint."),
+    *_from_tracker(
+        Signal("all_localized", BOOL, "Every target of the mission is localized."),
+        Signal("targets_in_view", NumType(NUMBER), "How many targets are in view now."),
+        Signal("joint_time", NumType(TIME), "Joint data gathered: time in a phase collecting "
+               "joint data with every target in view of its sensor at once."),
+        Signal("joint_done", BOOL, "joint_time has reached the mission's collection.joint."),
+    ),
 )
 
 # Names that read a mission setting rather than the world: constant for a given mission, so a

@@ -47,13 +47,26 @@ class SourceMap:
 
     ``values[path]`` is the span of the value at ``path`` (a tuple of mapping keys and sequence
     indices); ``keys[path]`` is the span of the mapping key that introduces it. A scalar's span
-    also records its style, so the guard compiler can map a character of the text to a column.
+    also records its style, so the guard compiler can map a character of the text to a column:
+    :meth:`char_span` does so exactly, from the document's ``text``, the value's index range
+    in it (``ranges``) and what PyYAML read there (``scalars``).
     """
 
     file: str
     values: dict[Path_, Span] = field(default_factory=dict)
     keys: dict[Path_, Span] = field(default_factory=dict)
     styles: dict[Path_, str] = field(default_factory=dict)
+    text: str = ""
+    # The [start, end) character indices in ``text`` of the node at each path, as PyYAML
+    # marks them (a node with an anchor or a tag starts at it).
+    ranges: dict[Path_, tuple[int, int]] = field(default_factory=dict)
+    # Per scalar: the value PyYAML scanned (before any conversion to a number or a boolean),
+    # its style ("" for plain) and the start index of the collection holding it (-1 at the
+    # top), which sets a block scalar's indentation.
+    scalars: dict[Path_, tuple[str, str, int]] = field(default_factory=dict)
+    _mapped: dict[Path_, tuple[list[int], int] | None] = field(
+        default_factory=dict, init=False, repr=False, compare=False)
+    _lines: Lines | None = field(default=None, init=False, repr=False, compare=False)
 
     def value(self, path: Path_) -> Span:
         """The span of the value at ``path``, or of its nearest enclosing value."""
@@ -70,6 +83,55 @@ class SourceMap:
         if p in self.keys:
             return self.keys[p]
         return self.value(p)
+
+    def char_span(self, path: Path_, offset: int) -> Span:
+        """The file position of character ``offset`` of the scalar value at ``path``.
+
+        ``offset`` counts characters of the value as PyYAML constructed it: after folding line
+        breaks, stripping a block scalar's indentation and decoding escapes. A character that
+        an escape produced stands at the escape's backslash; a space or line break that
+        folding produced stands at the line break it replaced. An offset at or past the end
+        is the place just after the value (a quoted scalar's closing quote). Where the
+        scalar's text cannot be followed (no text, not a scalar), the answer is the value's
+        start, as for a negative offset.
+        """
+        p = tuple(path)
+        base = self.value(p)
+        start = Span(base.file, base.line, base.col)
+        mapped = self._map(p)
+        if mapped is None or offset < 0:
+            return start
+        indices, after = mapped
+        index = indices[offset] if offset < len(indices) else after
+        if self._lines is None:
+            self._lines = Lines(self.file, self.text)
+        return self._lines.at(index)
+
+    def char_indices(self, path: Path_) -> list[int] | None:
+        """The index in ``text`` of each character of the scalar value at ``path``.
+
+        None when the scalar's text cannot be followed exactly (see :meth:`char_span`).
+        """
+        mapped = self._map(tuple(path))
+        return None if mapped is None else list(mapped[0])
+
+    def _map(self, path: Path_) -> tuple[list[int], int] | None:
+        if path not in self._mapped:
+            self._mapped[path] = self._follow(path)
+        return self._mapped[path]
+
+    def _follow(self, path: Path_) -> tuple[list[int], int] | None:
+        if path not in self.scalars or path not in self.ranges or not self.text:
+            return None
+        value, style, parent = self.scalars[path]
+        start, end = self.ranges[path]
+        try:
+            chars, after = _scalar_chars(self.text, start, end, style, parent)
+        except (IndexError, ValueError):
+            return None
+        if "".join(c for c, _ in chars) != value:
+            return None
+        return [i for _, i in chars], after
 
 
 @dataclass
@@ -172,7 +234,7 @@ def parse(text: str, file: str) -> Document:
     Never raises for bad input: every problem becomes a diagnostic, and ``data`` is None when
     the document could not be read at all.
     """
-    source = SourceMap(file)
+    source = SourceMap(file, text=text)
     diags: list[Diagnostic] = []
     lines = Lines(file, text)
     if len(text.encode("utf-8")) > MAX_FILE_BYTES:
@@ -215,7 +277,7 @@ def parse(text: str, file: str) -> Document:
         return Document(None, source, diags)
     builder = _Builder(lines, source, diags)
     try:
-        data = builder.build(nodes[0], (), 0, ())
+        data = builder.build(nodes[0], (), 0, (), -1)
     except _Limit as limit:
         diags.append(limit.diagnostic)
         return Document(None, source, diags)
@@ -257,16 +319,36 @@ class _Builder:
         self.source = source
         self.diags = diags
         self.count = 0
+        # Aliases followed: a node object reached a second time (an alias or a merge).
+        self.aliases = 0
+        # The enclosing collection's start for each node, from where it is written (its first
+        # visit): an alias elsewhere must not change how its anchor's text is read.
+        self.parents: dict[int, int] = {}
         self.constructor = yaml.SafeLoader("")  # only its scalar constructors are used
 
-    def build(self, node: yaml.Node, path: Path_, depth: int, stack: tuple[int, ...]) -> Any:
+    def build(self, node: yaml.Node, path: Path_, depth: int, stack: tuple[int, ...],
+              parent: int) -> Any:
+        """The plain data of ``node``, found at ``path`` in a collection starting at ``parent``.
+
+        ``parent`` is the start index of the enclosing collection (-1 at the top): it sets
+        the indentation of a block scalar, which :meth:`SourceMap.char_span` needs.
+        """
+        if id(node) in self.parents:
+            self.aliases += 1
+        parent = self.parents.setdefault(id(node), parent)
         self.count += 1
         if self.count > MAX_NODES:
+            if self.aliases:
+                raise _Limit(Diagnostic(
+                    "E005", "error",
+                    f"document expands to more than {MAX_NODES} nodes (aliases are followed)",
+                    self.lines.span(node),
+                    "YAML aliases (*name) may not multiply the document; write the values out"))
             raise _Limit(Diagnostic(
-                "E005", "error",
-                f"document expands to more than {MAX_NODES} nodes (aliases are followed)",
+                "E005", "error", f"document has more than {MAX_NODES} nodes",
                 self.lines.span(node),
-                "YAML aliases (*name) may not multiply the document; write the values out"))
+                "mission files are small (the reference mission has about 400 nodes); check "
+                "what was pasted in"))
         if depth > MAX_DEPTH:
             raise _Limit(Diagnostic("E005", "error", "YAML nesting is too deep",
                                     self.lines.span(node),
@@ -278,6 +360,7 @@ class _Builder:
         span = self.lines.span(node)
         # The first place a path is seen wins: an alias must not move its anchor's position.
         self.source.values.setdefault(path, span)
+        self.source.ranges.setdefault(path, (node.start_mark.index, node.end_mark.index))
         if node.tag not in _CORE_TAGS:
             hint = "mission files use plain YAML values; remove the tag"
             if node.tag.startswith("!") and not node.tag.startswith("!!"):
@@ -287,8 +370,10 @@ class _Builder:
                 "E007", "error", f"YAML tag {_short_tag(node.tag)} is not allowed", span, hint))
             return None
         if isinstance(node, yaml.ScalarNode):
-            if isinstance(node.style, str) and node.style:
-                self.source.styles.setdefault(path, node.style)
+            style = node.style if isinstance(node.style, str) else ""
+            if style:
+                self.source.styles.setdefault(path, style)
+            self.source.scalars.setdefault(path, (node.value, style, parent))
             if node.tag == "tag:yaml.org,2002:timestamp":
                 return node.value
             try:
@@ -297,7 +382,8 @@ class _Builder:
                 return node.value
         inner = (*stack, id(node))
         if isinstance(node, yaml.SequenceNode):
-            return [self.build(item, (*path, i), depth + 1, inner)
+            here = node.start_mark.index
+            return [self.build(item, (*path, i), depth + 1, inner, here)
                     for i, item in enumerate(node.value)]
         assert isinstance(node, yaml.MappingNode)
         out: dict[Any, Any] = {}
@@ -305,7 +391,7 @@ class _Builder:
         merged: dict[Any, Any] = {}
         for key_node, value_node in node.value:
             if key_node.tag == "tag:yaml.org,2002:merge":
-                self._merge(value_node, path, depth, inner, merged)
+                self._merge(value_node, path, depth, inner, merged, node.start_mark.index)
                 continue
             if not isinstance(key_node, yaml.ScalarNode):
                 self.diags.append(Diagnostic(
@@ -333,16 +419,17 @@ class _Builder:
                 continue
             key_spans[key] = kspan
             self.source.keys.setdefault((*path, key), kspan)
-            out[key] = self.build(value_node, (*path, key), depth + 1, inner)
+            out[key] = self.build(value_node, (*path, key), depth + 1, inner,
+                                  node.start_mark.index)
         for k, v in merged.items():
             out.setdefault(k, v)
         return out
 
     def _merge(self, node: yaml.Node, path: Path_, depth: int, stack: tuple[int, ...],
-               into: dict[Any, Any]) -> None:
+               into: dict[Any, Any], parent: int) -> None:
         sources = node.value if isinstance(node, yaml.SequenceNode) else [node]
         for src in sources:
-            value = self.build(src, (*path, "\0merge"), depth + 1, stack)
+            value = self.build(src, (*path, "\0merge"), depth + 1, stack, parent)
             if not isinstance(value, dict):
                 self.diags.append(Diagnostic("E008", "error", "'<<' merges only mappings",
                                              self.lines.span(src),
@@ -350,6 +437,264 @@ class _Builder:
                 continue
             for k, v in value.items():
                 into.setdefault(k, v)
+
+
+# --- following a scalar's characters through its source ------------------------------------
+#
+# These mirror PyYAML's scanner (``yaml.scanner.Scanner.scan_plain``, ``scan_flow_scalar``
+# and ``scan_block_scalar``) step for step, but keep the source index of every character
+# they produce. ``SourceMap.char_span`` trusts the result only if it reproduces the value
+# PyYAML scanned, so a rule followed wrongly costs precision, never a wrong position.
+
+_BREAKS = "\r\n\x85\u2028\u2029"
+_END = "\0"  # what PyYAML's reader returns past the end of the text
+_LINE_END = _END + _BREAKS
+_ESCAPES = yaml.scanner.Scanner.ESCAPE_REPLACEMENTS
+_ESCAPE_CODES = yaml.scanner.Scanner.ESCAPE_CODES
+_HEX = frozenset("0123456789ABCDEFabcdef")
+
+_Chars = list[tuple[str, int]]
+
+
+class _Cursor:
+    """A read position in the text, with the column as PyYAML's reader counts it."""
+
+    def __init__(self, text: str, index: int) -> None:
+        self.text = text
+        self.i = index
+        line_start = max(text.rfind(c, 0, index) for c in _BREAKS) + 1
+        self.column = sum(1 for c in text[line_start:index] if c != "\ufeff")
+
+    def peek(self, ahead: int = 0) -> str:
+        j = self.i + ahead
+        return self.text[j] if j < len(self.text) else _END
+
+    def at_break(self) -> bool:
+        return self.peek() in _BREAKS
+
+    def forward(self, count: int = 1) -> None:
+        for _ in range(count):
+            if self.i >= len(self.text):
+                raise IndexError("past the end of the text")
+            ch = self.text[self.i]
+            self.i += 1
+            if ch in "\n\x85\u2028\u2029" or (ch == "\r" and self.peek() != "\n"):
+                self.column = 0
+            elif ch != "\ufeff":
+                self.column += 1
+
+    def line_break(self) -> tuple[str, int]:
+        """Consume one line break: what it reads as ("" if none) and where it stands."""
+        at = self.i
+        ch = self.peek()
+        if ch in "\r\n\x85":
+            self.forward(2 if self.text.startswith("\r\n", at) else 1)
+            return "\n", at
+        if ch in "\u2028\u2029":
+            self.forward()
+            return ch, at
+        return "", at
+
+
+def _scalar_chars(text: str, start: int, end: int, style: str, parent: int
+                  ) -> tuple[_Chars, int]:
+    """Each character of the scalar node spanning [start, end) with its index in ``text``.
+
+    Returns the characters and the index just after the value (where an error at its end
+    stands). ``parent`` is the start index of the enclosing collection, -1 at the top.
+
+    Raises:
+        ValueError: The text is not a scalar of ``style`` as PyYAML reads one.
+        IndexError: The scalar runs past the end of the text.
+    """
+    cur = _Cursor(text, _skip_properties(text, start))
+    out: _Chars = []
+    if style in ("'", '"'):
+        return out, _flow_chars(cur, style == '"', out)
+    if style in ("|", ">"):
+        return out, _block_chars(cur, style == ">", _indent_of(text, parent), out)
+    if style:
+        raise ValueError(f"unknown scalar style {style!r}")
+    while cur.i < end:
+        if cur.peek() == " " or cur.at_break():
+            _fold(cur, " ", out)
+        else:
+            out.append((cur.peek(), cur.i))
+            cur.forward()
+    return out, end
+
+
+def _skip_properties(text: str, index: int) -> int:
+    """The index of the node itself, past any anchor (&name) and tag (!tag) before it."""
+    cur = _Cursor(text, index)
+    while cur.peek() in "&!":
+        while cur.peek() not in " \t" + _LINE_END:
+            cur.forward()
+        while True:
+            if cur.peek() in " \t":
+                cur.forward()
+            elif cur.peek() == "#":
+                while cur.peek() not in _LINE_END:
+                    cur.forward()
+            elif cur.at_break():
+                cur.line_break()
+            else:
+                break
+    return cur.i
+
+
+def _indent_of(text: str, parent: int) -> int:
+    """The scanner's indentation inside the block collection starting at ``parent``."""
+    if parent < 0:
+        return -1
+    return _Cursor(text, _skip_properties(text, parent)).column
+
+
+def _fold(cur: _Cursor, blanks: str, out: _Chars) -> None:
+    """Blanks and line breaks between two runs of text.
+
+    As ``scan_plain_spaces`` and ``scan_flow_scalar_spaces``: blanks inside a line stay; a line
+    break and the next line's indentation fold to one space, or to the empty lines' breaks if
+    there are any.
+    """
+    first = cur.i
+    while cur.peek() in blanks:
+        cur.forward()
+    if not cur.at_break():
+        out.extend((cur.text[k], k) for k in range(first, cur.i))
+        return
+    line_break = cur.line_break()
+    breaks = _breaks(cur, blanks)
+    if line_break[0] != "\n":
+        out.append(line_break)
+    elif not breaks:
+        out.append((" ", line_break[1]))
+    out.extend(breaks)
+
+
+def _breaks(cur: _Cursor, blanks: str) -> _Chars:
+    """Empty lines after a line break: each reads as its break, indentation dropped."""
+    found: _Chars = []
+    while True:
+        while cur.peek() in blanks:
+            cur.forward()
+        if not cur.at_break():
+            return found
+        found.append(cur.line_break())
+
+
+def _flow_chars(cur: _Cursor, double: bool, out: _Chars) -> int:
+    quote = cur.peek()
+    if quote != ('"' if double else "'"):
+        raise ValueError("not a quoted scalar")
+    cur.forward()
+    while True:
+        ch = cur.peek()
+        if ch == _END:
+            raise ValueError("unterminated quoted scalar")
+        if not double and ch == "'" and cur.peek(1) == "'":
+            out.append(("'", cur.i))
+            cur.forward(2)
+        elif ch == quote:
+            return cur.i
+        elif ch in " \t" or cur.at_break():
+            _fold(cur, " \t", out)
+        elif double and ch == "\\":
+            _escape(cur, out)
+        else:
+            out.append((ch, cur.i))
+            cur.forward()
+
+
+def _escape(cur: _Cursor, out: _Chars) -> None:
+    at = cur.i
+    cur.forward()
+    ch = cur.peek()
+    if ch in _ESCAPES:
+        out.append((_ESCAPES[ch], at))
+        cur.forward()
+    elif ch in _ESCAPE_CODES:
+        cur.forward()
+        digits = cur.text[cur.i:cur.i + _ESCAPE_CODES[ch]]
+        if len(digits) != _ESCAPE_CODES[ch] or not set(digits) <= _HEX:
+            raise ValueError("bad escape")
+        out.append((chr(int(digits, 16)), at))
+        cur.forward(len(digits))
+    elif cur.at_break():  # an escaped line break joins the lines
+        cur.line_break()
+        out.extend(_breaks(cur, " \t"))
+    else:
+        raise ValueError("unknown escape")
+
+
+def _block_chars(cur: _Cursor, folded: bool, parent_indent: int, out: _Chars) -> int:
+    if cur.peek() not in "|>":
+        raise ValueError("not a block scalar")
+    cur.forward()
+    chomping: bool | None = None
+    increment: int | None = None
+    for _ in range(2):
+        ch = cur.peek()
+        if ch in "+-" and chomping is None:
+            chomping = ch == "+"
+            cur.forward()
+        elif ch in "123456789" and increment is None:
+            increment = int(ch)
+            cur.forward()
+    while cur.peek() == " ":
+        cur.forward()
+    if cur.peek() == "#":
+        while cur.peek() not in _LINE_END:
+            cur.forward()
+    cur.line_break()
+    min_indent = max(parent_indent + 1, 1)
+    if increment is None:
+        breaks: _Chars = []
+        widest = 0
+        while cur.peek() == " " or cur.at_break():
+            if cur.peek() == " ":
+                cur.forward()
+                widest = max(widest, cur.column)
+            else:
+                breaks.append(cur.line_break())
+        indent = max(min_indent, widest)
+    else:
+        indent = min_indent + increment - 1
+        breaks = _block_breaks(cur, indent)
+    line_break = ("", cur.i)
+    while cur.column == indent and cur.peek() != _END:
+        out.extend(breaks)
+        leading_non_space = cur.peek() not in " \t"
+        while cur.peek() not in _LINE_END:
+            out.append((cur.peek(), cur.i))
+            cur.forward()
+        line_break = cur.line_break()
+        breaks = _block_breaks(cur, indent)
+        if cur.column != indent or cur.peek() == _END:
+            break
+        if folded and line_break[0] == "\n" and leading_non_space and cur.peek() not in " \t":
+            if not breaks:
+                out.append((" ", line_break[1]))
+        elif line_break[0]:
+            out.append(line_break)
+    after = out[-1][1] + 1 if out else cur.i
+    if chomping is not False and line_break[0]:
+        out.append(line_break)
+    if chomping is True:
+        out.extend(breaks)
+    return after
+
+
+def _block_breaks(cur: _Cursor, indent: int) -> _Chars:
+    """Empty lines inside a block scalar (``scan_block_scalar_breaks``)."""
+    found: _Chars = []
+    while cur.column < indent and cur.peek() == " ":
+        cur.forward()
+    while cur.at_break():
+        found.append(cur.line_break())
+        while cur.column < indent and cur.peek() == " ":
+            cur.forward()
+    return found
 
 
 def _short_tag(tag: str) -> str:

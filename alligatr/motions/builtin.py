@@ -20,7 +20,7 @@ import difflib
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
-from typing import Any, ClassVar, Literal, Protocol
+from typing import Any, ClassVar, Literal, NamedTuple, Protocol
 
 from alligatr.api import MotionContext, ParamProblem, Setpoint, TargetView
 from alligatr.errors import PluginError
@@ -141,12 +141,13 @@ def _boustrophedon(field: Field, start: XY, spacing_m: float) -> tuple[list[XY],
     legs_along_x = field.width_m >= field.length_m
     leg_m, span_m = ((field.width_m, field.length_m) if legs_along_x
                      else (field.length_m, field.width_m))
-    if spacing_m >= span_m:
+    count = _leg_count(field, spacing_m)
+    if count > _MAX_LEGS:
+        raise ValueError(f"{_legs(count)} legs of {spacing_m:.3g} m; the footprint is too small")
+    if count == 1:
         offsets = [span_m / 2.0]
     else:
-        count = math.ceil(span_m / spacing_m)
-        if count > _MAX_LEGS:
-            raise ValueError(f"{count} legs of {spacing_m:.3g} m; the footprint is too small")
+        count = int(count)
         # Spreading ceil(span / spacing) legs evenly makes the gaps at most one spacing.
         gap_m = (span_m - spacing_m) / (count - 1)
         offsets = [spacing_m / 2.0 + i * gap_m for i in range(count)]
@@ -156,6 +157,24 @@ def _boustrophedon(field: Field, start: XY, spacing_m: float) -> tuple[list[XY],
             du, dv = (u, v) if legs_along_x else (v, u)
             waypoints.append((corner[0] + sign_x * du, corner[1] + sign_y * dv))
     return waypoints, (0.0 if legs_along_x else math.pi / 2.0)
+
+
+def _leg_count(field: Field, spacing_m: float) -> float:
+    """How many legs :func:`_boustrophedon` lays ``spacing_m`` apart over ``field``.
+
+    The legs run along the longer side, so they are spread across the shorter one; a field
+    narrower than one spacing takes one. Infinite for a spacing of zero.
+    """
+    span_m = min(field.width_m, field.length_m)
+    if spacing_m >= span_m:
+        return 1
+    if spacing_m <= 0.0:
+        return math.inf
+    return math.ceil(span_m / spacing_m)
+
+
+def _legs(count: float) -> str:
+    return "infinitely many" if math.isinf(count) else str(int(count))
 
 
 def _image_extents(points: Sequence[XY], yaw_rad: float) -> tuple[XY, float, float]:
@@ -367,6 +386,15 @@ class GotoCenter(_Motion):
         return Setpoint(x, y, altitude_m, speed_mps=self._speed_mps)
 
 
+class _Pattern(NamedTuple):
+    """A lawnmower's geometry: what ``start`` flies and ``check`` checks."""
+
+    altitude_m: float
+    swath_m: float  # the footprint's width across the legs
+    spacing_m: float  # between neighbouring legs: the swath less the overlap
+    wide_is_x: bool  # the image's x-axis lies across the legs
+
+
 class Lawnmower(_Motion):
     """Search: a boustrophedon over the whole field, from the corner nearest the drone.
 
@@ -415,22 +443,53 @@ class Lawnmower(_Motion):
         """The index in ``waypoints`` of the waypoint being flown to."""
         return self._index
 
-    def _reset(self, ctx: MotionContext) -> None:
-        field = ctx.field
-        self._altitude_m = (field.altitude_max_m if self._altitude_param_m is None
-                            else self._altitude_param_m)
-        along_x_m, along_y_m = self._sensor(ctx).footprint_m(self._altitude_m)
+    def check(self, mission: _MissionView) -> list[ParamProblem]:
+        """As for every primitive, and a footprint too small to sweep the field with.
+
+        The pattern is the one ``start`` will build, from the mission's field and sensor at
+        the search altitude: a sensor whose field of view needs more than the leg limit
+        would fail at the first step, so ``validate`` reports it instead.
+        """
+        problems = super().check(mission)
+        name = str(self._params["sensor"])
+        sensor = mission.sensors.get(name)
+        if sensor is None:
+            return problems  # reported as an unknown sensor
+        pattern = self._pattern(mission.field, sensor)
+        legs = _leg_count(mission.field, pattern.spacing_m)
+        if legs > _MAX_LEGS:
+            problems.append(ParamProblem(
+                "sensor",
+                f"the field of view of sensor {name!r} is too small to sweep the field: at "
+                f"{format_quantity(pattern.altitude_m, LENGTH)} its footprint is "
+                f"{format_quantity(pattern.swath_m, LENGTH)} wide, so the lawnmower would "
+                f"fly {_legs(legs)} legs; at most {_MAX_LEGS} are allowed",
+                f"check sensors.{name}.fov (in degrees, such as [102 deg, 67 deg]) or search "
+                "higher"))
+        return problems
+
+    def _pattern(self, field: Field, sensor: Sensor) -> _Pattern:
+        """The altitude, swath and spacing of the legs for ``field`` and ``sensor``."""
+        altitude_m = (field.altitude_max_m if self._altitude_param_m is None
+                      else self._altitude_param_m)
+        along_x_m, along_y_m = sensor.footprint_m(altitude_m)
         # The image axis with the wider footprint goes across the legs: the swath is then as
         # wide as the camera allows, so the field takes the fewest legs and the least time. A
         # multirotor flies sideways as well as forwards, and along the leg the footprint only
         # has to outrun the drone, which at 30 frames a second it does by far.
         wide_is_x = along_x_m >= along_y_m
         swath_m = along_x_m if wide_is_x else along_y_m
+        return _Pattern(altitude_m, swath_m, swath_m * (1.0 - self._overlap), wide_is_x)
+
+    def _reset(self, ctx: MotionContext) -> None:
+        field = ctx.field
+        pattern = self._pattern(field, self._sensor(ctx))
+        self._altitude_m = pattern.altitude_m
         self._waypoints, leg_rad = _boustrophedon(
-            field, (ctx.drone.x_m, ctx.drone.y_m), swath_m * (1.0 - self._overlap))
+            field, (ctx.drone.x_m, ctx.drone.y_m), pattern.spacing_m)
         # One heading for the whole pattern: the footprint is symmetric, so flying the return
         # legs backwards covers the same ground and spares a half-turn at every leg's end.
-        self._yaw_rad = wrap_angle(leg_rad + (math.pi / 2.0 if wide_is_x else 0.0))
+        self._yaw_rad = wrap_angle(leg_rad + (math.pi / 2.0 if pattern.wide_is_x else 0.0))
         self._index = 0
 
     def _setpoint(self, ctx: MotionContext, dt_s: float) -> Setpoint:

@@ -1,4 +1,5 @@
 import textwrap
+from pathlib import Path
 
 import pytest
 from support import DONE, PREAMBLE
@@ -76,8 +77,70 @@ def test_overlapping_guards_towards_the_same_phase_are_fine():
 
 def test_a_transition_after_an_always_true_guard_is_shadowed():
     assert codes(phase_with("true", "focus.lost")) == ["W301"]
-    assert codes(phase_with("drone.in_bounds or not drone.in_bounds", "focus.lost")) == ["W301"]
-    assert codes(phase_with("drone.x < 3 m or drone.x >= 3 m", "focus.lost")) == ["W301"]
+    assert codes(phase_with("1 m < 2 m", "focus.lost")) == ["W301"]
+
+
+def test_a_transition_whose_guard_implies_an_earlier_one_can_never_fire():
+    assert codes(phase_with("focus.speed < 1 m/s", "focus.speed < 0.5 m/s")) == ["W301"]
+    assert codes(phase_with("focus.moving", "focus.lost", "focus.moving and drone.in_band")) == [
+        "W301"]
+
+
+def test_a_tautology_over_signals_shadows_nothing_while_they_can_be_unknown():
+    # Both are true whenever drone.x is known; while it is unknown, the later one can fire.
+    assert codes(phase_with("drone.x < 3 m or drone.x >= 3 m", "focus.lost")) == ["W302"]
+    assert codes(phase_with("focus.speed < 0.2 m/s or focus.speed >= 0.2 m/s",
+                            "focus.lost")) == []  # speed is unknown exactly while lost
+
+
+def test_held_warms_up_so_a_wait_does_not_shadow_what_follows():
+    assert codes(phase_with("held(true, 5 s)", "focus.lost")) == ["W302"]
+
+
+def test_a_condition_compared_with_true_and_false_is_exclusive():
+    assert codes(phase_with("focus.lost == true", "focus.lost == false")) == []
+
+
+def test_a_transition_dead_behind_a_safety_rule_is_reported():
+    text = phase_with("not drone.in_bounds", "focus.lost") + (
+        "safety:\n  - {name: out, to: done, when: not drone.in_bounds, only: [a]}\n")
+    [d] = validate_text(text, "t.yaml").diagnostics
+    assert d.code == "W301"
+    assert "'out'" in d.message
+
+
+def test_safety_rules_that_are_always_or_never_true_or_leave_their_destination_warn():
+    base = phase_with("focus.lost")
+    always = codes(base + "safety:\n  - {name: r, to: done, when: 'true'}\n")
+    assert always.count("W304") == 1
+    assert set(always) == {"W301", "W304"}  # and every covered phase's own transitions die
+    assert codes(base + "safety:\n  - {name: r, to: done, when: '1 s > 2 s'}\n") == ["W303"]
+    assert codes(base + "safety:\n  - {name: r, to: b, when: not drone.in_bounds, "
+                        "only: [a, b]}\n") == ["W305"]
+
+
+def test_a_rule_with_both_only_and_except_is_an_error():
+    text = phase_with("focus.lost") + (
+        "safety:\n  - {name: r, to: b, when: not drone.in_bounds, only: [a], except: [start]}\n")
+    assert codes(text) == ["E103"]
+
+
+def test_guards_with_too_many_combinations_are_left_unanalysed():
+    from alligatr.mission.check import MAX_COMBINATIONS, _Analysis
+    from alligatr.mission.guards import compile_guard
+    from alligatr.mission.signals import SignalTable
+
+    table = SignalTable(["rgv_a"], {})
+    ranges = " and ".join(f"(1 m < drone.{a} < 2 m or 3 m < drone.{a} < 4 m)"
+                          for a in ("x", "y", "altitude", "home_distance"))
+    big = compile_guard(f"rgv_a.stopped and rgv_a.moving and {ranges}", table)
+    analysis = _Analysis(table, big.logic)
+    assert not analysis.decided
+    assert not analysis.never_true()  # undecided claims nothing
+    small = _Analysis(table, compile_guard("rgv_a.stopped and rgv_a.moving", table).logic)
+    assert small.decided
+    assert small.never_true()
+    assert MAX_COMBINATIONS < 10_000
 
 
 @pytest.mark.parametrize("guard", ["false", "drone.x < 3 m and drone.x > 5 m",
@@ -187,3 +250,15 @@ def test_a_phase_flying_a_primitive_that_follows_the_focus_needs_one():
     assert "flies orbit, which follows the focus" in d.message
     assert codes(text.replace("{to: a, when: drone.in_bounds}",
                               "{to: a, when: drone.in_bounds, focus: rgv_b}")) == []
+
+
+def test_a_schema_error_does_not_hide_guard_and_plugin_mistakes():
+    text = Path("missions/alligatr.yaml").read_text(encoding="utf-8")
+    text = text.replace("mission: alligatr\n", "mission: alligatr\ncolour: red\n", 1)
+    text = text.replace("when: focus.lost\n", "when: focus.lostt\n", 1)
+    text = text.replace("{use: orbit,", "{use: orbitt,", 1)
+    result = validate_text(text, "m.yaml")
+    assert sorted(d.code for d in result.diagnostics) == ["E101", "E301", "E400"]
+    e301 = next(d for d in result.diagnostics if d.code == "E301")
+    assert e301.hint == "did you mean 'focus.lost'?"
+    assert result.mission is None

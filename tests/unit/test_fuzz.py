@@ -476,7 +476,9 @@ def _extend(inner: st.SearchStrategy[tuple[str, Eval]]) -> st.SearchStrategy[tup
         return (f"held({t[0]}, 3 s)", lambda env: None if t[1](env) is None else False)
 
     def recently(t: tuple[str, Eval]) -> tuple[str, Eval]:
-        return (f"recently({t[0]}, 2 s)", lambda env: t[1](env))
+        # On its first tick, recently() is true if its condition is, and otherwise unknown: the
+        # phase is younger than its window.
+        return (f"recently({t[0]}, 2 s)", lambda env: True if t[1](env) is True else None)
 
     def equal(ab: tuple[tuple[str, Eval], tuple[str, Eval]]) -> tuple[str, Eval]:
         (ta, ea), (tb, eb) = ab
@@ -544,5 +546,5 @@ def test_well_typed_guards_compile_and_evaluate_as_specified(
     for _ in range(3):
         env = data.draw(environments(guard))
         guard.reset()
-        got = guard(Snapshot(data.draw(st.floats(0, 1e6)), env))
+        got = guard(Snapshot.at(data.draw(st.floats(0, 1e6)), env))
         assert got is reference(env), f"{text} on {env}: got {got}, expected {reference(env)}"

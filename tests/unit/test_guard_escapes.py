@@ -210,7 +210,7 @@ def test_python_tag_as_guard_never_runs(reference: str, registry: Registry,
 def test_accepted_guards_still_evaluate(table: SignalTable) -> None:
     """The suite is not vacuous: the same compiler accepts and evaluates real guards."""
     guard = compile_guard("held(focus.speed < 0.2 m/s, 3 s) and not focus.lost", table)
-    snap = Snapshot(0.0, {"focus.speed": 0.1, "focus.lost": False})
+    snap = Snapshot.at(0.0, {"focus.speed": 0.1, "focus.lost": False})
     assert guard(snap) is False  # held() has not held for 3 s yet
-    assert guard(Snapshot(3.5, {"focus.speed": 0.1, "focus.lost": False})) is True
-    assert guard(Snapshot(4.0, {"focus.lost": False})) is None
+    assert guard(Snapshot.at(3.5, {"focus.speed": 0.1, "focus.lost": False})) is True
+    assert guard(Snapshot.at(4.0, {"focus.lost": False})) is None

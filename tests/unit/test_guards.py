@@ -16,7 +16,8 @@ def g(text):
 
 
 def snap(t=0.0, **values):
-    return Snapshot(t, {k.replace("__", "."): v for k, v in values.items()})
+    """A snapshot at ``t`` whose values are all fresh (``a__b`` names signal ``a.b``)."""
+    return Snapshot.at(t, {k.replace("__", "."): v for k, v in values.items()})
 
 
 def error(text):
@@ -52,6 +53,29 @@ def test_a_stale_signal_is_unknown_and_a_fresh_one_is_read():
     assert guard(fresh) is True
     assert guard(stale) is None
     assert g("not (drone.altitude < field.altitude.min)")(stale) is None
+
+
+def test_a_signal_that_can_go_stale_is_unknown_without_a_stamp():
+    unstamped = Snapshot(1000.0, {"drone.altitude": 10.0, "rgv_a.in_view": True,
+                                  "phase.elapsed": 5.0})
+    assert g("drone.altitude > 1 m")(unstamped) is None
+    assert g("rgv_a.in_view")(unstamped) is None  # a silent tracker is not a true in_view
+    assert g("phase.elapsed > 1 s")(unstamped) is True  # the engine's own timers never age
+    assert g("drone.altitude > 1 m")(Snapshot(1.0, {"drone.altitude": 10.0},
+                                              {"drone.altitude": "now"})) is None
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, "3", b"3", [3.0], None, True])
+def test_a_number_signal_of_the_wrong_kind_is_unknown(value):
+    assert g("drone.x < 3 m")(snap(drone__x=value)) is None
+    assert g("not (drone.x >= 3 m)")(snap(drone__x=value)) is None
+    assert g("min(100 m, drone.x) < 200 m")(snap(drone__x=value)) is None
+
+
+@pytest.mark.parametrize("value", [1, 0, 1.0, "true", None, math.nan])
+def test_a_boolean_signal_of_the_wrong_kind_is_unknown(value):
+    assert g("drone.in_bounds")(snap(drone__in_bounds=value)) is None
+    assert g("not drone.in_bounds")(snap(drone__in_bounds=value)) is None
 
 
 def test_mission_settings_are_folded_and_not_read():
@@ -106,11 +130,45 @@ def test_recently_bridges_a_short_gap():
     assert guard(snap(3.0)) is None
 
 
-def test_each_compilation_has_its_own_temporal_state():
-    a, b = g("held(drone.in_bounds, 1 s)"), g("held(drone.in_bounds, 1 s)")
-    a(snap(0, drone__in_bounds=True))
-    assert a(snap(1, drone__in_bounds=True)) is True
-    assert b(snap(1, drone__in_bounds=True)) is False
+def test_recently_is_unknown_until_the_phase_is_as_old_as_its_window():
+    lost_for_5s = g("not recently(focus.in_view, 5 s)")
+    results = [lost_for_5s(snap(t, focus__in_view=False)) for t in (0, 2, 4.9, 5.0, 6)]
+    assert results == [None, None, None, True, True]
+    assert g("recently(focus.in_view, 5 s)")(snap(1.0)) is None
+
+
+def test_held_keeps_its_history_when_and_skips_it():
+    # The first operand is false at t=1 and t=2, so `and` never reaches held() there; held must
+    # still see that focus.stopped was false then.
+    guard = g("drone.in_bounds and held(focus.stopped, 3 s)")
+    ticks = [(0, True, True), (1, False, False), (2, False, False), (3.5, True, True),
+             (5.0, True, True), (6.5, True, True)]
+    results = [guard(snap(t, drone__in_bounds=a, focus__stopped=b)) for t, a, b in ticks]
+    assert results == [False, False, False, False, False, True]
+
+
+def test_nested_temporal_functions_update_inner_first():
+    guard = g("held(recently(rgv_a.in_view, 1 s), 2 s)")
+    seen = [guard(snap(t, rgv_a__in_view=t < 0.5 or 1.0 <= t <= 1.2 or t >= 1.9))
+            for t in (0, 0.5, 1.0, 1.5, 2.0, 2.5)]
+    # recently() stays true from 0 to 2.5 (no gap longer than 1 s), so held() fires at 2.0.
+    assert seen == [False, False, False, False, True, True]
+
+
+def test_each_run_keeps_its_own_temporal_state():
+    guard = g("held(drone.in_bounds, 1 s)")
+    first, second = guard.new_state(), guard.new_state()
+    guard(snap(0, drone__in_bounds=True), first)
+    assert guard(snap(1, drone__in_bounds=True), first) is True
+    assert guard(snap(1, drone__in_bounds=True), second) is False
+    first.reset()
+    assert guard(snap(2, drone__in_bounds=True), first) is False
+
+
+def test_guards_hash_and_compare_by_identity():
+    a, b = g("drone.in_bounds"), g("drone.in_bounds")
+    assert a != b
+    assert len({a, b, a}) == 2
 
 
 def test_constant_guards_are_recognised():
@@ -147,6 +205,12 @@ def test_constant_guards_are_recognised():
         ("drone.x = 3 m", "E300", 8, "syntax"),
         ("", "E300", 0, "empty"),
         ("held", "E306", 0, "is a function"),
+        ("(5 m).x > 1 m", "E304", 0, "attributes may be read only"),
+        ("5 m(1) > 1 m", "E304", 0, "cannot be called"),
+        ("drone.x > 0x" + "f" * 30, "E305", 10, "too large"),
+        ("drone.x > 1e9 km", "E305", 10, "too large"),
+        ("drone.x > \u0663\u0660 ft", "E304", 10, "not allowed"),
+        ("drone.x > 5or drone.in_band", "E300", 10, "syntax"),
     ],
 )
 def test_guard_errors_say_what_and_where(guard, code, offset, fragment):
@@ -228,6 +292,19 @@ def test_compilation_raises_only_guard_errors_and_evaluation_never_raises(text, 
         assert result is guard.constant
 
 
-def test_evaluation_with_nan_and_infinity_is_decided_without_raising():
-    assert g("drone.x < 3 m")(snap(drone__x=math.nan)) is False
-    assert g("drone.x - drone.x > 0 m")(snap(drone__x=math.inf)) is None
+def test_arithmetic_that_overflows_is_unknown():
+    assert g("drone.x * drone.x * drone.x > 1 m * 1 m * 1 m")(snap(drone__x=1e300)) is None
+
+
+@pytest.mark.parametrize(("guard", "typo", "unit"), [("phase.elapsed > 60 sec", "sec", "s"),
+                                                     ("drone.x > 3 feet", "feet", "ft")])
+def test_a_misspelt_unit_in_a_guard_suggests_the_right_one(guard, typo, unit):
+    err = error(guard)
+    assert err.code == "E300"
+    assert err.hint == f"{typo!r} is not a unit; did you mean {unit!r}?"
+
+
+def test_comparing_a_condition_with_a_constant_is_the_condition_itself():
+    assert g("focus.lost == true").logic == g("focus.lost").logic
+    assert g("focus.lost == false").logic == g("not focus.lost").logic
+    assert g("focus.lost != true").logic == g("not focus.lost").logic

@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Sequence
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
@@ -27,6 +28,7 @@ from alligatr.motions.builtin import (
     ReturnHome,
     Trail,
 )
+from alligatr.validation import validate_text
 
 FT = 0.3048
 SIDE = 150 * FT  # 45.72 m
@@ -679,3 +681,67 @@ def test_every_primitive_returns_finite_setpoints_for_any_state(
         assert all(math.isfinite(v) for v in (sp.x_m, sp.y_m, sp.z_m))
         assert sp.yaw_rad is None or math.isfinite(sp.yaw_rad)
         assert sp.speed_mps is None or (math.isfinite(sp.speed_mps) and sp.speed_mps > 0)
+
+
+# --- lawnmower: a footprint too small is found by check, not in flight ----------------------
+
+
+def narrow(fov_deg: float) -> Sensor:
+    return Sensor("narrow", (2304, 1296), (math.radians(fov_deg), math.radians(fov_deg)), 30.0,
+                  (0.0, 0.0, 0.0), None, SPAN)
+
+
+def test_lawnmower_check_reports_a_field_of_view_too_small_to_sweep_the_field() -> None:
+    mission = SimpleNamespace(field=FIELD, sensors={"narrow": narrow(0.001)})
+    mower = build(Lawnmower, sensor="narrow", altitude="50 ft")
+
+    [problem] = mower.check(mission)
+
+    assert problem.param == "sensor"
+    assert problem.code == "E404"
+    assert "field of view of sensor 'narrow' is too small" in problem.message
+    assert "at most 10000" in problem.message
+    assert "sensors.narrow.fov" in problem.hint
+    ctx = MotionContext(0.0, DroneState(0.0, 0.0, 0.0), FIELD, {}, None, mission.sensors)
+    with pytest.raises(ValueError, match="footprint is too small"):
+        mower.step(ctx)
+
+
+@settings(max_examples=200, deadline=None)
+@given(fov_deg=st.floats(min_value=1e-4, max_value=5.0),
+       altitude_ft=st.floats(min_value=30.0, max_value=60.0),
+       overlap=st.floats(min_value=0.0, max_value=0.9))
+def test_lawnmower_check_reports_exactly_the_patterns_start_cannot_build(
+        fov_deg: float, altitude_ft: float, overlap: float) -> None:
+    sensors = {"narrow": narrow(fov_deg)}
+    mower = build(Lawnmower, sensor="narrow", altitude=f"{altitude_ft!r} ft",
+                  overlap=repr(overlap))
+    ctx = MotionContext(0.0, DroneState(0.0, 0.0, 0.0), FIELD, {}, None, sensors)
+
+    reported = bool(mower.check(SimpleNamespace(field=FIELD, sensors=sensors)))
+    try:
+        mower.step(ctx)
+        failed = False
+    except ValueError:
+        failed = True
+
+    assert reported == failed
+
+
+def test_validate_reports_a_lawnmower_footprint_too_small_at_its_sensor() -> None:
+    text = (Path(__file__).resolve().parents[2] / "missions" / "alligatr.yaml").read_text(
+        encoding="utf-8")
+    tiny = text.replace("fov: [66 deg, 41 deg]", "fov: [0.001 deg, 0.001 deg]").replace(
+        "{use: lawnmower, sensor: primary", "{use: lawnmower, sensor: secondary")
+    assert tiny.count("0.001 deg") == 2
+    assert "sensor: secondary, altitude: 50 ft" in tiny
+
+    result = validate_text(tiny, "m.yaml")
+
+    assert [d.code for d in result.errors] == ["E404"], [d.format() for d in result.errors]
+    [d] = result.errors
+    lines = tiny.splitlines()
+    line = next(i for i, x in enumerate(lines, 1) if "use: lawnmower" in x)
+    assert d.span is not None
+    assert (d.span.line, d.span.col) == (line, lines[line - 1].index("secondary") + 1)
+    assert "field of view" in d.message

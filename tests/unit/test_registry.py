@@ -19,7 +19,8 @@ from pathlib import Path
 import pytest
 
 from alligatr import cli
-from alligatr.errors import Diagnostic, PluginError
+from alligatr.errors import Diagnostic, PluginError, Span
+from alligatr.mission.yamlsrc import SourceMap
 from alligatr.registry import Registry
 from alligatr.validation import validate_path, validate_text
 
@@ -57,6 +58,29 @@ class Plugin:
 
     def __init__(self, params):
         raise ValueError("cannot build offline")
+'''
+EXITS_AT_IMPORT = '''
+import sys
+sys.exit(7)
+'''
+EXITS_IN_CONSTRUCTOR = '''
+class Plugin:
+    description = "a plugin whose constructor ends the process"
+    params_schema = {"type": "object"}
+
+    def __init__(self, params):
+        raise SystemExit(9)
+'''
+COUNTS_CONSTRUCTIONS = '''
+BUILT = []
+
+
+class Plugin:
+    description = "a plugin that records each construction"
+    params_schema = {"type": "object", "properties": {"altitude": {"x-quantity": "length"}}}
+
+    def __init__(self, params):
+        BUILT.append(dict(params))
 '''
 
 
@@ -283,6 +307,146 @@ def test_a_constructor_that_raises_is_a_plugin_error_with_the_traceback(site: Si
     assert "cannot build offline" in err.details
 
 
+def test_a_plugin_module_that_calls_sys_exit_is_a_plugin_error_not_an_exit(site: Site) -> None:
+    mod = site.module("quitter", EXITS_AT_IMPORT)
+    site.dist("abrupt", motions={"quit": f"{mod}:Plugin"})
+    registry = Registry(distributions=site.distributions())
+
+    with pytest.raises(PluginError) as caught:
+        registry.load(registry.find("motions", "quit"))
+
+    assert "failed to import: SystemExit: 7" in str(caught.value)
+    assert caught.value.details is not None
+    assert "SystemExit: 7" in caught.value.details
+
+
+def test_a_constructor_that_raises_system_exit_is_a_plugin_error(site: Site) -> None:
+    mod = site.module("ctor_exit", EXITS_IN_CONSTRUCTOR)
+    site.dist("abrupt", motions={"quit": f"{mod}:Plugin"})
+    registry = Registry(distributions=site.distributions())
+
+    with pytest.raises(PluginError) as caught:
+        registry.build(registry.find("motions", "quit"), {})
+
+    assert "could not be built: SystemExit: 9" in str(caught.value)
+    assert caught.value.details is not None
+
+
+def test_keyboard_interrupt_in_a_plugin_still_interrupts(site: Site) -> None:
+    mod = site.module("ctrl_c", "raise KeyboardInterrupt\n")
+    site.dist("abrupt", motions={"quit": f"{mod}:Plugin"})
+    registry = Registry(distributions=site.distributions())
+
+    with pytest.raises(KeyboardInterrupt):
+        registry.load(registry.find("motions", "quit"))
+
+
+@pytest.mark.parametrize(("source", "words"), [
+    (EXITS_AT_IMPORT, "SystemExit: 7"), (EXITS_IN_CONSTRUCTOR, "SystemExit: 9")],
+    ids=["at import", "in the constructor"])
+def test_validate_and_the_cli_report_a_plugin_that_exits_as_e402(
+        site: Site, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        tmp_path: Path, source: str, words: str) -> None:
+    mod = site.module("exits", source)
+    site.dist("abrupt", motions={"quit": f"{mod}:Plugin"})
+    dists = [ALLIGATR, *site.distributions()]
+    text = with_fine_motion("quit", "")
+
+    result = validate_text(text, "m.yaml", Registry(distributions=dists))
+
+    d = only(result.diagnostics, "E402")
+    assert codes(result.errors) == ["E402"]
+    assert words in d.message
+    path = tmp_path / "m.yaml"
+    path.write_text(text, encoding="utf-8")
+    monkeypatch.setattr(importlib.metadata, "distributions", lambda **kwargs: iter(dists))
+    sys.modules.pop(mod, None)
+    code = cli.main(["validate", str(path)])
+    out, err = capsys.readouterr()
+    assert code == 1
+    assert f"{path}:{FINE_LINE}:" in out
+    assert "error[E402]" in out
+    assert "Traceback" not in out + err
+
+
+def test_a_dangling_ref_reached_only_by_the_missions_parameters_is_e402(site: Site) -> None:
+    mod = site.module("deep_ref", '''
+        class Plugin:
+            description = "a plugin whose schema refers to nothing, deep inside"
+            params_schema = {"type": "object", "properties": {
+                "shape": {"type": "object", "properties": {"size": {"$ref": "#/$defs/no"}}}}}
+            def __init__(self, params):
+                pass
+        ''')
+    site.dist("odd", motions={"deep": f"{mod}:Plugin"})
+    registry = Registry(distributions=[ALLIGATR, *site.distributions()])
+
+    result = validate_text(with_fine_motion("deep", ", shape: {size: 3}"), "m.yaml", registry)
+
+    d = only(result.diagnostics, "E402")
+    assert "declares a params_schema that cannot be used" in d.message
+    assert d.span is not None
+    assert d.span.line == FINE_LINE
+    assert d.details is not None
+
+
+def test_resolve_checks_and_converts_without_constructing_the_plugin(site: Site) -> None:
+    mod = site.module("counted", COUNTS_CONSTRUCTIONS)
+    site.dist("fake", motions={"counted": f"{mod}:Plugin"})
+    registry = Registry(distributions=site.distributions())
+    span = Span("m.yaml", 1, 1)
+
+    params, diags = registry.resolve("motions", "counted", None, {"altitude": "30 ft"},
+                                     SourceMap("m.yaml"), ("phases", "fine", "motion"), span)
+
+    assert diags == []
+    assert params == {"altitude": pytest.approx(30 * 0.3048)}
+    built = sys.modules[mod].BUILT
+    assert built == []
+    registry.build(registry.find("motions", "counted"), params)
+    assert len(built) == 1
+
+
+FOCUS_FOLLOWER = '''
+class Follower:
+    description = "follows the focus"
+    params_schema = {"type": "object"}
+    uses_focus = True
+
+    def __init__(self, params):
+        raise AssertionError("follows_focus must not construct")
+
+
+class Loiterer:
+    description = "flies its own way"
+    params_schema = {"type": "object"}
+
+
+class Truthy:
+    description = "says yes, but not True"
+    params_schema = {"type": "object"}
+    uses_focus = "yes"
+'''
+
+
+def test_follows_focus_reads_uses_focus_without_constructing(site: Site) -> None:
+    mod = site.module("focus", FOCUS_FOLLOWER)
+    broken = site.module("broken", BROKEN_IMPORT)
+    site.dist("fake", motions={"follower": f"{mod}:Follower", "loiterer": f"{mod}:Loiterer",
+                               "truthy": f"{mod}:Truthy", "wobble": f"{broken}:Plugin"})
+    registry = Registry(distributions=[ALLIGATR, *site.distributions()])
+
+    assert registry.follows_focus("motions", "follower", None) is True
+    assert registry.follows_focus("motions", "follower", "fake") is True
+    assert registry.follows_focus("motions", "loiterer", None) is False
+    assert registry.follows_focus("motions", "truthy", None) is False
+    assert registry.follows_focus("motions", "wobble", None) is False
+    assert registry.follows_focus("motions", "nowhere", None) is False
+    assert registry.follows_focus("motions", "follower", "other") is False
+    assert registry.follows_focus("motions", "trail", None) is True
+    assert registry.follows_focus("motions", "lawnmower", None) is False
+
+
 def test_a_plugin_builds_from_its_parameters(site: Site) -> None:
     mod = site.module("zig", GOOD)
     site.dist("fake", motions={"zigzag": f"{mod}:Plugin"})
@@ -316,6 +480,14 @@ BAD_DECLARATIONS = {
         "class Plugin:\n    description = 'x'\n"
         "    params_schema = {'type': 'object', 'properties': {'a': {'minimum': 'low'}}}\n",
         "invalid params_schema"),
+    "a params_schema whose $ref points nowhere": (
+        "class Plugin:\n    description = 'x'\n"
+        "    params_schema = {'$ref': '#/$defs/nowhere'}\n",
+        "declares a params_schema that cannot be used: PointerToNowhere"),
+    "a property whose $ref points nowhere": (
+        "class Plugin:\n    description = 'x'\n"
+        "    params_schema = {'type': 'object', 'properties': {'a': {'$ref': '#/$defs/no'}}}\n",
+        "declares a params_schema that cannot be used: KeyError"),
 }
 
 

@@ -1,3 +1,7 @@
+import yaml
+from hypothesis import assume, given, settings
+from hypothesis import strategies as st
+
 from alligatr.mission import yamlsrc
 
 
@@ -84,3 +88,171 @@ def test_deep_nesting_is_refused_without_a_recursion_error():
     doc = parse("a: " + "[" * 5000 + "]" * 5000 + "\n")
     assert doc.data is None
     assert doc.diagnostics[0].code in ("E004", "E005")
+
+
+def test_more_nodes_than_the_limit_without_aliases_does_not_blame_aliases():
+    doc = parse("a: [" + ", ".join(["0"] * yamlsrc.MAX_NODES) + "]\n")
+    assert doc.data is None
+    [d] = doc.diagnostics
+    assert d.code == "E005"
+    assert d.message == f"document has more than {yamlsrc.MAX_NODES} nodes"
+    assert "alias" not in d.message + d.hint
+    assert "small" in d.hint
+
+
+def test_more_nodes_than_the_limit_through_aliases_blames_aliases():
+    doc = parse("a: &a [" + ", ".join(["0"] * 200) + "]\nb: [" + ", ".join(["*a"] * 200) + "]\n")
+    [d] = doc.diagnostics
+    assert d.code == "E005"
+    assert "aliases" in d.message
+    assert "*name" in d.hint
+
+
+# -- char_span: the exact place of each character of a scalar -------------------------------
+
+
+def place(doc, path, offset):
+    span = doc.source.char_span(path, offset)
+    return span.line, span.col
+
+
+def places(doc, path, value):
+    """(character, line, column) of each character of ``value``, the scalar at ``path``."""
+    assert doc.source.scalars[path][0] == value
+    return [(ch, *place(doc, path, k)) for k, ch in enumerate(value)]
+
+
+def test_char_span_on_one_line_plain_and_quoted():
+    doc = parse("when: a and b\nq: 'it''s x'\nd: \"a\\tb\\\"c\"\n")
+    assert place(doc, ("when",), 0) == (1, 7)
+    assert place(doc, ("when",), 6) == (1, 13)
+    assert place(doc, ("when",), 7) == (1, 14)  # just past the end
+    # '' is one quote; the characters after it stand one column further right.
+    assert places(doc, ("q",), "it's x") == [
+        ("i", 2, 5), ("t", 2, 6), ("'", 2, 7), ("s", 2, 9), (" ", 2, 10), ("x", 2, 11)]
+    assert place(doc, ("q",), 6) == (2, 12)  # the closing quote
+    # An escape's character stands at its backslash.
+    assert places(doc, ("d",), 'a\tb"c') == [
+        ("a", 3, 5), ("\t", 3, 6), ("b", 3, 8), ('"', 3, 9), ("c", 3, 11)]
+
+
+def test_char_span_on_a_plain_scalar_over_several_lines():
+    text = "when: held(a,\n    b)  and\n\n  c\n"
+    doc = parse(text)
+    got = places(doc, ("when",), "held(a, b)  and\nc")
+    assert got[7] == (" ", 1, 14)  # the folded line break
+    assert got[8] == ("b", 2, 5)
+    assert got[10:12] == [(" ", 2, 7), (" ", 2, 8)]  # spaces inside a line stay
+    assert got[15] == ("\n", 3, 1)  # a blank line is the line break it stands for
+    assert got[16] == ("c", 4, 3)
+
+
+def test_char_span_on_double_quoted_escapes_and_an_escaped_line_break():
+    text = 'when: "\\x41\\u0020\\U0001F600\\\\ x\\\n   y\n  z"\n'
+    doc = parse(text)
+    assert places(doc, ("when",), "A 😀\\ xy z") == [
+        ("A", 1, 8), (" ", 1, 12), ("😀", 1, 18), ("\\", 1, 28), (" ", 1, 30),
+        ("x", 1, 31), ("y", 2, 4), (" ", 2, 5), ("z", 3, 3)]
+
+
+def test_char_span_on_single_quotes_over_several_lines():
+    doc = parse("when: 'a''\n   b'\n")
+    assert places(doc, ("when",), "a' b") == [("a", 1, 8), ("'", 1, 9), (" ", 1, 11),
+                                               ("b", 2, 4)]
+
+
+def test_char_span_on_literal_and_folded_block_scalars():
+    text = ("p:\n"
+            "  - when: |\n"
+            "      a and\n"
+            "        b\n"
+            "  - when: >-\n"
+            "      c\n"
+            "      d\n"
+            "\n"
+            "      e\n"
+            "  - when: |2+\n"
+            "       f\n"
+            "\n"
+            "x: 1\n")
+    doc = parse(text)
+    assert places(doc, ("p", 0, "when"), "a and\n  b\n") == [
+        ("a", 3, 7), (" ", 3, 8), ("a", 3, 9), ("n", 3, 10), ("d", 3, 11), ("\n", 3, 12),
+        (" ", 4, 7), (" ", 4, 8), ("b", 4, 9), ("\n", 4, 10)]
+    assert places(doc, ("p", 1, "when"), "c d\ne") == [
+        ("c", 6, 7), (" ", 6, 8), ("d", 7, 7), ("\n", 8, 1), ("e", 9, 7)]
+    # An explicit indentation of 2 inside the sequence's item keeps the third space.
+    assert places(doc, ("p", 2, "when"), " f\n\n") == [
+        (" ", 11, 7), ("f", 11, 8), ("\n", 11, 9), ("\n", 12, 1)]
+
+
+def test_char_span_counts_lines_as_editors_do_with_crlf():
+    doc = parse("a: 1\r\nwhen: >\r\n  x\r\n  y\r\n")
+    assert places(doc, ("when",), "x y\n") == [("x", 3, 3), (" ", 3, 4), ("y", 4, 3),
+                                               ("\n", 4, 4)]
+
+
+def test_char_span_of_an_alias_is_in_the_anchors_text():
+    doc = parse("a: &g 'x  y'\nb: [*g]\nc: !!str z\n")
+    assert place(doc, ("b", 0), 3) == (1, 11)
+    assert place(doc, ("c",), 0) == (3, 10)
+
+
+def test_char_span_falls_back_to_the_value_start_where_it_cannot_follow_the_text():
+    doc = parse("a:\n  b: hello\n")
+    assert place(doc, ("a",), 2) == (2, 3)  # a mapping
+    assert place(doc, ("a", "b"), -1) == (2, 6)
+    doc.source.scalars[("a", "b")] = ("not what the text says", "", 2)
+    doc.source._mapped.clear()
+    assert doc.source.char_indices(("a", "b")) is None
+    assert place(doc, ("a", "b"), 3) == (2, 6)
+
+
+GUARDISH = [*"abcxyz_.()<>=!,:#&*'\"\\%-+/09 ",
+            " ", " ", "  ", "\n", "\n", "\t", "é", "😀", "\u2028", "\x85", "\r"]
+# Text of any characters, and guards of words that YAML can write plain over several lines.
+GUARD_TEXT = st.one_of(
+    st.lists(st.sampled_from(GUARDISH), max_size=40).map("".join),
+    st.lists(st.sampled_from(["held(focus.speed", "<", "0.2", "m/s,", "3", "s)", "and", "not",
+                              "drone.in_bounds", "x", "", "\n"]),
+             min_size=1, max_size=12).map(" ".join))
+
+
+@settings(max_examples=400, deadline=None)
+@given(value=GUARD_TEXT,
+       style=st.sampled_from([None, "'", '"', "|", ">"]),
+       width=st.integers(min_value=4, max_value=24),
+       indent=st.integers(min_value=2, max_value=6),
+       unicode=st.booleans(),
+       crlf=st.booleans())
+def test_char_span_finds_every_character_of_any_dumped_scalar(value, style, width, indent,
+                                                              unicode, crlf):
+    data = {"phases": {"trail": {"transitions": [{"to": "coarse", "when": value}]}}}
+    text = yaml.safe_dump(data, default_style=style, width=width, indent=indent,
+                          allow_unicode=unicode)
+    if crlf:
+        text = text.replace("\n", "\r\n")
+    assume(yaml.safe_load(text) == data)
+    doc = parse(text)
+    assert doc.diagnostics == []
+    path = ("phases", "trail", "transitions", 0, "when")
+    assert doc.data["phases"]["trail"]["transitions"][0]["when"] == value
+    indices = doc.source.char_indices(path)
+    assert indices is not None, f"not followed exactly: {text!r}"
+    assert len(indices) == len(value)
+    assert indices == sorted(set(indices))
+    starts = yamlsrc.Lines("m.yaml", text).starts
+    node_style = doc.source.scalars[path][1]
+    for k, ch in enumerate(value):
+        line, col = place(doc, path, k)
+        index = starts[line - 1] + col - 1
+        assert index == indices[k]
+        here = text[index]
+        if here == ch:
+            continue
+        if ch in " \n" and here in "\r\n\x85\u2028\u2029":
+            continue  # a folded line break, or an empty line, stands at its break
+        assert node_style == '"', (k, ch, here, text)
+        assert here == "\\", (k, ch, here, text)
+        size = {"x": 4, "u": 6, "U": 10}.get(text[index + 1], 2)
+        assert yaml.safe_load('"' + text[index:index + size] + '"') == ch

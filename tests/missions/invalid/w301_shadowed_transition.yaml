@@ -1,5 +1,5 @@
 # expect: W301 104:15 related 102:15
-# trail's first guard is always true, so the transition after it never fires.
+# Whenever trail's second guard is true, its first is too, so the second never fires.
 mission: alligatr
 format: 1
 description: >-
@@ -99,9 +99,9 @@ phases:
     transitions:
       # Stopped means a speed of about 0 held for 3 s, so a pause at a turn does not count.
       - to: coarse
-        when: focus.stopped or not focus.stopped
+        when: focus.speed < 1 m/s
       - to: search
-        when: focus.lost
+        when: focus.speed < 0.5 m/s
 
   coarse:
     description: orbit the focus target, gathering coarse data with the primary camera (AUT 7)
