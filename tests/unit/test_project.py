@@ -66,3 +66,36 @@ def test_the_readme_shows_what_validate_prints_for_the_example():
                          capture_output=True, text=True)
     assert out.returncode == 1
     assert out.stdout == expected
+
+
+LAYERS = {
+    # package -> modules it must never import (docs/architecture.md)
+    "alligatr/mission": {"alligatr.registry", "alligatr.validation", "alligatr.motions",
+                         "alligatr.graph", "alligatr.cli", "alligatr.api", "alligatr.safety",
+                         "alligatr.docgen", "numpy", "cv2", "scipy", "pymavlink", "transitions",
+                         "graphviz"},
+    "alligatr/errors.py": {"alligatr", "yaml", "jsonschema", "numpy"},  # imports nothing
+    "alligatr/units.py": {"alligatr.mission", "yaml", "jsonschema", "numpy"},
+    "alligatr/geometry.py": {"alligatr.mission", "yaml", "jsonschema"},
+}
+
+
+def _imports(path: Path) -> set[str]:
+    import ast
+
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            names |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+    return names
+
+
+@pytest.mark.parametrize("where", sorted(LAYERS))
+def test_lower_layers_never_import_higher_ones(where):
+    target = ROOT / where
+    files = sorted(target.rglob("*.py")) if target.is_dir() else [target]
+    bad = [f"{f.relative_to(ROOT)} imports {name}" for f in files for name in _imports(f)
+           for banned in LAYERS[where] if name == banned or name.startswith(banned + ".")]
+    assert bad == []
