@@ -1,0 +1,60 @@
+"""Simulation: synthetic scenes and the frames a camera would take of them.
+
+:mod:`alligatr.sim.scene` is pure data (no OpenCV); :mod:`alligatr.sim.render` draws it.
+Names are imported on first use, so reading a scene never loads OpenCV. The one-call
+``render`` function is not re-exported here, where its name would clash with its module's:
+``from alligatr.sim.render import render``.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from alligatr.sim.render import (
+        Renderer,
+        Rendering,
+        VehicleTruth,
+        camera_rotation,
+        ground_truth,
+        renderer_for,
+    )
+    from alligatr.sim.scene import Clutter, Scene, Vehicle, alligatr_scene, scatter_clutter
+
+_EXPORTS = {
+    "Renderer": "alligatr.sim.render",
+    "Rendering": "alligatr.sim.render",
+    "VehicleTruth": "alligatr.sim.render",
+    "camera_rotation": "alligatr.sim.render",
+    "ground_truth": "alligatr.sim.render",
+    "renderer_for": "alligatr.sim.render",
+    "Clutter": "alligatr.sim.scene",
+    "Scene": "alligatr.sim.scene",
+    "Vehicle": "alligatr.sim.scene",
+    "alligatr_scene": "alligatr.sim.scene",
+    "scatter_clutter": "alligatr.sim.scene",
+}
+
+__all__ = [
+    "Clutter",
+    "Renderer",
+    "Rendering",
+    "Scene",
+    "Vehicle",
+    "VehicleTruth",
+    "alligatr_scene",
+    "camera_rotation",
+    "ground_truth",
+    "renderer_for",
+    "scatter_clutter",
+]
+
+
+def __getattr__(name: str) -> object:
+    if name in _EXPORTS:
+        import importlib
+
+        value = getattr(importlib.import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
