@@ -1,0 +1,587 @@
+"""The camera model: intrinsics, lens distortion, the mount, and the frames a pixel goes through.
+
+Frames and conventions (fixed across alligatr; the localizers, the renderer and the mock
+camera all use these):
+
+- **Pixels** follow OpenCV: ``u`` to the right along the image's x-axis, ``v`` down. The
+  principal point of :meth:`CameraModel.from_fov` is the image's centre ``(w/2, h/2)`` (the
+  seed's equations 1 and 2 with ``c_x = w/2``), as :class:`~alligatr.api.Detection` counts
+  from the top-left pixel's corner.
+- **Camera**: OpenCV's frame, x along ``u``, y along ``v``, z out of the lens. Normalized image
+  coordinates are ``(x/z, y/z)`` of a point in this frame, after undistortion.
+- **Mount**: both cameras point straight down with the image's x-axis along the body's x-axis,
+  so with no mount rotation the camera frame *is* the body's FRD frame (x forward = ``u``,
+  y right = ``v``, z down = the optical axis). ``mount_rad`` (from
+  :attr:`alligatr.mission.model.Sensor.mount_rad`) is a roll, pitch and yaw of the camera
+  relative to that, composed like the body's attitude (yaw, then pitch, then roll): a positive
+  mount pitch tilts the optical axis forward, as a nose-up pitch of the whole drone would.
+- **Body**: FRD (x forward, y right, z down). Roll and pitch are aerospace: positive roll puts
+  the right wing down, positive pitch the nose up. Yaw is ENU: the heading of body x from
+  east, counter-clockwise (as :class:`~alligatr.api.VehicleAttitude` has it).
+- **World**: the field frame, ENU (x east, y north, z up), ground plane ``z = 0``.
+
+The body-to-ENU rotation goes through NED, where the aerospace sequence is defined:
+``R_enu_body = T @ Rz(pi/2 - yaw) @ Ry(pitch) @ Rx(roll)`` with ``T`` swapping north and east
+and flipping down to up (an ENU yaw from east, counter-clockwise, is a NED heading from north,
+clockwise, of ``pi/2 - yaw``). Check: level with yaw 0 the nose points east and the right wing
+south, so a pixel right of the principal point (body x) lands east of the drone and a pixel
+below it (body y) lands south.
+
+This module imports numpy and OpenCV; the mission layer never imports it (``validate`` and
+``graph`` do not touch pixels).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from alligatr.errors import AlligatrError
+
+if TYPE_CHECKING:
+    from alligatr.mission.model import Sensor
+
+FloatArray = npt.NDArray[np.float64]
+Matrix3 = tuple[tuple[float, float, float], tuple[float, float, float],
+                tuple[float, float, float]]
+RPY = tuple[float, float, float]
+
+# OpenCV's distortion vectors come in these lengths: (k1, k2, p1, p2[, k3[, k4, k5, k6[, s1, s2,
+# s3, s4[, tau_x, tau_y]]]]).
+_DISTORTION_LENGTHS = (4, 5, 8, 12, 14)
+# cv2.undistortPoints runs exactly 5 fixed-point iterations by default, which leaves pixels of
+# error towards a wide lens's corners; iterate to convergence instead (the eps is a reprojection
+# error in pixels). 1e-10 px is far below any detector's noise and keeps round trips exact.
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
+# T in the module docstring: NED -> ENU.
+_NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+
+
+class CalibrationError(AlligatrError, ValueError):
+    """A calibration could not be read, written or computed; the message says which and why."""
+
+
+def _opencv_message(exc: BaseException, limit: int = 200) -> str:
+    """OpenCV's own words for a failure, on one line (a SystemError wraps them as its cause)."""
+    inner = exc.__cause__ or exc.__context__ if isinstance(exc, SystemError) else None
+    text = " ".join(str(inner or exc).split())
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+# --- rotations -----------------------------------------------------------------------------
+
+
+def rotation_zyx(roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> FloatArray:
+    """``Rz(yaw) @ Ry(pitch) @ Rx(roll)``: the aerospace sequence, broadcast over arrays.
+
+    Each argument is a float or an array; the result has shape ``broadcast + (3, 3)``. The
+    rotation takes vectors from the rotated frame to the reference frame.
+    """
+    r, p, y = np.broadcast_arrays(np.asarray(roll_rad, dtype=np.float64),
+                                  np.asarray(pitch_rad, dtype=np.float64),
+                                  np.asarray(yaw_rad, dtype=np.float64))
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    rows = [
+        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+        [-sp, cp * sr, cp * cr],
+    ]
+    out: FloatArray = np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+    return out
+
+
+def body_to_enu(roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> FloatArray:
+    """The rotation from the body's FRD frame to the field's ENU frame, broadcast over arrays.
+
+    Args:
+        roll_rad: Aerospace roll (positive: right wing down).
+        pitch_rad: Aerospace pitch (positive: nose up).
+        yaw_rad: Heading of body x from east, counter-clockwise (ENU yaw).
+
+    Returns:
+        ``R`` with ``v_enu = R @ v_body``; shape ``broadcast + (3, 3)``.
+    """
+    ned = rotation_zyx(roll_rad, pitch_rad, np.pi / 2.0 - np.asarray(yaw_rad, dtype=np.float64))
+    out: FloatArray = _NED_TO_ENU @ ned
+    return out
+
+
+# --- the model ------------------------------------------------------------------------------
+
+
+def _as_matrix3(value: Any) -> Matrix3:
+    m = np.asarray(value, dtype=np.float64)
+    if m.shape != (3, 3):
+        raise ValueError(f"camera matrix must be 3 x 3, not {m.shape}")
+    rows = tuple(tuple(float(x) for x in row) for row in m)
+    return (rows[0], rows[1], rows[2])  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class CameraModel:
+    """A pinhole camera with OpenCV lens distortion and a mount on the drone.
+
+    Immutable and hashable: the matrix and the coefficients are tuples (a numpy array given to
+    the constructor is converted). The numpy forms are :attr:`camera_matrix` and
+    :attr:`dist_coeffs` (read-only arrays).
+
+    Attributes:
+        width_px, height_px: The image's size in pixels.
+        matrix: The 3 x 3 intrinsic matrix ``K`` (``fx, skew, cx; 0, fy, cy; 0, 0, 1``),
+            pixels, row by row.
+        distortion: OpenCV's coefficients ``(k1, k2, p1, p2, k3)`` (4, 8, 12 or 14 are
+            accepted too, as OpenCV writes them); all zero for an ideal pinhole.
+        name: What the camera is (a preset's name, a file's).
+        mount_rad: (roll, pitch, yaw) of the camera relative to pointing straight down with
+            the image's x-axis along the body's x-axis (see the module docstring).
+    """
+
+    width_px: int
+    height_px: int
+    matrix: Matrix3
+    distortion: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0, 0.0)
+    name: str = ""
+    mount_rad: RPY = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        matrix = _as_matrix3(self.matrix)
+        distortion = tuple(float(x) for x in np.asarray(self.distortion, np.float64).ravel())
+        mount = tuple(float(x) for x in self.mount_rad)
+        object.__setattr__(self, "matrix", matrix)
+        object.__setattr__(self, "distortion", distortion)
+        object.__setattr__(self, "mount_rad", mount)
+        object.__setattr__(self, "width_px", int(self.width_px))
+        object.__setattr__(self, "height_px", int(self.height_px))
+        if self.width_px <= 0 or self.height_px <= 0:
+            raise ValueError(f"image size must be positive, not {self.width_px} x "
+                             f"{self.height_px}")
+        if len(distortion) not in _DISTORTION_LENGTHS:
+            raise ValueError(f"distortion must have 4, 5, 8, 12 or 14 coefficients, not "
+                             f"{len(distortion)}")
+        if len(mount) != 3:
+            raise ValueError(f"mount_rad must be (roll, pitch, yaw), not {len(mount)} values")
+        values = (*(x for row in matrix for x in row), *distortion, *mount)
+        if not all(math.isfinite(x) for x in values):
+            raise ValueError("camera matrix, distortion and mount must be finite")
+        if matrix[0][0] <= 0.0 or matrix[1][1] <= 0.0:
+            raise ValueError(f"focal lengths must be positive, not fx={matrix[0][0]}, "
+                             f"fy={matrix[1][1]}")
+        if matrix[1][0] != 0.0 or matrix[2] != (0.0, 0.0, 1.0):
+            raise ValueError("camera matrix must be upper triangular with K[2] = (0, 0, 1)")
+
+    # -- constructors --------------------------------------------------------------------
+
+    @classmethod
+    def from_fov(cls, width_px: int, height_px: int, hfov_rad: float, vfov_rad: float, *,
+                 name: str = "", mount_rad: RPY = (0.0, 0.0, 0.0)) -> CameraModel:
+        """An ideal pinhole from its resolution and field of view (seed equations 3 and 4).
+
+        ``fx = (w/2) / tan(hfov/2)``, ``fy = (h/2) / tan(vfov/2)``, the principal point at the
+        image's centre, no distortion.
+
+        Raises:
+            ValueError: A size that is not positive or a field of view outside (0, pi).
+        """
+        for fov in (hfov_rad, vfov_rad):
+            if not 0.0 < fov < math.pi:
+                raise ValueError(f"field of view must be in (0, pi) rad, not {fov}")
+        fx = (width_px / 2.0) / math.tan(hfov_rad / 2.0)
+        fy = (height_px / 2.0) / math.tan(vfov_rad / 2.0)
+        matrix = ((fx, 0.0, width_px / 2.0), (0.0, fy, height_px / 2.0), (0.0, 0.0, 1.0))
+        return cls(width_px, height_px, matrix, name=name, mount_rad=mount_rad)
+
+    @classmethod
+    def from_sensor(cls, sensor: Sensor) -> CameraModel:
+        """The ideal pinhole a mission's sensor declares: resolution, field of view, mount."""
+        return cls.from_fov(sensor.resolution[0], sensor.resolution[1], sensor.fov_rad[0],
+                            sensor.fov_rad[1], name=sensor.name,
+                            mount_rad=(float(sensor.mount_rad[0]), float(sensor.mount_rad[1]),
+                                       float(sensor.mount_rad[2])))
+
+    @classmethod
+    def from_calibration_file(cls, path: str | os.PathLike[str], *, name: str | None = None,
+                              mount_rad: RPY = (0.0, 0.0, 0.0)) -> CameraModel:
+        """Read an OpenCV FileStorage calibration (YAML, XML or JSON, by the file's suffix).
+
+        The nodes are those a ``cv2.calibrateCamera`` result is usually saved with (and that
+        :meth:`save_calibration` writes): ``camera_matrix``, ``distortion_coefficients``,
+        ``image_width`` and ``image_height``. A missing ``distortion_coefficients`` means none.
+
+        Raises:
+            CalibrationError: The file cannot be opened or lacks a node, or its values do not
+                make a camera.
+        """
+        where = os.fspath(path)
+        if not Path(where).is_file():
+            raise CalibrationError(f"read calibration {where!r}: no such file")
+        try:
+            fs = cv2.FileStorage(where, cv2.FILE_STORAGE_READ)
+        except (cv2.error, SystemError) as exc:  # the parser's error surfaces as either
+            raise CalibrationError(f"read calibration {where!r}: OpenCV cannot parse it "
+                                   f"({_opencv_message(exc)})") from exc
+        try:
+            if not fs.isOpened():
+                raise CalibrationError(f"read calibration {where!r}: OpenCV cannot open it")
+            missing = [key for key in ("camera_matrix", "image_width", "image_height")
+                       if fs.getNode(key).empty()]
+            if missing:
+                raise CalibrationError(f"read calibration {where!r}: no "
+                                       f"{', '.join(missing)} node")
+            matrix = fs.getNode("camera_matrix").mat()
+            dist_node = fs.getNode("distortion_coefficients")
+            distortion = (np.zeros(5) if dist_node.empty() else dist_node.mat())
+            width, height = fs.getNode("image_width").real(), fs.getNode("image_height").real()
+        except (cv2.error, SystemError) as exc:  # a node of the wrong kind
+            raise CalibrationError(f"read calibration {where!r}: OpenCV cannot read it "
+                                   f"({_opencv_message(exc)})") from exc
+        finally:
+            fs.release()
+        if matrix is None or distortion is None:
+            raise CalibrationError(f"read calibration {where!r}: camera_matrix and "
+                                   "distortion_coefficients must be matrices")
+        try:
+            return cls(int(width), int(height), _as_matrix3(matrix),
+                       tuple(float(x) for x in np.asarray(distortion).ravel()),
+                       name=Path(where).stem if name is None else name, mount_rad=mount_rad)
+        except ValueError as exc:
+            raise CalibrationError(f"read calibration {where!r}: {exc}") from exc
+
+    def save_calibration(self, path: str | os.PathLike[str]) -> None:
+        """Write the intrinsics as :meth:`from_calibration_file` reads them.
+
+        The format follows the suffix (``.yaml``/``.yml``, ``.xml``, ``.json``). The mount is
+        not written: it belongs to the mission's sensor, not to the lens.
+
+        Raises:
+            CalibrationError: OpenCV cannot open the file for writing.
+        """
+        where = os.fspath(path)
+        try:
+            fs = cv2.FileStorage(where, cv2.FILE_STORAGE_WRITE)
+        except (cv2.error, SystemError) as exc:
+            raise CalibrationError(f"write calibration {where!r}: OpenCV refused "
+                                   f"({_opencv_message(exc)})") from exc
+        try:
+            if not fs.isOpened():
+                raise CalibrationError(f"write calibration {where!r}: OpenCV cannot open it")
+            fs.write("image_width", self.width_px)
+            fs.write("image_height", self.height_px)
+            fs.write("camera_matrix", np.array(self.matrix, dtype=np.float64))
+            fs.write("distortion_coefficients",
+                     np.array(self.distortion, dtype=np.float64).reshape(1, -1))
+        finally:
+            fs.release()
+
+    def scaled(self, width_px: int, height_px: int, *, name: str | None = None) -> CameraModel:
+        """The same lens read out at another resolution (a binned or cropped-free mode).
+
+        Focal lengths and the principal point scale with the image (pixel coordinates counted
+        from the top-left corner, as everywhere here); distortion coefficients act on
+        normalized coordinates and do not change.
+
+        Raises:
+            ValueError: A size that is not positive.
+        """
+        if width_px <= 0 or height_px <= 0:
+            raise ValueError(f"image size must be positive, not {width_px} x {height_px}")
+        sx, sy = width_px / self.width_px, height_px / self.height_px
+        (fx, skew, cx), (_, fy, cy), _ = self.matrix
+        matrix = ((fx * sx, skew * sx, cx * sx), (0.0, fy * sy, cy * sy), (0.0, 0.0, 1.0))
+        return CameraModel(width_px, height_px, matrix, self.distortion,
+                           name=self.name if name is None else name, mount_rad=self.mount_rad)
+
+    def with_mount(self, mount_rad: RPY) -> CameraModel:
+        """The same camera on another mount (roll, pitch, yaw, radians)."""
+        return CameraModel(self.width_px, self.height_px, self.matrix, self.distortion,
+                           name=self.name, mount_rad=mount_rad)
+
+    # -- derived -------------------------------------------------------------------------
+
+    @property
+    def fx(self) -> float:
+        """Focal length along ``u``, pixels."""
+        return self.matrix[0][0]
+
+    @property
+    def fy(self) -> float:
+        """Focal length along ``v``, pixels."""
+        return self.matrix[1][1]
+
+    @property
+    def principal_point(self) -> tuple[float, float]:
+        """``(cx, cy)``, pixels."""
+        return (self.matrix[0][2], self.matrix[1][2])
+
+    @cached_property
+    def camera_matrix(self) -> FloatArray:
+        """``K`` as a read-only 3 x 3 float64 array."""
+        m = np.array(self.matrix, dtype=np.float64)
+        m.flags.writeable = False
+        return m
+
+    @cached_property
+    def dist_coeffs(self) -> FloatArray:
+        """The distortion coefficients as a read-only float64 array."""
+        d = np.array(self.distortion, dtype=np.float64)
+        d.flags.writeable = False
+        return d
+
+    @property
+    def is_distorted(self) -> bool:
+        """True if any distortion coefficient is non-zero."""
+        return any(x != 0.0 for x in self.distortion)
+
+    @cached_property
+    def mount_rotation(self) -> FloatArray:
+        """The rotation from the camera frame to the body's FRD frame (read-only 3 x 3)."""
+        r = rotation_zyx(*self.mount_rad)
+        r.flags.writeable = False
+        return r
+
+    def camera_to_enu(self, roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> FloatArray:
+        """The rotation from this camera's frame to ENU for a body attitude, broadcast.
+
+        ``body_to_enu(roll, pitch, yaw) @ mount_rotation``; see the module docstring.
+        """
+        out: FloatArray = body_to_enu(roll_rad, pitch_rad, yaw_rad) @ self.mount_rotation
+        return out
+
+    @property
+    def fov_rad(self) -> tuple[float, float]:
+        """(horizontal, vertical) field of view of the ideal pinhole, through the centre."""
+        (fx, _, cx), (_, fy, cy), _ = self.matrix
+        return (math.atan(cx / fx) + math.atan((self.width_px - cx) / fx),
+                math.atan(cy / fy) + math.atan((self.height_px - cy) / fy))
+
+    def footprint_m(self, altitude_m: float) -> tuple[float, float]:
+        """Ground covered (along image x, along image y), metres, looking straight down.
+
+        Measured through the principal point between the image's edges, after undistortion,
+        from ``altitude_m`` over flat ground with the camera level (attitude and mount not
+        applied), as :meth:`alligatr.mission.model.Sensor.footprint_m` does for an ideal lens.
+        """
+        cx, cy = self.principal_point
+        edges = np.array([[0.0, cy], [float(self.width_px), cy], [cx, 0.0],
+                          [cx, float(self.height_px)]])
+        n = self.undistort(edges)
+        return (altitude_m * float(n[1, 0] - n[0, 0]), altitude_m * float(n[3, 1] - n[2, 1]))
+
+    # -- points ----------------------------------------------------------------------------
+
+    def undistort(self, pixels_px: npt.ArrayLike) -> FloatArray:
+        """Normalized image coordinates ``(x/z, y/z)`` of pixels, vectorized.
+
+        Args:
+            pixels_px: ``N x 2`` pixel coordinates ``(u, v)``.
+
+        Returns:
+            ``N x 2`` float64. Exact for an ideal pinhole; with distortion, OpenCV's iterative
+            ``cv2.undistortPoints`` run to convergence. Rows that are not finite in, or whose
+            iteration does not converge to a finite value, are NaN out.
+        """
+        pts = np.asarray(pixels_px, dtype=np.float64).reshape(-1, 2)
+        (fx, skew, cx), (_, fy, cy), _ = self.matrix
+        if not self.is_distorted:
+            with np.errstate(over="ignore", invalid="ignore"):  # inf in, NaN out, no warning
+                y = (pts[:, 1] - cy) / fy
+                x = (pts[:, 0] - cx - skew * y) / fx
+                out: FloatArray = np.stack([x, y], axis=1)
+            out[~np.isfinite(out).all(axis=1)] = np.nan
+            return out
+        out = np.full(pts.shape, np.nan)
+        finite = np.isfinite(pts).all(axis=1)
+        if finite.any():
+            und = cv2.undistortPoints(np.ascontiguousarray(pts[finite]).reshape(-1, 1, 2),
+                                      self.camera_matrix, self.dist_coeffs,
+                                      criteria=_UNDISTORT_CRITERIA)
+            out[finite] = und.reshape(-1, 2)
+        out[~np.isfinite(out).all(axis=1)] = np.nan
+        return out
+
+    def project(self, points_cam: npt.ArrayLike) -> FloatArray:
+        """Pixels of points in the camera frame, with distortion, vectorized.
+
+        Args:
+            points_cam: ``N x 3`` points in the camera frame (metres or any unit).
+
+        Returns:
+            ``N x 2`` pixel coordinates; NaN for points not in front of the lens (``z <= 0``)
+            or not finite. With distortion, ``cv2.projectPoints``.
+        """
+        pts = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+        out: FloatArray = np.full((pts.shape[0], 2), np.nan)
+        ok = np.isfinite(pts).all(axis=1) & (pts[:, 2] > 0.0)
+        if not ok.any():
+            return out
+        front = pts[ok]
+        if self.is_distorted:
+            px, _ = cv2.projectPoints(np.ascontiguousarray(front), np.zeros(3), np.zeros(3),
+                                      self.camera_matrix, self.dist_coeffs)
+            out[ok] = px.reshape(-1, 2)
+        else:
+            (fx, skew, cx), (_, fy, cy), _ = self.matrix
+            with np.errstate(over="ignore", invalid="ignore"):  # a point at z = 1e-300
+                x, y = front[:, 0] / front[:, 2], front[:, 1] / front[:, 2]
+                out[ok] = np.stack([fx * x + skew * y + cx, fy * y + cy], axis=1)
+        out[~np.isfinite(out).all(axis=1)] = np.nan
+        return out
+
+
+# --- presets ----------------------------------------------------------------------------------
+
+
+def _imx708(hfov_deg: float, vfov_deg: float, name: str) -> CameraModel:
+    return CameraModel.from_fov(4608, 2592, math.radians(hfov_deg), math.radians(vfov_deg),
+                                name=name)
+
+
+_IMX708 = _imx708(66.0, 41.0, "imx708")
+_IMX708_WIDE = _imx708(102.0, 67.0, "imx708-wide")
+
+#: The cameras the design uses, by name: Raspberry Pi Camera Module 3 (Sony IMX708), standard
+#: (66 x 41 deg) and wide (102 x 67 deg), full 4608 x 2592 and the 2 x 2 binned 2304 x 1296
+#: mode. Ideal pinholes from the nominal fields of view; calibrate a real unit for distortion.
+#: Read-only: a preset is shared by every caller.
+PRESETS: Mapping[str, CameraModel] = MappingProxyType({
+    "imx708": _IMX708,
+    "imx708-wide": _IMX708_WIDE,
+    "imx708-binned": _IMX708.scaled(2304, 1296, name="imx708-binned"),
+    "imx708-wide-binned": _IMX708_WIDE.scaled(2304, 1296, name="imx708-wide-binned"),
+})
+
+
+# --- calibration ------------------------------------------------------------------------------
+
+
+ImageSource = str | os.PathLike[str] | npt.NDArray[np.uint8]
+
+
+def _grey(source: ImageSource) -> npt.NDArray[np.uint8] | None:
+    """The image as 8-bit grey, or None if it cannot be read as one."""
+    image: Any = (source if isinstance(source, np.ndarray)
+                  else cv2.imread(os.fspath(source), cv2.IMREAD_UNCHANGED))
+    if image is None or image.dtype != np.uint8 or image.ndim not in (2, 3):
+        return None
+    if image.ndim == 3:
+        if image.shape[2] not in (3, 4):
+            return None
+        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if image.shape[2] == 3
+                             else cv2.COLOR_BGRA2GRAY)
+    grey: npt.NDArray[np.uint8] = np.ascontiguousarray(image)
+    return grey
+
+
+def calibrate(images: Iterable[ImageSource], board: tuple[int, int], square_m: float, *,
+              name: str = "calibrated", min_views: int = 3) -> CameraModel:
+    """Calibrate a camera from views of a checkerboard (OpenCV's method).
+
+    Each view's inner corners are found with ``cv2.findChessboardCorners``, refined with
+    ``cv2.cornerSubPix``, and all views go to ``cv2.calibrateCamera`` (the standard
+    ``k1, k2, p1, p2, k3`` model). Save the result with :meth:`CameraModel.save_calibration`.
+
+    Args:
+        images: Image files (anything ``cv2.imread`` reads), or uint8 arrays (grey or BGR),
+            all of one size.
+        board: Inner corners per row and per column, ``(cols, rows)``, as OpenCV counts them
+            (a board of 10 x 7 squares has 9 x 6 inner corners).
+        square_m: A square's side, metres (scales the extrinsics only; intrinsics do not
+            depend on it).
+        name: The resulting camera's name.
+        min_views: The fewest views with the board found that the calibration accepts.
+
+    Raises:
+        CalibrationError: Images of different sizes, unreadable ones, or fewer than
+            ``min_views`` views in which the board was found.
+    """
+    cols, rows = board
+    if cols < 2 or rows < 2 or not square_m > 0.0:
+        raise CalibrationError(f"calibrate: board {board} with {square_m} m squares cannot be "
+                               "used; it needs at least 2 x 2 inner corners and a positive size")
+    grid = np.zeros((cols * rows, 3), np.float32)
+    grid[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square_m
+    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-4)
+    object_points: list[npt.NDArray[np.float32]] = []
+    image_points: list[npt.NDArray[np.float32]] = []
+    size: tuple[int, int] | None = None
+    seen = 0
+    for index, source in enumerate(images):
+        seen += 1
+        grey = _grey(source)
+        label = source if not isinstance(source, np.ndarray) else f"image {index}"
+        if grey is None:
+            raise CalibrationError(f"calibrate: cannot read {label!s} as an 8-bit image")
+        this_size = (grey.shape[1], grey.shape[0])
+        if size is None:
+            size = this_size
+        elif this_size != size:
+            raise CalibrationError(f"calibrate: {label!s} is {this_size[0]} x {this_size[1]}, "
+                                   f"the first image {size[0]} x {size[1]}")
+        found, corners = cv2.findChessboardCorners(
+            grey, (cols, rows), flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
+        if not found:
+            continue
+        corners = cv2.cornerSubPix(grey, corners, (5, 5), (-1, -1), criteria)
+        object_points.append(grid)
+        image_points.append(corners.astype(np.float32))
+    if size is None or len(image_points) < min_views:
+        raise CalibrationError(f"calibrate: the {cols} x {rows} board was found in "
+                               f"{len(image_points)} of {seen} images; at least {min_views} "
+                               "are needed")
+    _, matrix, distortion, _, _ = cv2.calibrateCamera(object_points, image_points, size,
+                                                      None, None)
+    return CameraModel(size[0], size[1], _as_matrix3(matrix),
+                       tuple(float(x) for x in np.asarray(distortion).ravel()[:5]), name=name)
+
+
+def preset(name: str) -> CameraModel:
+    """The preset camera ``name`` (a key of :data:`PRESETS`).
+
+    Raises:
+        KeyError: No such preset; the message lists them.
+    """
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise KeyError(f"no camera preset {name!r}; presets: {', '.join(PRESETS)}") from None
+
+
+def as_camera(camera: CameraModel | Sensor | str) -> CameraModel:
+    """A camera model from a model, a mission's sensor, or a preset's name.
+
+    Raises:
+        KeyError: An unknown preset name.
+        TypeError: Anything else.
+    """
+    if isinstance(camera, CameraModel):
+        return camera
+    if isinstance(camera, str):
+        return preset(camera)
+    from alligatr.mission.model import Sensor
+
+    if isinstance(camera, Sensor):
+        return CameraModel.from_sensor(camera)
+    raise TypeError(f"expected a CameraModel, a Sensor or a preset name, not "
+                    f"{type(camera).__name__}")
+
+
+__all__ = [
+    "PRESETS",
+    "CalibrationError",
+    "CameraModel",
+    "as_camera",
+    "body_to_enu",
+    "calibrate",
+    "preset",
+    "rotation_zyx",
+]
+

@@ -1,0 +1,75 @@
+"""The ``aruco_scale`` localizer: a marker's known side, not the altimeter, sets the scale."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+from alligatr.api import Detection, Observation, VehicleAttitude
+from alligatr.localizers.pinhole import PIXEL_SIGMA_PROPERTY
+
+
+class ArucoScaleLocalizer:
+    """Places markers on the ground at the range their apparent size implies.
+
+    Seed equations 5 to 7 and 10 and 11, with the full camera model and attitude in place of
+    the small-angle scale ``s = L / dl_avg``: the four corners of ``detection.corners_px`` are
+    undistorted and their rays rotated to ENU; the mean of the marker's four sides, per metre
+    of height, against the known ``marker_size`` gives the height of the marker's plane below
+    the camera, and the marker's centre is the mean of its corners on that plane
+    (:func:`alligatr.localizers.ground.aruco_points`). A biased altimeter therefore does not
+    bias the point; ``pose.altitude_m`` is not read, and neither is ``altitude_sigma_m``.
+
+    Detections without four finite corners are dropped, as are markers whose rays do not point
+    down or meet the ground farther than ten heights away; a pose whose position or attitude
+    is not finite places nothing. The covariance propagates ``pixel_sigma`` on each of the
+    eight corner coordinates and ``pose.attitude_sigma_rad`` on each of roll, pitch and yaw.
+
+    Args:
+        params: ``marker_size`` (metres) and ``pixel_sigma`` (pixels), in SI as the registry
+            converts them.
+    """
+
+    description: ClassVar[str] = (
+        "Ground points scaled by an ArUco marker's known side instead of the altimeter, with "
+        "the full camera model and attitude.")
+    params_schema: ClassVar[Mapping[str, Any]] = {
+        "type": "object",
+        "additionalProperties": False,
+        "properties": {
+            "marker_size": {"x-quantity": "length", "x-exclusive-min": 0.0,
+                            "description": "The marker's side, black border included."},
+            "pixel_sigma": dict(PIXEL_SIGMA_PROPERTY,
+                                description="One-sigma error of each marker corner's pixel "
+                                            "coordinates, pixels."),
+        },
+        "required": ["marker_size"],
+    }
+    name: ClassVar[str] = "aruco_scale"
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        self.marker_size_m = float(params["marker_size"])
+        self.pixel_sigma_px = float(params.get("pixel_sigma", 1.0))
+
+    def locate(self, detections: Sequence[Detection], pose: VehicleAttitude,
+               camera: Any) -> list[Observation]:
+        """One observation per marker that can be placed, in the detections' order.
+
+        Called once per frame, with the pose at the frame's capture time.
+
+        Args:
+            detections: The frame's detections; only those with four corners are used.
+            pose: The drone at the frame's time.
+            camera: A :class:`~alligatr.camera.CameraModel`, a mission's
+                :class:`~alligatr.mission.model.Sensor` or a preset's name.
+
+        Raises:
+            TypeError: ``camera`` is none of those.
+            KeyError: ``camera`` names no preset.
+        """
+        if not detections:
+            return []
+        from alligatr.localizers.ground import locate_aruco
+
+        return locate_aruco(detections, pose, camera, self.marker_size_m,
+                            self.pixel_sigma_px, self.name)

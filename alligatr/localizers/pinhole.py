@@ -1,0 +1,69 @@
+"""The ``pinhole`` localizer: each detection's ray meets the ground, scaled by the altimeter."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+from alligatr.api import Detection, Observation, VehicleAttitude
+
+PIXEL_SIGMA_PROPERTY: Mapping[str, Any] = {
+    "x-quantity": "number", "default": 1.0, "x-min": 0.0,
+    "description": "One-sigma error of a detection's pixel coordinates, pixels."}
+
+
+class PinholeLocalizer:
+    """Exact ray and ground-plane intersection with the full attitude.
+
+    For each detection: undistort its centroid, form the ray in the camera frame, rotate it
+    by the mount and by the body's roll, pitch and yaw, and intersect it with the ground
+    plane ``z = 0`` from the drone's (x, y) at ``pose.altitude_m``
+    (:func:`alligatr.localizers.ground.pinhole_points`). Rays that do not point down, or that
+    meet the ground farther than ten heights away, are dropped, as are detections with pixels
+    that are not finite; a pose that is not finite or has no height above the ground places
+    nothing. Each observation's covariance propagates ``pixel_sigma`` on the centroid,
+    ``pose.altitude_sigma_m`` and ``pose.attitude_sigma_rad`` (on each of roll, pitch and yaw)
+    through the intersection's Jacobian.
+
+    Unlike the seed's equations 12 and 13, which add roll and pitch to the pointing angles
+    one axis at a time (:func:`~alligatr.localizers.ground.seed_ground_point`), this stays
+    exact at an orbit's bank angle and at the image's corners.
+
+    Args:
+        params: ``pixel_sigma`` (pixels), in SI as the registry converts them.
+    """
+
+    description: ClassVar[str] = (
+        "Exact ray and ground-plane intersection from the altimeter's height and the full "
+        "attitude, with propagated covariance.")
+    params_schema: ClassVar[Mapping[str, Any]] = {
+        "type": "object",
+        "additionalProperties": False,
+        "properties": {"pixel_sigma": dict(PIXEL_SIGMA_PROPERTY)},
+    }
+    name: ClassVar[str] = "pinhole"
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        self.pixel_sigma_px = float(params.get("pixel_sigma", 1.0))
+
+    def locate(self, detections: Sequence[Detection], pose: VehicleAttitude,
+               camera: Any) -> list[Observation]:
+        """One observation per detection that can be placed, in the detections' order.
+
+        Called once per frame, with the pose at the frame's capture time.
+
+        Args:
+            detections: The frame's detections.
+            pose: The drone at the frame's time.
+            camera: A :class:`~alligatr.camera.CameraModel`, a mission's
+                :class:`~alligatr.mission.model.Sensor` or a preset's name.
+
+        Raises:
+            TypeError: ``camera`` is none of those.
+            KeyError: ``camera`` names no preset.
+        """
+        if not detections:
+            return []
+        from alligatr.localizers.ground import locate_pinhole
+
+        return locate_pinhole(detections, pose, camera, self.pixel_sigma_px, self.name)
