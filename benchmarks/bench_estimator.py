@@ -30,10 +30,10 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
 
 import argparse  # noqa: E402
 import math  # noqa: E402
-import time  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 
 import numpy as np  # noqa: E402
+from _timing import best_of  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 
 from alligatr.api import Observation  # noqa: E402
@@ -97,21 +97,6 @@ def whitened_problem(obs: list[Observation], *, moving: bool
                 / (np.median(dt[late]) - np.median(dt[early])))
     place = np.median(xy - dt[:, None] * velocity, axis=0)
     return m, b, np.concatenate([place, velocity])
-
-
-def best_of(fn: Callable[[], object], repeats: int, budget_s: float = 0.05) -> float:
-    """The best mean seconds per call over ``repeats`` rounds of about ``budget_s`` each."""
-    start = time.perf_counter()
-    fn()
-    once = max(time.perf_counter() - start, 1e-7)
-    number = max(1, int(budget_s / once))
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - start) / number)
-    return min(times)
 
 
 def bench_batch(repeats: int) -> list[tuple[str, int, float, float, float]]:

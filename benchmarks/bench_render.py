@@ -13,27 +13,15 @@ from __future__ import annotations
 import argparse
 import math
 import time
-from collections.abc import Callable
 
 import cv2
 import numpy as np
+from _timing import best_of
 
 from alligatr.sim.render import Renderer, camera_rotation
 from alligatr.sim.scene import alligatr_scene
 
 FT = 0.3048
-
-
-def best_of(fn: Callable[[], object], repeats: int, number: int) -> float:
-    """The best mean time of one call over ``repeats`` rounds of ``number`` calls, seconds."""
-    fn()
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - start) / number)
-    return min(times)
 
 
 def intrinsics(size: tuple[int, int], hfov_deg: float, vfov_deg: float) -> np.ndarray:

@@ -5,25 +5,14 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
-import time
 from collections.abc import Callable
 from pathlib import Path
 
 import yaml
+from _timing import best_of
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "missions" / "alligatr.yaml"
-
-
-def best_of(fn: Callable[[], object], repeats: int, number: int) -> float:
-    """The best mean time of one call over ``repeats`` rounds of ``number`` calls."""
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - start) / number)
-    return min(times)
 
 
 def bench_guard_eval(repeats: int) -> tuple[float, float]:
