@@ -147,8 +147,8 @@ def test_the_camera_may_be_a_mission_sensor_or_a_preset_name():
 
     by_model = PINHOLE.locate(detections, pose, WIDE)
 
-    assert [(o.x_m, o.y_m) for o in PINHOLE.locate(detections, pose, sensor)] == pytest.approx(
-        [(o.x_m, o.y_m) for o in by_model])
+    assert np.array([(o.x_m, o.y_m) for o in PINHOLE.locate(detections, pose, sensor)]) == (
+        pytest.approx(np.array([(o.x_m, o.y_m) for o in by_model])))
     assert PINHOLE.locate(detections, pose, "imx708-wide-binned") == by_model
 
 
@@ -316,8 +316,8 @@ def test_locating_a_batch_gives_what_locating_each_detection_alone_gives():
     alone = [o for d in detections for o in PINHOLE.locate([d], pose, WIDE_BARREL)]
 
     assert len(batch) == 50
-    assert [(o.x_m, o.y_m) for o in batch] == pytest.approx([(o.x_m, o.y_m) for o in alone],
-                                                           abs=1e-9)
+    assert np.array([(o.x_m, o.y_m) for o in batch]) == pytest.approx(
+        np.array([(o.x_m, o.y_m) for o in alone]), abs=1e-9)
     assert np.array([o.covariance_m2 for o in batch]) == pytest.approx(
         np.array([o.covariance_m2 for o in alone]), rel=1e-6)
 
