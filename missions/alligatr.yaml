@@ -45,11 +45,15 @@ sensors:
     resolution: [2304, 1296]
     fov: [102 deg, 67 deg]
     rate: 30 Hz
+    localizer: pinhole         # exact ray and ground intersection, using the altimeter
   secondary:
     description: IMX708 standard (Camera Module 3); fine data (SNS 3.1)
     resolution: [2304, 1296]
     fov: [66 deg, 41 deg]
     rate: 30 Hz
+    # The scale comes from the marker's known size, not from the altimeter. marker_size is the
+    # printed marker's side, black border included: measure the ones on your vehicles.
+    localizer: {use: aruco_scale, marker_size: 30 cm}
 
 planner:
   rate: 2 Hz                  # the mission planner runs every 0.5 s

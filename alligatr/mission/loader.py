@@ -329,10 +329,13 @@ class _Builder:
             mount = spec.get("mount") or {"roll": 0.0, "pitch": 0.0, "yaw": 0.0}
             detector = (self.plugin("detectors", spec["detector"], ("sensors", name, "detector"))
                         if "detector" in spec else None)
+            localizer = (self.plugin("localizers", spec["localizer"],
+                                     ("sensors", name, "localizer"))
+                         if "localizer" in spec else None)
             out[name] = Sensor(name, (spec["resolution"][0], spec["resolution"][1]),
                                (spec["fov"][0], spec["fov"][1]), spec["rate"],
                                (mount["roll"], mount["pitch"], mount["yaw"]), detector,
-                               self.source.key(("sensors", name)))
+                               self.source.key(("sensors", name)), localizer)
         return out
 
     def planner(self, p: dict[str, Any]) -> Planner:

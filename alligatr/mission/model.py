@@ -119,6 +119,8 @@ class Sensor:
         mount_rad: (roll, pitch, yaw) of the camera relative to pointing straight down along
             the body's z-axis with the image's x-axis along the body's x-axis.
         detector: The detector plugin it feeds, if any.
+        localizer: The localizer that places its detections, if it names its own (otherwise
+            the mission's).
     """
 
     name: str
@@ -128,6 +130,7 @@ class Sensor:
     mount_rad: tuple[float, float, float]
     detector: PluginRef | None
     span: Span
+    localizer: PluginRef | None = None
 
     def footprint_m(self, altitude_m: float) -> tuple[float, float]:
         """Ground footprint (along image x, along image y) from ``altitude_m``.
@@ -269,9 +272,15 @@ class Mission:
         """Every plugin the mission names, phases first."""
         refs = [p.motion for p in self.phases.values()]
         refs += [s.detector for s in self.sensors.values() if s.detector is not None]
+        refs += [s.localizer for s in self.sensors.values() if s.localizer is not None]
         if self.localizer is not None:
             refs.append(self.localizer)
         return tuple(refs)
+
+    def localizer_for(self, sensor: str) -> PluginRef | None:
+        """The localizer for ``sensor``'s detections: its own, or the mission's."""
+        own = self.sensors[sensor].localizer
+        return own if own is not None else self.localizer
 
     @property
     def transition_count(self) -> int:

@@ -19,6 +19,7 @@ import yaml
 
 import alligatr
 from alligatr.cli import main
+from alligatr.validation import load
 
 ROOT = Path(__file__).resolve().parents[2]
 REL_MISSION = "missions/alligatr.yaml"
@@ -97,6 +98,11 @@ def run_process(*argv: str, script: bool = False) -> subprocess.CompletedProcess
 # -- validate ----------------------------------------------------------------------------
 
 
+def _localizers() -> list[str]:
+    mission = load(ROOT / REL_MISSION)
+    return [s.localizer.name for s in mission.sensors.values() if s.localizer is not None]
+
+
 def test_validate_the_reference_mission_exits_0_with_one_summary_line(
         capsys: pytest.CaptureFixture[str]) -> None:
     code, out, err = run(capsys, "validate", REL_MISSION)
@@ -108,7 +114,8 @@ def test_validate_the_reference_mission_exits_0_with_one_summary_line(
     assert "8 phases" in line
     assert f"{_own_transitions()} transitions" in line
     assert f"(+{_safety_transitions()} from 2 safety rules)" in line
-    assert "8 plugins (" + ", ".join(BUILTIN_MOTIONS) + ")" in line
+    named = sorted({*BUILTIN_MOTIONS, *_localizers()})
+    assert f"{len(BUILTIN_MOTIONS) + len(_localizers())} plugins (" + ", ".join(named) + ")" in line
     assert "warning" not in line
 
 
@@ -181,7 +188,8 @@ def test_validate_json_on_a_valid_file_summarises_it(
     assert summary["phases"] == PHASES
     assert summary["transitions"] == _own_transitions()
     assert summary["safety_transitions"] == _safety_transitions()
-    assert sorted(p["name"] for p in summary["plugins"]) == BUILTIN_MOTIONS
+    assert sorted(p["name"] for p in summary["plugins"]) == sorted([*BUILTIN_MOTIONS,
+                                                                    *_localizers()])
 
 
 def test_validate_json_lists_several_files(
