@@ -45,12 +45,14 @@ sensors:
     resolution: [2304, 1296]
     fov: [102 deg, 67 deg]
     rate: 30 Hz
+    detector: blob             # the vehicles by colour and shape; no identity
     localizer: pinhole         # exact ray and ground intersection, using the altimeter
   secondary:
     description: IMX708 standard (Camera Module 3); fine data (SNS 3.1)
     resolution: [2304, 1296]
     fov: [66 deg, 41 deg]
     rate: 30 Hz
+    detector: {use: aruco, dictionary: DICT_4X4_50}   # reads each vehicle's marker id
     # The scale comes from the marker's known size, not from the altimeter. marker_size is the
     # printed marker's side, black border included: measure the ones on your vehicles.
     localizer: {use: aruco_scale, marker_size: 30 cm}

@@ -99,8 +99,9 @@ def run_process(*argv: str, script: bool = False) -> subprocess.CompletedProcess
 
 
 def _localizers() -> list[str]:
+    """The sensing plugins the reference mission names (localizers and detectors)."""
     mission = load(ROOT / REL_MISSION)
-    return [s.localizer.name for s in mission.sensors.values() if s.localizer is not None]
+    return [p.name for p in mission.plugins if p.kind in ("localizers", "detectors")]
 
 
 def test_validate_the_reference_mission_exits_0_with_one_summary_line(

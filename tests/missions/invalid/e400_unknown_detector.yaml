@@ -1,5 +1,6 @@
-# expect: E400 32:15
-# A detector plugin that is not installed (none are yet).
+# expect: E400 33:15
+# expect-hint: E400 did you mean 'blob'?
+# A detector plugin that is not installed (a misspelt blob).
 mission: alligatr
 format: 1
 description: >-
@@ -29,7 +30,7 @@ sensors:
     resolution: [2304, 1296]
     fov: [102 deg, 67 deg]
     rate: 30 Hz
-    detector: blob
+    detector: blobb
   secondary:
     description: IMX708 standard (Camera Module 3); fine data (SNS 3.1)
     resolution: [2304, 1296]

@@ -1,0 +1,18 @@
+"""Detector plugins (entry-point group ``alligatr.detectors``): pixels to detections.
+
+- ``blob`` (:class:`~alligatr.detectors.blob.BlobDetector`): the ground vehicles by colour and
+  shape, no identity.
+- ``aruco`` (:class:`~alligatr.detectors.aruco.ArucoDetector`): ArUco markers with their ids,
+  corners and heading.
+
+Importing this package or a plugin class imports neither numpy nor OpenCV (``validate`` builds
+plugins offline); they are imported on the first ``detect``. Coordinates are
+:class:`~alligatr.api.Detection`'s, counted from the top-left pixel's corner: OpenCV's
+centre-origin results are shifted by half a pixel.
+"""
+
+from __future__ import annotations
+
+from alligatr.detectors._common import Window
+
+__all__ = ["Window"]
