@@ -259,6 +259,12 @@ class Observation:
         sensor: The sensor that saw it.
         marker_id: The marker id, when the detection had one.
         source: The localizer that made it.
+        altitude_error_m: How far (east, north) a one-sigma error of the altimeter moves this
+            point, metres. ``covariance_m2`` includes its outer product; unlike the rest of
+            the error it is common to every observation made with the same altimeter (a
+            barometer's or rangefinder's bias persists), so the estimator models it as one
+            shared error instead of averaging it away. (0, 0) for a localizer that does not
+            use the altimeter.
     """
 
     x_m: float
@@ -268,6 +274,7 @@ class Observation:
     sensor: str
     marker_id: int | None = None
     source: str = ""
+    altitude_error_m: tuple[float, float] = (0.0, 0.0)
 
 
 @runtime_checkable
@@ -294,6 +301,10 @@ class Localizer(Protocol):
     """Places a frame's detections on the ground. Entry-point group ``alligatr.localizers``.
 
     Batched: one call per frame, vectorized over its detections.
+
+    A localizer may also define ``accepts(detection) -> bool``, saying which detections it can
+    place (``aruco_scale``: those with four marker corners). A sensor with a list of localizers
+    gives each detection to the first that accepts it; one without ``accepts`` takes all.
     """
 
     description: ClassVar[str]

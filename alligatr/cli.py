@@ -305,13 +305,12 @@ def _summary_line(r: object) -> str:
     m = r.mission
     own = sum(len(p.transitions) for p in m.phases.values())
     safety = m.transition_count - own
-    plugins = m.plugins
-    kinds = sorted({p.name for p in plugins})
+    kinds = sorted({p.name for p in m.plugins})
     warn = len(r.warnings)
     tail = f", {warn} warning{'s' * (warn != 1)}" if warn else ""
     return (f"{r.file}: ok: mission {m.name!r}: {len(m.phases)} phases, {own} transitions "
             f"(+{safety} from {len(m.safety)} safety rule{'s' * (len(m.safety) != 1)}), "
-            f"{len(plugins)} plugin{'s' * (len(plugins) != 1)} "
+            f"{len(kinds)} plugin{'s' * (len(kinds) != 1)} "
             f"({', '.join(kinds)}){tail}")
 
 

@@ -18,6 +18,13 @@ statistically honest and robust:
   the cost at every iteration.
 - **Covariance and 2DRMS** from the normal matrix at the solution, and a chi-square gate that
   counts the observations that do not fit.
+- **An altimeter's bias is not averaged away.** An observation's ``altitude_error_m`` says how
+  far one sigma of the altimeter's error moves it; that error is the same in every frame (a
+  barometer's or rangefinder's bias persists over a run), so the covariance counts it once,
+  fully, where treating frames as independent would shrink it with their number (over a 20 s
+  hover 5 m off a target's nadir: 0.23 m predicted, 2.6 m real; now 2.5 m predicted). The
+  weights still use each observation's whole covariance, so an orbit leans on the directions
+  the bias does not move.
 
 Two solvers reach the same minimum: ``"scipy"`` (``scipy.optimize.least_squares``, the default
 of the batch functions) and ``"irls"`` (safeguarded Newton and IRLS steps in numpy, three
@@ -172,23 +179,28 @@ class _Batch:
     linv: FloatArray  # (n, 2, 2) inverse lower Cholesky factors, 1/m
     t: FloatArray  # (n,) times, s
     dropped: int
+    sw: FloatArray  # (n, 2) whitened displacement for one sigma of the shared altimeter error
+    shared: bool  # some observation has a shared altimeter error
 
     @property
     def size(self) -> int:
         return int(self.t.shape[0])
 
 
-_BAD_ROW = (math.nan,) * 7
+_COLUMNS = 9  # x, y, cxx, cxy, cyx, cyy, t, sx, sy
+_BAD_ROW = (math.nan,) * _COLUMNS
+_NO_SHARED = (0.0, 0.0)
 
 
 def _row(o: Any) -> tuple[float, ...]:
-    """One observation as (x, y, cxx, cxy, cyx, cyy, t); NaNs when it is malformed."""
+    """One observation as (x, y, cxx, cxy, cyx, cyy, t, sx, sy); NaNs when it is malformed."""
     try:
         c = o.covariance_m2
-        if len(c) != 2 or len(c[0]) != 2 or len(c[1]) != 2:
+        s = getattr(o, "altitude_error_m", _NO_SHARED)
+        if len(c) != 2 or len(c[0]) != 2 or len(c[1]) != 2 or len(s) != 2:
             return _BAD_ROW
         return (float(o.x_m), float(o.y_m), float(c[0][0]), float(c[0][1]), float(c[1][0]),
-                float(c[1][1]), float(o.time_s))
+                float(c[1][1]), float(o.time_s), float(s[0]), float(s[1]))
     except (AttributeError, IndexError, KeyError, OverflowError, TypeError, ValueError):
         return _BAD_ROW
 
@@ -196,17 +208,19 @@ def _row(o: Any) -> tuple[float, ...]:
 def _raw_rows(observations: Iterable[Observation]) -> FloatArray:
     obs = list(observations)
     try:  # the fast path, for well-formed observations
-        raw = np.array([(o.x_m, o.y_m, *o.covariance_m2[0], *o.covariance_m2[1], o.time_s)
-                        for o in obs], dtype=np.float64)
-        if raw.shape == (len(obs), 7):
+        raw = np.array([(o.x_m, o.y_m, *o.covariance_m2[0], *o.covariance_m2[1], o.time_s,
+                         *o.altitude_error_m) for o in obs], dtype=np.float64)
+        if raw.shape == (len(obs), _COLUMNS):
             return raw
     except (AttributeError, IndexError, KeyError, OverflowError, TypeError, ValueError):
         pass
-    return np.array([_row(o) for o in obs], dtype=np.float64).reshape(len(obs), 7)
+    return np.array([_row(o) for o in obs], dtype=np.float64).reshape(len(obs), _COLUMNS)
 
 
+_MAX_SHARED_M = math.sqrt(_MAX_VARIANCE_M2)
 _BOUNDS = np.array([_MAX_ABS_POSITION_M, _MAX_ABS_POSITION_M, _MAX_VARIANCE_M2,
-                    _MAX_VARIANCE_M2, _MAX_VARIANCE_M2, _MAX_VARIANCE_M2, _MAX_ABS_TIME_S])
+                    _MAX_VARIANCE_M2, _MAX_VARIANCE_M2, _MAX_VARIANCE_M2, _MAX_ABS_TIME_S,
+                    _MAX_SHARED_M, _MAX_SHARED_M])
 
 
 def _whiten(observations: Iterable[Observation]) -> _Batch:
@@ -215,13 +229,20 @@ def _whiten(observations: Iterable[Observation]) -> _Batch:
     # Within bounds first (NaN compares false, so this also drops NaNs and infinities): no
     # arithmetic below can overflow or warn.
     raw = raw[(np.abs(raw) <= _BOUNDS).all(axis=1)]
-    x, y, a, b1, b2, c, t = raw.T
+    x, y, a, b1, b2, c, t, sx, sy = raw.T
     b = 0.5 * (b1 + b2)
     ac = a * c
     keep = ((a >= 0.0) & (c >= 0.0) & (b * b <= (1.0 + _CORRELATION_SLACK) * ac)
             & (np.abs(b1 - b2) <= _SYMMETRY_SLACK * np.sqrt(np.abs(ac)) + 1e-300))
+    # The shared altimeter part must fit inside the covariance: what is left, the independent
+    # part, must still be one (within rounding of the total's scale).
+    slack = _CORRELATION_SLACK * (a + c) + 1e-300
+    ia, ib, ic = a - sx * sx, b - sx * sy, c - sy * sy
+    keep &= ((ia >= -slack) & (ic >= -slack)
+             & (ib * ib <= np.maximum(ia, 0.0) * np.maximum(ic, 0.0) + slack * (a + c)))
     if not keep.all():
-        x, y, a, b, c, t = x[keep], y[keep], a[keep], b[keep], c[keep], t[keep]
+        x, y, a, b, c, t, sx, sy = (x[keep], y[keep], a[keep], b[keep], c[keep], t[keep],
+                                    sx[keep], sy[keep])
 
     # Raise the smallest eigenvalue to the floor by adding to the diagonal (which adds the same
     # to both eigenvalues and keeps the eigenvectors).
@@ -243,7 +264,11 @@ def _whiten(observations: Iterable[Observation]) -> _Batch:
     zw = np.empty((n, 2))
     zw[:, 0] = x * linv[:, 0, 0]
     zw[:, 1] = x * linv[:, 1, 0] + y * linv[:, 1, 1]
-    return _Batch(np.stack([x, y], axis=1), zw, linv, np.ascontiguousarray(t), total - n)
+    sw = np.empty((n, 2))
+    sw[:, 0] = sx * linv[:, 0, 0]
+    sw[:, 1] = sx * linv[:, 1, 0] + sy * linv[:, 1, 1]
+    return _Batch(np.stack([x, y], axis=1), zw, linv, np.ascontiguousarray(t), total - n, sw,
+                  bool((sx != 0.0).any() or (sy != 0.0).any()))
 
 
 def _concat(batches: Iterable[_Batch]) -> _Batch:
@@ -252,7 +277,8 @@ def _concat(batches: Iterable[_Batch]) -> _Batch:
         return parts[0]
     return _Batch(np.concatenate([p.xy for p in parts]), np.concatenate([p.zw for p in parts]),
                   np.concatenate([p.linv for p in parts]), np.concatenate([p.t for p in parts]),
-                  sum(p.dropped for p in parts))
+                  sum(p.dropped for p in parts), np.concatenate([p.sw for p in parts]),
+                  any(p.shared for p in parts))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -409,8 +435,13 @@ class _Fit:
 
 
 def _fit(m: FloatArray, b: FloatArray, x0: FloatArray, loss: str, f_scale: float, solver: str,
-         gate: float) -> _Fit | None:
-    """Solve, then the covariance and the gate at the solution; None if the fit is singular."""
+         gate: float, shared: FloatArray | None = None) -> _Fit | None:
+    """Solve, then the covariance and the gate at the solution; None if the fit is singular.
+
+    ``shared`` is the whitened displacement of every residual component for one sigma of an
+    error common to all the observations (the altimeter's); its effect on the solution,
+    through the same weights, is added to the covariance.
+    """
     solve = _check_solver(solver)
     # An ill-conditioned moving fit (observations a nanosecond apart) may overflow on the way:
     # the results are checked for finiteness instead of letting numpy warn.
@@ -433,7 +464,10 @@ def _fit(m: FloatArray, b: FloatArray, x0: FloatArray, loss: str, f_scale: float
             # the variance by 13% and 8% (both are 95% efficient at their default scales).
             k = f_scale if loss == "huber" else DEFAULT_F_SCALE["huber"]
             w = np.ones_like(f) if loss == "linear" else _weights("huber", f, k)
-            cov = np.linalg.inv((m * w[:, None]).T @ m)
+            normal = (m * w[:, None]).T @ m
+            cov = np.linalg.inv(normal)
+            if shared is not None:
+                cov = _with_shared_error(m, w, shared, normal, cov)
         except np.linalg.LinAlgError:
             return None
         cov = 0.5 * (cov + cov.T)
@@ -444,6 +478,28 @@ def _fit(m: FloatArray, b: FloatArray, x0: FloatArray, loss: str, f_scale: float
     dof = 2 * int(inside.sum()) - m.shape[1]
     chi2 = float(d2[inside].sum()) / dof if dof > 0 else None
     return _Fit(theta, cov, converged, int((~inside).sum()), chi2)
+
+
+def _with_shared_error(m: FloatArray, w: FloatArray, shared: FloatArray, normal: FloatArray,
+                       cov: FloatArray) -> FloatArray:
+    """The covariance when part of each observation's error is common to them all.
+
+    Each observation is weighed by its whole covariance (so an orbit leans on the directions
+    an altimeter bias does not move, as it should), but ``N^-1`` (``N = M^T W M``) treats all of
+    that covariance as independent. Of observation i's whitened covariance ``I``, the part
+    ``s_i s_i^T`` (``s_i`` its whitened displacement for one sigma of the altimeter's error)
+    is in fact the same error everywhere: the weighted solution moves by
+    ``d = N^-1 sum_i q_i`` for it, with ``q_i = M_i^T W_i s_i``, and the independent rest
+    averages down as ``N - sum_i q_i q_i^T``. So the covariance is
+    ``N^-1 (N - sum_i q_i q_i^T + (sum_i q_i)(sum_i q_i)^T) N^-1``: the same estimate, with the
+    bias's effect counted once, fully, instead of averaged away over the frames.
+    """
+    rows = m * (w * shared)[:, None]
+    q = rows[0::2] + rows[1::2]  # per observation, its two components summed
+    total = q.sum(axis=0)
+    middle = normal - q.T @ q + np.outer(total, total)
+    out: FloatArray = cov @ middle @ cov
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -476,8 +532,12 @@ def _stationary(batch: _Batch, loss: str, f_scale: float, solver: str,
     # The coordinate-wise median: a start no minority of outliers can drag, which matters for
     # the non-convex Cauchy loss (Huber and soft-l1 are convex and converge from anywhere).
     x0 = cast(FloatArray, np.median(batch.xy, axis=0))
-    fit = _fit(m, b, x0, loss, f_scale, solver, gate)
+    fit = _fit(m, b, x0, loss, f_scale, solver, gate, _shared(batch))
     return None if fit is None else _estimate(fit, batch, float(batch.t.max()))
+
+
+def _shared(batch: _Batch) -> FloatArray | None:
+    return batch.sw.reshape(-1) if batch.shared else None
 
 
 def _moving(batch: _Batch, loss: str, f_scale: float, solver: str, gate: float,
@@ -499,7 +559,7 @@ def _moving(batch: _Batch, loss: str, f_scale: float, solver: str, gate: float,
     linv = batch.linv
     m = np.concatenate([linv, linv * dt[:, None, None]], axis=2).reshape(-1, 4)
     b = batch.zw.reshape(-1)
-    fit = _fit(m, b, _moving_start(batch, dt), loss, f_scale, solver, gate)
+    fit = _fit(m, b, _moving_start(batch, dt), loss, f_scale, solver, gate, _shared(batch))
     if fit is None:
         stationary = _stationary(batch, loss, f_scale, solver, gate)
         return None if stationary is None else _at_epoch(stationary, epoch)

@@ -48,12 +48,35 @@ def _with_plugin_checks(result: LoadResult, registry: Registry) -> LoadResult:
     problems: list[Diagnostic] = []
     for ref in mission.plugins:
         problems += _plugin_fit(ref, mission, registry)
+    problems += _shadowed_localizers(mission, registry)
     if problems:
         result.diagnostics.extend(problems)
         result.diagnostics.sort(key=sort_key)
         if any(d.severity == "error" for d in problems):
             result.mission = None
     return result
+
+
+def _shadowed_localizers(mission: Mission, registry: Registry) -> list[Diagnostic]:
+    """W206 for each localizer listed after one that accepts every detection."""
+    lists = {id(mission.localizers): mission.localizers}
+    for sensor in mission.sensors.values():
+        lists.setdefault(id(sensor.localizers), sensor.localizers)
+    out = []
+    for refs in lists.values():
+        for i, ref in enumerate(refs[:-1]):
+            try:
+                cls = registry.load(registry.find(ref.kind, ref.name, ref.distribution))
+                takes_all = getattr(cls, "accepts", None) is None
+            except Exception:  # PluginError is reported elsewhere; a class that cannot be read
+                break
+            if takes_all:
+                out += [Diagnostic("W206", "warning", f"localizer {later.name!r} never gets a "
+                                   f"detection: {ref.name!r} before it accepts them all",
+                                   later.span, f"list {later.name!r} before {ref.name!r}")
+                        for later in refs[i + 1:]]
+                break
+    return out
 
 
 def _plugin_fit(ref: PluginRef, mission: Mission, registry: Registry) -> list[Diagnostic]:

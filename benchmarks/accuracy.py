@@ -16,7 +16,12 @@ the 45.72 m (150 ft) field and flies three phases:
   four corners are projected with 0.5 px noise;
 - **joint**: a hover over the midpoint of two targets 10 m apart for 20 s, at the altitude
   that keeps both within 80% of the wide camera's half-footprint along its short axis (so
-  at any yaw: 9.4 m, 31 ft); ``pinhole``, 1 px; both targets are scored.
+  at any yaw: 9.4 m, 31 ft); the primary camera reads both markers (about 30 px there), 0.5
+  px on each corner, ``aruco_scale`` as the reference mission's localizer list gives it;
+  both targets are scored;
+- **joint-blob**: the same hover placed by blob centroids (1 px) and ``pinhole``, as a mission
+  without marker scale would: each target is 5 m off nadir, so the altitude bias moves it by
+  5 m x bias / 9.4 m, 1.3 m for one sigma of bias, which no amount of data averages out.
 
 The drone's TRUE attitude follows the manoeuvre: the orbit's bank from its centripetal
 acceleration (``atan(v^2 / (r g))``, heading along the velocity), plus a smooth wobble
@@ -32,8 +37,10 @@ observations are estimated with ``estimate_stationary`` (Huber loss).
 The empirical 2DRMS is ``2 * sqrt(mean squared horizontal error)`` over runs (and over both
 targets for joint); the predicted one is the mean of the estimator's ``two_drms_m``. The
 second table repeats every run with the same draws and the altitude bias set to 0, to show
-how much of the error is the altimeter. The estimator treats frames as independent, so it
-cannot see a bias that persists over the run: its prediction is optimistic by that much.
+how much of the error is the altimeter. The pinhole localizer tells the estimator which part
+of each observation's error is the altimeter's (``altitude_error_m``), and the estimator counts
+that part once for the whole run instead of averaging it over frames, so its prediction stays
+honest with a bias that persists (joint-blob), and conservative without one.
 
 By default only every 3rd frame of the 30 fps stream is localized (``--stride 3``: 10 fps,
 600 + 300 + 200 frames a run before failures) so that the default finishes in under a minute
@@ -97,6 +104,7 @@ TARGETS = {
     "coarse": (2.0, ("RGV-A", 0.32), 0.5),
     "fine": (1.0, ("RGV-B", 0.23), 0.25),
     "joint": (1.0, None, None),
+    "joint-blob": (1.0, None, None),
 }
 
 
@@ -209,18 +217,41 @@ def localize_centroids(localizer: PinholeLocalizer, camera: CameraModel, path: P
 
 def localize_markers(localizer: ArucoScaleLocalizer, camera: CameraModel, path: Path,
                      corners: FloatArray, fail: FloatArray, att: FloatArray,
-                     bias_m: float) -> list[Observation]:
-    """The marker's observations over the path (corner detections, aruco_scale)."""
-    out: list[Observation] = []
+                     bias_m: float) -> list[list[Observation]]:
+    """Per target, its observations over the path (marker detections, aruco_scale).
+
+    ``corners`` is N x M x 4 x 2: every frame's four corners of each of M markers.
+    """
+    m = corners.shape[1]
+    out: list[list[Observation]] = [[] for _ in range(m)]
     for i in range(t_len(path)):
-        c = corners[i]
-        if fail[i, 0] or not np.isfinite(c).all():
+        seen = [j for j in range(m) if not fail[i, j] and np.isfinite(corners[i, j]).all()]
+        if not seen:
             continue
-        centre = c.mean(axis=0)
-        det = Detection(float(centre[0]), float(centre[1]), 1.0, float(path.t[i]), camera.name,
-                        marker_id=0, corners_px=tuple((float(u), float(v)) for u, v in c))
-        out.extend(localizer.locate([det], erred_pose(path, i, att, bias_m), camera))
+        t = float(path.t[i])
+        dets = []
+        for j in seen:
+            c = corners[i, j]
+            centre = c.mean(axis=0)
+            dets.append(Detection(float(centre[0]), float(centre[1]), 1.0, t, camera.name,
+                                  marker_id=j, corners_px=tuple((float(u), float(v))
+                                                                for u, v in c)))
+        for o in localizer.locate(dets, erred_pose(path, i, att, bias_m), camera):
+            assert o.marker_id is not None
+            out[o.marker_id].append(o)
     return out
+
+
+def marker_corners(rng: np.random.Generator, centres: FloatArray) -> FloatArray:
+    """The ENU corners (M*4 x 3) of a marker of side ``MARKER_M`` on each centre, random heading."""
+    out = []
+    half_diag = MARKER_M / math.sqrt(2.0)
+    for x, y in centres:
+        heading = rng.uniform(0.0, math.pi / 2.0)
+        k = np.arange(4) * (math.pi / 2.0) + heading + math.pi / 4.0
+        out.append(np.stack([x + half_diag * np.cos(k), y + half_diag * np.sin(k),
+                             np.zeros(4)], axis=1))
+    return np.concatenate(out)
 
 
 Score = tuple[float, float, float]
@@ -261,12 +292,8 @@ def one_run(rng: np.random.Generator, args: argparse.Namespace, pinhole_coarse: 
     # fine: hover, narrow camera, marker corners
     t = np.arange(0.0, HOVER_S, dt)
     path_f = hover(rng, target + rng.normal(0.0, HOVER_OFFSET_SIGMA_M, 2), HOVER_ALT_M, t)
-    heading = rng.uniform(0.0, math.pi / 2.0)
-    k = np.arange(4) * (math.pi / 2.0) + heading + math.pi / 4.0
-    half_diag = MARKER_M / math.sqrt(2.0)
-    corners3 = np.stack([target[0] + half_diag * np.cos(k), target[1] + half_diag * np.sin(k),
-                         np.zeros(4)], axis=1)
-    px_f = pixels(NARROW, path_f, corners3) + rng.normal(0.0, FINE_PIXEL_SIGMA, (t.size, 4, 2))
+    px_f = (pixels(NARROW, path_f, marker_corners(rng, target[None, :]))
+            + rng.normal(0.0, FINE_PIXEL_SIGMA, (t.size, 4, 2))).reshape(t.size, 1, 4, 2)
 
     # joint: a second target 10 m away, inside the field; hover over the midpoint
     while True:
@@ -279,6 +306,8 @@ def one_run(rng: np.random.Generator, args: argparse.Namespace, pinhole_coarse: 
     t = np.arange(0.0, JOINT_S, dt)
     path_j = hover(rng, pair.mean(axis=0), joint_altitude(WIDE), t)
     px_j = pixels(WIDE, path_j, pair3) + rng.normal(0.0, COARSE_PIXEL_SIGMA, (t.size, 2, 2))
+    mk_j = (pixels(WIDE, path_j, marker_corners(rng, pair))
+            + rng.normal(0.0, FINE_PIXEL_SIGMA, (t.size, 8, 2))).reshape(t.size, 2, 4, 2)
 
     def draws(path: Path, m: int) -> tuple[FloatArray, FloatArray]:
         n = t_len(path)
@@ -292,18 +321,20 @@ def one_run(rng: np.random.Generator, args: argparse.Namespace, pinhole_coarse: 
     for with_bias in (True, False):
         b_m = bias if with_bias else 0.0
         coarse = localize_centroids(pinhole_coarse, WIDE, path_c, px_c, fail_c, att_c, b_m)[0]
-        fine = localize_markers(aruco, NARROW, path_f, px_f, fail_f, att_f, b_m)
-        joint = localize_centroids(pinhole_joint, WIDE, path_j, px_j, fail_j, att_j, b_m)
+        [fine] = localize_markers(aruco, NARROW, path_f, px_f, fail_f, att_f, b_m)
+        joint = localize_markers(aruco, WIDE, path_j, mk_j, fail_j, att_j, b_m)
+        joint_blob = localize_centroids(pinhole_joint, WIDE, path_j, px_j, fail_j, att_j, b_m)
         out[with_bias] = {
             "coarse": [score(coarse, target)],
             "fine": [score(fine, target)],
             "joint": [score(joint[j], pair[j]) for j in range(2)],
+            "joint-blob": [score(joint_blob[j], pair[j]) for j in range(2)],
         }
     return out
 
 
 def table(title: str, results: dict[str, list[Score | None]]) -> str:
-    head = (f"{'phase':<7} {'n':>4} {'2DRMS m':>8} {'pred m':>7} {'mean m':>7} {'req m':>6} "
+    head = (f"{'phase':<10} {'n':>4} {'2DRMS m':>8} {'pred m':>7} {'mean m':>7} {'req m':>6} "
             f"{'req':>4} "
             f"{'seed m':>12} {'goal m':>7} {'goal':>5}")
     lines = [title, head, "-" * len(head)]
@@ -311,7 +342,7 @@ def table(title: str, results: dict[str, list[Score | None]]) -> str:
         ok = [s for s in scores if s is not None]
         req, seed, goal = TARGETS[phase]
         if not ok:
-            lines.append(f"{phase:<7} {0:>4}  no estimate")
+            lines.append(f"{phase:<10} {0:>4}  no estimate")
             continue
         emp = 2.0 * math.sqrt(float(np.mean([s[0] for s in ok])))
         pred = float(np.mean([s[1] for s in ok]))
@@ -319,7 +350,7 @@ def table(title: str, results: dict[str, list[Score | None]]) -> str:
         seed_s = f"{seed[1]:.2f} ({seed[0]})" if seed else "-"
         goal_s = f"<= {goal:.2f}" if goal is not None else "-"
         goal_ok = ("pass" if emp <= goal else "FAIL") if goal is not None else "-"
-        lines.append(f"{phase:<7} {len(ok):>4} {emp:>8.3f} {pred:>7.3f} {mean:>7.3f} "
+        lines.append(f"{phase:<10} {len(ok):>4} {emp:>8.3f} {pred:>7.3f} {mean:>7.3f} "
                      f"{req:>6.1f} "
                      f"{'pass' if emp <= req else 'FAIL':>4} {seed_s:>12} {goal_s:>7} "
                      f"{goal_ok:>5}")
@@ -342,7 +373,7 @@ def main() -> None:
     pinhole_coarse = PinholeLocalizer({"pixel_sigma": COARSE_PIXEL_SIGMA})
     pinhole_joint = PinholeLocalizer({"pixel_sigma": COARSE_PIXEL_SIGMA})
     aruco = ArucoScaleLocalizer({"marker_size": MARKER_M, "pixel_sigma": FINE_PIXEL_SIGMA})
-    phases = ("coarse", "fine", "joint")
+    phases = tuple(TARGETS)
     results: dict[bool, dict[str, list[Score | None]]] = {
         True: {p: [] for p in phases}, False: {p: [] for p in phases}}
     start = time.perf_counter()
@@ -360,7 +391,8 @@ def main() -> None:
     print(f"coarse: orbit r 15 ft at 40 ft, {args.orbit_speed:g} m/s (bank {bank:.1f} deg), "
           f"60 s, {WIDE.name}, pinhole, 1 px | fine: hover 30 ft, 30 s, {NARROW.name}, "
           f"aruco_scale 0.3 m, 0.5 px | joint: hover {joint_altitude(WIDE):.2f} m "
-          f"({joint_altitude(WIDE) / FT:.0f} ft), 20 s, two targets 10 m apart, pinhole")
+          f"({joint_altitude(WIDE) / FT:.0f} ft), 20 s, two targets 10 m apart, {WIDE.name}, "
+          f"aruco_scale, 0.5 px (joint-blob: pinhole on 1 px centroids)")
     print("2DRMS m: empirical, 2 * sqrt(mean squared horizontal error); pred m: mean of the "
           "estimator's two_drms_m; mean m: 2DRMS of the plain mean of the observations "
           "(a diagnostic of the estimator's weighting); joint: both targets")

@@ -2,7 +2,10 @@
 
 For each frame size, on a rendered frame of both vehicles from 30 ft (wide camera): the
 ``aruco`` detector against ``cv2.aruco.ArucoDetector.detectMarkers`` with the same parameters,
-and the ``blob`` detector against ``cvtColor`` + ``inRange`` + ``findContours``; then both
+and the ``blob`` detector against ``cvtColor`` + ``inRange`` + ``findContours`` (``blob``: its
+default half-size candidate search then a full-size check of each candidate; ``blob-px``: with
+``coarse_search: false``, every pixel at full size, two masks where the baseline makes one); then
+both
 detectors together at 1280 x 720, on the full frame and in a 300 x 300 px window around each
 vehicle (a tracker's predicted position). One thread (``cv2.setNumThreads(1)``).
 
@@ -55,6 +58,7 @@ def main() -> None:
         lo, hi = area_limits_px(camera, (30 * FT, 45 * FT), (0.6, 0.45),
                                 max_tilt_rad=math.radians(10))
         blob = BlobDetector({"min_area_px": lo, "max_area_px": hi})
+        blob_px = BlobDetector({"min_area_px": lo, "max_area_px": hi, "coarse_search": False})
         aruco = ArucoDetector({})
         bare_aruco = cv2.aruco.ArucoDetector(
             cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_4X4_50),
@@ -70,7 +74,7 @@ def main() -> None:
         for name, detector, bare in (
                 ("aruco", aruco, lambda image=image, bare_aruco=bare_aruco:
                     bare_aruco.detectMarkers(image)),
-                ("blob", blob, bare_blob)):
+                ("blob", blob, bare_blob), ("blob-px", blob_px, bare_blob)):
             found = len(detector.detect(frame))
             ms = best_of(lambda d=detector, f=frame: d.detect(f), repeats, number) * 1e3
             bare_ms = best_of(bare, repeats, number) * 1e3

@@ -41,21 +41,29 @@ targets:
 # Both cameras are IMX708 modules pointing straight down, in the binned 2304 x 1296 mode.
 sensors:
   primary:
-    description: IMX708 wide (Camera Module 3 Wide); coarse and joint data (SNS 2.1)
+    description: IMX708 wide (Camera Module 3 Wide); search, coarse and joint data (SNS 2.1)
     resolution: [2304, 1296]
     fov: [102 deg, 67 deg]
     rate: 30 Hz
-    detector: blob             # the vehicles by colour and shape; no identity
-    localizer: pinhole         # exact ray and ground intersection, using the altimeter
+    # Both run on every frame. Where a vehicle's 30 cm marker is resolvable (up to about 60 ft
+    # on this camera) aruco gives its identity and its scale; blob finds the vehicles where it
+    # is not, and a blob on a marker already found is the same vehicle, so it is dropped.
+    detector: [{use: aruco, dictionary: DICT_4X4_50}, blob]
   secondary:
     description: IMX708 standard (Camera Module 3); fine data (SNS 3.1)
     resolution: [2304, 1296]
     fov: [66 deg, 41 deg]
     rate: 30 Hz
     detector: {use: aruco, dictionary: DICT_4X4_50}   # reads each vehicle's marker id
-    # The scale comes from the marker's known size, not from the altimeter. marker_size is the
-    # printed marker's side, black border included: measure the ones on your vehicles.
-    localizer: {use: aruco_scale, marker_size: 30 cm}
+
+# Each detection goes to the first localizer that accepts it. aruco_scale takes the markers:
+# their known size, not the altimeter, sets the scale, so an altimeter bias does not displace
+# a vehicle seen off-nadir (8 ft of bias moves a point 5 m off-nadir by 1.3 m from 31 ft).
+# marker_size is the printed marker's side, black border included: measure yours. pinhole
+# places everything else (blobs) by the exact ray and ground intersection with the altimeter.
+localizer:
+  - {use: aruco_scale, marker_size: 30 cm}
+  - pinhole
 
 planner:
   rate: 2 Hz                  # the mission planner runs every 0.5 s

@@ -85,6 +85,10 @@ class BlobDetector:
             "max_panel_fraction": {**_FRACTION, "default": 0.85,
                                    "description": "Most fraction of a body that is not body "
                                                   "colour."},
+            "coarse_search": {"type": "boolean", "default": True,
+                              "description": "On a whole frame, find candidates on a half-size "
+                                             "copy first and check only those at full size "
+                                             "(about twice as fast; off: search every pixel)."},
         },
     }
     name: ClassVar[str] = "blob"
@@ -116,6 +120,7 @@ class BlobDetector:
         self.min_solidity = number("min_solidity", 0.85)
         self.min_panel_fraction = number("min_panel_fraction", 0.2)
         self.max_panel_fraction = number("max_panel_fraction", 0.85)
+        self.coarse_search = bool(params.get("coarse_search", True))
         if not 0 < self.min_area_px <= self.max_area_px:
             raise ValueError(f"need 0 < min_area_px <= max_area_px; got {self.min_area_px} "
                              f"and {self.max_area_px}")
@@ -132,6 +137,11 @@ class BlobDetector:
         import cv2
 
         height, width = image.shape[:2]
+        if windows is None and self.coarse_search and min(width, height) >= _COARSE_MIN_SIDE:
+            try:
+                windows = self._candidates(cv2, image)
+            except cv2.error:
+                return []
         out: list[Detection] = []
         for win in clip_windows(windows, width, height):
             try:
@@ -147,21 +157,66 @@ class BlobDetector:
         return out
 
     def masks(self, bgr: Any) -> tuple[Any, Any]:
-        """The body-colour mask and the union of it with the panel mask (uint8, 0 or 255)."""
+        """The body-colour mask and the union of it with the panel mask (uint8, 0 or 255).
+
+        Exactly ``cv2.inRange`` of the HSV image with the body's and the panel's bounds, but
+        channel by channel: OpenCV's three-channel ``inRange`` costs as much as the HSV
+        conversion itself (about 1 ms at 1280 x 720 here, for each hue interval), its
+        one-channel threshold and a 256-entry hue table a twentieth of that.
+        """
         import cv2
-        import numpy as np
 
         hsv = cv2.cvtColor(bgr, cv2.COLOR_BGR2HSV)
+        h, s, v = cv2.split(hsv)
         s_min, v_min = round(255 * self.min_saturation), round(255 * self.min_value)
-        body: Any = None
-        for lo, hi in self.hue_intervals:
-            part = cv2.inRange(hsv, (lo, s_min, v_min), (hi, 255, 255))
-            body = part if body is None else cv2.bitwise_or(body, part, dst=body)
-        if body is None:
-            body = np.zeros(hsv.shape[:2], dtype=np.uint8)
-        panel = cv2.inRange(hsv, (0, 0, round(255 * self.panel_min_value)),
-                            (180, round(255 * self.panel_max_saturation), 255))
+        s_max = round(255 * self.panel_max_saturation)
+        v_panel = round(255 * self.panel_min_value)
+        body = cv2.LUT(h, self._hue_table())
+        body = cv2.bitwise_and(body, cv2.threshold(s, s_min - 1, 255, cv2.THRESH_BINARY)[1],
+                               dst=body)
+        body = cv2.bitwise_and(body, cv2.threshold(v, v_min - 1, 255, cv2.THRESH_BINARY)[1],
+                               dst=body)
+        panel = cv2.threshold(s, s_max, 255, cv2.THRESH_BINARY_INV)[1]
+        panel = cv2.bitwise_and(panel, cv2.threshold(v, v_panel - 1, 255, cv2.THRESH_BINARY)[1],
+                                dst=panel)
         return body, cv2.bitwise_or(body, panel, dst=panel)
+
+    def _hue_table(self) -> Any:
+        """255 for the OpenCV hues (0 to 179) inside ``hue_intervals``, 0 for the others."""
+        table = getattr(self, "_hue_lut", None)
+        if table is None:
+            import numpy as np
+
+            table = np.zeros(256, dtype=np.uint8)
+            for lo, hi in self.hue_intervals:
+                table[lo:hi + 1] = 255
+            self._hue_lut = table
+        return table
+
+    def _candidates(self, cv2: Any, image: Any) -> list[Window]:
+        """Full-size windows around the blobs of a half-size copy that could be vehicles.
+
+        The copy averages 2 x 2 pixels (``INTER_AREA``), which can break a small body's mask
+        in two (its marker's cells turn grey), so its union mask is dilated by a pixel before
+        its outer contours are taken. Those whose area, scaled back, is within an eighth of
+        the least to half the largest body area are candidates; each window gets a margin of
+        half its size (at least :data:`_COARSE_PAD_PX`) and windows that overlap are merged,
+        so that the full-size search sees each body whole.
+        """
+        height, width = image.shape[:2]
+        small = cv2.resize(image, (width // 2, height // 2), interpolation=cv2.INTER_AREA)
+        _, union = self.masks(small)
+        union = cv2.dilate(union, _kernel3())
+        contours, _ = cv2.findContours(union, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        lo, hi = self.min_area_px / 8.0, self.max_area_px / 2.0  # in half-size pixels
+        boxes: list[list[int]] = []
+        for contour in contours:
+            bx, by, bw, bh = cv2.boundingRect(contour)
+            if bw * bh < lo or float(cv2.contourArea(contour)) > hi:
+                continue
+            pad = max(_COARSE_PAD_PX, max(bw, bh))
+            boxes.append([2 * bx - pad, 2 * by - pad, 2 * (bx + bw) + pad, 2 * (by + bh) + pad])
+        return [(x0, y0, x1 - x0, y1 - y0) for x0, y0, x1, y1 in _merged(boxes)]
 
     def _search(self, cv2: Any, image: Any, win: Window, width: int,
                 height: int) -> list[tuple[float, float, float, float]]:
@@ -216,6 +271,37 @@ class BlobDetector:
             fit = math.exp(-abs(math.log(aspect / self.body_aspect)))
             found.append((float(u), float(v), float(rectangularity * solidity * fit), full))
         return found
+
+
+#: A whole frame smaller than this (either side, pixels) is searched at full size only.
+_COARSE_MIN_SIDE = 64
+#: The least margin around a coarse candidate's window, full-size pixels.
+_COARSE_PAD_PX = 6
+
+
+def _kernel3() -> Any:
+    import numpy as np
+
+    return np.ones((3, 3), dtype=np.uint8)
+
+
+def _merged(boxes: list[list[int]]) -> list[list[int]]:
+    """Boxes ``[x0, y0, x1, y1]`` with every overlapping pair replaced by their union."""
+    out: list[list[int]] = []
+    for box in sorted(boxes):
+        merged = True
+        while merged:
+            merged = False
+            for other in out:
+                if (box[0] < other[2] and other[0] < box[2] and box[1] < other[3]
+                        and other[1] < box[3]):
+                    out.remove(other)
+                    box = [min(box[0], other[0]), min(box[1], other[1]),
+                           max(box[2], other[2]), max(box[3], other[3])]
+                    merged = True
+                    break
+        out.append(box)
+    return out
 
 
 def _hue_intervals(ranges: Sequence[tuple[float, float]]) -> tuple[tuple[int, int], ...]:

@@ -51,6 +51,15 @@ class ArucoScaleLocalizer:
         self.marker_size_m = float(params["marker_size"])
         self.pixel_sigma_px = float(params.get("pixel_sigma", 1.0))
 
+    def accepts(self, detection: Detection) -> bool:
+        """True for a detection with a marker's four corners: the ones this can place.
+
+        A sensor with several localizers gives each detection to the first that accepts it
+        (:class:`~alligatr.sensing.SensorPipeline`).
+        """
+        corners = detection.corners_px
+        return corners is not None and len(corners) == 4
+
     def locate(self, detections: Sequence[Detection], pose: VehicleAttitude,
                camera: Any) -> list[Observation]:
         """One observation per marker that can be placed, in the detections' order.

@@ -66,11 +66,14 @@ class GroundPoints:
         xy_m: ``N x 2`` (east, north) in the field frame, metres; NaN where not ``ok``.
         covariance_m2: ``N x 2 x 2`` covariances, symmetric positive semi-definite.
         ok: ``N`` booleans: the detection could be placed.
+        altitude_error_m: ``N x 2``, the displacement for a one-sigma altimeter error (its
+            outer product is part of ``covariance_m2``); zeros when the altimeter is not used.
     """
 
     xy_m: FloatArray
     covariance_m2: FloatArray
     ok: BoolArray
+    altitude_error_m: FloatArray
 
 
 def _offsets(normalized: FloatArray, rotation: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -156,7 +159,7 @@ def pose_is_usable(pose: VehicleAttitude, *, needs_altitude: bool = True) -> boo
 
 def _empty(n: int) -> GroundPoints:
     return GroundPoints(np.full((n, 2), np.nan), np.full((n, 2, 2), np.nan),
-                        np.zeros(n, dtype=bool))
+                        np.zeros(n, dtype=bool), np.full((n, 2), np.nan))
 
 
 def pinhole_points(pixels_px: npt.ArrayLike, pose: VehicleAttitude, camera: CameraModel,
@@ -186,13 +189,16 @@ def pinhole_points(pixels_px: npt.ArrayLike, pose: VehicleAttitude, camera: Came
     # rather than raising or warning. numpy scalars, not floats, so that ** cannot raise.
     with np.errstate(over="ignore", invalid="ignore"):
         xy = np.array([pose.x_m, pose.y_m]) + h * g
+        shared = np.float64(pose.altitude_sigma_m) * g  # d(point)/d(height) = g
         cov = (np.float64(pixel_sigma_px) * h) ** 2 * _outer(rays.jac_pixel)
-        cov += np.float64(pose.altitude_sigma_m) ** 2 * np.einsum("ni,nj->nij", g, g)
+        cov += np.einsum("ni,nj->nij", shared, shared)
         cov += (np.float64(pose.attitude_sigma_rad) * h) ** 2 * _outer(rays.jac_attitude)
         cov = _symmetric(cov)
-    ok = rays.ok & np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2))
+    ok = (rays.ok & np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2))
+          & np.isfinite(shared).all(axis=1))
     return GroundPoints(np.where(ok[:, None], xy, np.nan),
-                        np.where(ok[:, None, None], cov, np.nan), ok)
+                        np.where(ok[:, None, None], cov, np.nan), ok,
+                        np.where(ok[:, None], shared, np.nan))
 
 
 def aruco_points(corners_px: npt.ArrayLike, pose: VehicleAttitude, camera: CameraModel,
@@ -255,7 +261,8 @@ def aruco_points(corners_px: npt.ArrayLike, pose: VehicleAttitude, camera: Camer
         cov = _symmetric(cov)
     ok &= np.isfinite(xy).all(axis=1) & np.isfinite(cov).all(axis=(1, 2))
     return GroundPoints(np.where(ok[:, None], xy, np.nan),
-                        np.where(ok[:, None, None], cov, np.nan), ok)
+                        np.where(ok[:, None, None], cov, np.nan), ok,
+                        np.where(ok[:, None], np.zeros_like(xy), np.nan))
 
 
 # --- from detections to observations ---------------------------------------------------------
@@ -288,11 +295,13 @@ def _observations(detections: Sequence[Detection], points: GroundPoints,
     index = np.flatnonzero(points.ok)
     xy = points.xy_m[index].tolist()  # Python floats in bulk: much faster than item by item
     cov = points.covariance_m2[index].tolist()
+    shared = points.altitude_error_m[index].tolist()
     out: list[Observation] = []
-    for i, (x, y), ((cxx, cxy), (cyx, cyy)) in zip(index.tolist(), xy, cov, strict=True):
+    for i, (x, y), ((cxx, cxy), (cyx, cyy)), (sx, sy) in zip(index.tolist(), xy, cov, shared,
+                                                             strict=True):
         det = detections[i]
         out.append(Observation(x, y, ((cxx, cxy), (cyx, cyy)), det.time_s, det.sensor,
-                               det.marker_id, source))
+                               det.marker_id, source, (sx, sy)))
     return out
 
 

@@ -54,6 +54,9 @@ CODES: dict[str, tuple[str, str]] = {
     "W203": ("focus may be unset", "The phase reads focus.*, collects for the focus or flies a "
              "primitive that follows it, but can be entered before any transition sets a "
              "focus."),
+    "W206": ("localizer never used", "A camera's localizers are tried in order and an earlier "
+             "one accepts every detection, so this one never gets any: put the ones that take "
+             "only some detections (aruco_scale) first."),
     # Guards
     "E300": ("guard syntax", "The guard is not a well-formed expression."),
     "E301": ("unknown name", "The guard reads a name that is not in the signal catalogue."),

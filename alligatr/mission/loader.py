@@ -250,8 +250,7 @@ class _Builder:
                           "limits.mission_time": limits["mission_time"]})
         self.table = SignalTable(targets, constants)
         sensors = self.sensors(d["sensors"])
-        localizer = (self.plugin("localizers", d["localizer"], ("localizer",))
-                     if "localizer" in d else None)
+        localizers = self.plugins("localizers", d.get("localizer"), ("localizer",))
         planner = self.planner(d.get("planner") or {})
         phase_names = list(d["phases"])
         finals = self.phase_list(d["final"], ("final",), phase_names)
@@ -271,7 +270,7 @@ class _Builder:
         return Mission(
             name=d["mission"], format=d["format"], description=d.get("description", ""),
             path=self.file, field=fld, targets=MappingProxyType(targets),
-            sensors=MappingProxyType(sensors), localizer=localizer, planner=planner,
+            sensors=MappingProxyType(sensors), localizers=localizers, planner=planner,
             collection=collection, mission_time_s=limits["mission_time"],
             timeout_phase=limits["then"], safety=tuple(safety),
             safety_transitions=MappingProxyType(safety_transitions), initial=initial,
@@ -327,15 +326,14 @@ class _Builder:
         out: dict[str, Sensor] = {}
         for name, spec in s.items():
             mount = spec.get("mount") or {"roll": 0.0, "pitch": 0.0, "yaw": 0.0}
-            detector = (self.plugin("detectors", spec["detector"], ("sensors", name, "detector"))
-                        if "detector" in spec else None)
-            localizer = (self.plugin("localizers", spec["localizer"],
-                                     ("sensors", name, "localizer"))
-                         if "localizer" in spec else None)
+            detectors = self.plugins("detectors", spec.get("detector"),
+                                     ("sensors", name, "detector"))
+            localizers = self.plugins("localizers", spec.get("localizer"),
+                                      ("sensors", name, "localizer"))
             out[name] = Sensor(name, (spec["resolution"][0], spec["resolution"][1]),
                                (spec["fov"][0], spec["fov"][1]), spec["rate"],
-                               (mount["roll"], mount["pitch"], mount["yaw"]), detector,
-                               self.source.key(("sensors", name)), localizer)
+                               (mount["roll"], mount["pitch"], mount["yaw"]), detectors,
+                               self.source.key(("sensors", name)), localizers)
         return out
 
     def planner(self, p: dict[str, Any]) -> Planner:
@@ -483,6 +481,14 @@ class _Builder:
                           rule.guard_span)
 
     # -- plugins ---------------------------------------------------------------------
+
+    def plugins(self, kind: str, spec: Any, path: Path_) -> tuple[PluginRef, ...]:
+        """None (absent), one plugin or a list of them, as a tuple."""
+        if spec is None:
+            return ()
+        if isinstance(spec, list):
+            return tuple(self.plugin(kind, item, (*path, i)) for i, item in enumerate(spec))
+        return (self.plugin(kind, spec, path),)
 
     def plugin(self, kind: str, spec: Any, path: Path_) -> PluginRef:
         if isinstance(spec, str):

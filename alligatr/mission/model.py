@@ -118,9 +118,10 @@ class Sensor:
         rate_hz: Frame rate.
         mount_rad: (roll, pitch, yaw) of the camera relative to pointing straight down along
             the body's z-axis with the image's x-axis along the body's x-axis.
-        detector: The detector plugin it feeds, if any.
-        localizer: The localizer that places its detections, if it names its own (otherwise
-            the mission's).
+        detectors: The detector plugins that run on each of its frames, in the mission's order
+            (empty: the camera records but detects nothing).
+        localizers: The localizers that place its detections, if it names its own (otherwise
+            the mission's); each detection goes to the first that accepts it.
     """
 
     name: str
@@ -128,9 +129,9 @@ class Sensor:
     fov_rad: tuple[float, float]
     rate_hz: float
     mount_rad: tuple[float, float, float]
-    detector: PluginRef | None
+    detectors: tuple[PluginRef, ...]
     span: Span
-    localizer: PluginRef | None = None
+    localizers: tuple[PluginRef, ...] = ()
 
     def footprint_m(self, altitude_m: float) -> tuple[float, float]:
         """Ground footprint (along image x, along image y) from ``altitude_m``.
@@ -252,7 +253,7 @@ class Mission:
     field: Field
     targets: Mapping[str, Target]
     sensors: Mapping[str, Sensor]
-    localizer: PluginRef | None
+    localizers: tuple[PluginRef, ...]
     planner: Planner
     collection: Collection
     mission_time_s: float
@@ -271,16 +272,14 @@ class Mission:
     def plugins(self) -> tuple[PluginRef, ...]:
         """Every plugin the mission names, phases first."""
         refs = [p.motion for p in self.phases.values()]
-        refs += [s.detector for s in self.sensors.values() if s.detector is not None]
-        refs += [s.localizer for s in self.sensors.values() if s.localizer is not None]
-        if self.localizer is not None:
-            refs.append(self.localizer)
+        for s in self.sensors.values():
+            refs += [*s.detectors, *s.localizers]
+        refs += self.localizers
         return tuple(refs)
 
-    def localizer_for(self, sensor: str) -> PluginRef | None:
-        """The localizer for ``sensor``'s detections: its own, or the mission's."""
-        own = self.sensors[sensor].localizer
-        return own if own is not None else self.localizer
+    def localizers_for(self, sensor: str) -> tuple[PluginRef, ...]:
+        """The localizers for ``sensor``'s detections, in order: its own, or the mission's."""
+        return self.sensors[sensor].localizers or self.localizers
 
     @property
     def transition_count(self) -> int:

@@ -32,7 +32,7 @@ SPAN = Span("t.yaml", 1, 1)
 
 
 def _sensor(mount=(0.0, 0.0, 0.0)) -> Sensor:
-    return Sensor("primary", (2304, 1296), (102 * DEG, 67 * DEG), 30.0, mount, None, SPAN)
+    return Sensor("primary", (2304, 1296), (102 * DEG, 67 * DEG), 30.0, mount, (), SPAN)
 
 
 # --- intrinsics -------------------------------------------------------------------------------

@@ -99,9 +99,9 @@ def run_process(*argv: str, script: bool = False) -> subprocess.CompletedProcess
 
 
 def _localizers() -> list[str]:
-    """The sensing plugins the reference mission names (localizers and detectors)."""
+    """The sensing plugins the reference mission names (localizers and detectors), once each."""
     mission = load(ROOT / REL_MISSION)
-    return [p.name for p in mission.plugins if p.kind in ("localizers", "detectors")]
+    return sorted({p.name for p in mission.plugins if p.kind in ("localizers", "detectors")})
 
 
 def test_validate_the_reference_mission_exits_0_with_one_summary_line(
@@ -189,8 +189,10 @@ def test_validate_json_on_a_valid_file_summarises_it(
     assert summary["phases"] == PHASES
     assert summary["transitions"] == _own_transitions()
     assert summary["safety_transitions"] == _safety_transitions()
-    assert sorted(p["name"] for p in summary["plugins"]) == sorted([*BUILTIN_MOTIONS,
-                                                                    *_localizers()])
+    # every use of a plugin, so the secondary camera's aruco is there beside the primary's
+    names = [p["name"] for p in summary["plugins"]]
+    assert set(names) == {*BUILTIN_MOTIONS, *_localizers()}
+    assert names.count("aruco") == 2
 
 
 def test_validate_json_lists_several_files(

@@ -143,6 +143,53 @@ def test_windows_find_what_the_full_frame_finds() -> None:
         assert detector.detect(frame, [(0, 0, 0, 0), (-50, -50, 10, 10)]) == []
 
 
+def test_the_masks_are_opencvs_hsv_inrange_channel_by_channel() -> None:
+    # The one-channel thresholds and the hue table compute exactly what cv2.inRange of the HSV
+    # image with the body's bounds (per hue interval) and the panel's bounds would.
+    import cv2
+
+    rng = np.random.default_rng(5)
+    image = rng.integers(0, 256, (97, 131, 3), dtype=np.uint8)
+    image[:40] = _frame(2, 30, 0).image[300:340, 500:631]  # real colours too
+    for detector in (_blob(), BlobDetector({"hue_ranges": [[-0.3, 0.1]], "min_saturation": 0.0,
+                                            "min_value": 1.0, "panel_max_saturation": 1.0,
+                                            "panel_min_value": 0.0})):
+        hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+        s_min, v_min = round(255 * detector.min_saturation), round(255 * detector.min_value)
+        want_body = np.zeros(image.shape[:2], dtype=np.uint8)
+        for lo, hi in detector.hue_intervals:
+            want_body |= cv2.inRange(hsv, (lo, s_min, v_min), (hi, 255, 255))
+        panel = cv2.inRange(hsv, (0, 0, round(255 * detector.panel_min_value)),
+                            (180, round(255 * detector.panel_max_saturation), 255))
+        body, union = detector.masks(image)
+        assert np.array_equal(body, want_body)
+        assert np.array_equal(union, want_body | panel)
+
+
+@pytest.mark.parametrize(("altitude_ft", "roll_deg"), [*CASES, (60, 0), (60, 10)])
+def test_the_coarse_search_finds_what_every_pixel_finds(altitude_ft: float,
+                                                        roll_deg: float) -> None:
+    # The half-size pass only chooses where to look; the full-size check decides, so the
+    # detections are the same (to rounding: a window's offset is added after the moments) from
+    # 30 ft to the band's 60 ft top (the smallest bodies, about 140 px).
+    lo, hi = area_limits_px(CAMERA, (30 * FT, 60 * FT), (0.6, 0.45), max_tilt_rad=TILT)
+    coarse = BlobDetector({"min_area_px": lo, "max_area_px": hi})
+    fine = BlobDetector({"min_area_px": lo, "max_area_px": hi, "coarse_search": False})
+    assert coarse.coarse_search
+    assert not fine.coarse_search
+    found = 0
+    for seed in SEEDS:
+        frame = Frame(_frame(seed, altitude_ft, roll_deg).image, 0.0, "wide")
+        every = sorted(fine.detect(frame), key=lambda d: d.u_px)
+        some = sorted(coarse.detect(frame), key=lambda d: d.u_px)
+        assert len(some) == len(every)
+        for a, b in zip(some, every, strict=True):
+            assert (a.u_px, a.v_px, a.confidence, a.area_px) == pytest.approx(
+                (b.u_px, b.v_px, b.confidence, b.area_px), abs=1e-9)
+        found += len(every)
+    assert found >= 2 * len(SEEDS) - 1  # both bodies, so the comparison is not of nothing
+
+
 def test_the_aruco_dictionary_and_id_filter() -> None:
     rendering = _frame(0, 30, 0)
     frame = Frame(rendering.image, 0.0, "wide")

@@ -126,6 +126,59 @@ def test_the_moving_models_state_covariance_is_consistent():
     assert low < np.mean(nees) < high
 
 
+def hover_with_a_biased_altimeter(seed: int, *, shared: bool) -> list[Observation]:
+    """A target at (5, 0), 5 m off the nadir of a hover at 9.4 m, seen in 150 frames.
+
+    The altimeter has one bias for the whole run (sigma 2.5 m) and the attitude fresh noise
+    each frame (2 deg), as the localizer's linearization puts them on the ground.
+
+    ``shared=False`` leaves ``altitude_error_m`` at zero, as an estimator that does not know the
+    altimeter's error is common to every frame would see them.
+    """
+    rng = np.random.default_rng(seed)
+    h, sigma_h, sigma_a, offset = 9.4, 2.5, math.radians(2.0), 5.0
+    bias = rng.normal(0.0, sigma_h)
+    out = []
+    for i in range(150):
+        # the ray's ground offset per metre of height, tilted by the frame's attitude error
+        g = offset / h + rng.normal(0.0, sigma_a) * (1 + (offset / h) ** 2)
+        g_cross = rng.normal(0.0, sigma_a) * math.hypot(1.0, offset / h)
+        x, y = (h + bias) * g, (h + bias) * g_cross  # the drone at the origin, target at (5, 0)
+        s = (sigma_h * g, sigma_h * g_cross)
+        att = (sigma_a * h) ** 2 * (1 + (offset / h) ** 2) ** 2
+        cov = ((s[0] ** 2 + att, s[0] * s[1]), (s[0] * s[1], s[1] ** 2 + att))
+        out.append(Observation(x, y, cov, i / 10.0, "primary", source="test",
+                               altitude_error_m=s if shared else (0.0, 0.0)))
+    return out
+
+
+def test_a_bias_shared_by_every_frame_stays_in_the_predicted_covariance():
+    # Averaging 150 frames shrinks the attitude's error, not the altimeter's bias: with
+    # altitude_error_m the prediction keeps the bias at full size and covers the error about
+    # as often as a 2DRMS should; without it, the same estimate claims sqrt(150) times better.
+    covered = {True: 0, False: 0}
+    runs = 200
+    for seed in range(runs):
+        for shared in (True, False):
+            obs = hover_with_a_biased_altimeter(seed, shared=shared)
+            est = estimate_stationary(obs)
+            assert est is not None
+            err = math.hypot(est.x_m - 5.0, est.y_m)
+            covered[shared] += err <= est.two_drms_m
+    assert covered[True] / runs >= 0.93  # a 2DRMS holds 95% to 98%
+    assert covered[False] / runs <= 0.3
+
+
+def test_a_shared_error_larger_than_the_covariance_is_not_an_observation():
+    good = Observation(1.0, 2.0, ((1.0, 0.0), (0.0, 1.0)), 0.0, "primary",
+                       altitude_error_m=(0.9, 0.0))
+    bad = replace(good, x_m=50.0, altitude_error_m=(1.5, 0.0))  # 1.5^2 > 1
+    est = estimate_stationary([good, bad])
+    assert est is not None
+    assert (est.used, est.dropped) == (1, 1)
+    assert (est.x_m, est.y_m) == pytest.approx((1.0, 2.0))
+
+
 def test_linear_loss_with_equal_covariances_is_the_seeds_estimate_the_mean():
     # The seed's cost (19) is unweighted: with equal isotropic covariances sigma^2 I the
     # whitened least squares is the sample mean, with covariance sigma^2 / n.

@@ -5,18 +5,37 @@ from alligatr.validation import load, validate_text
 REFERENCE = Path(__file__).parents[2] / "missions" / "alligatr.yaml"
 
 
-def test_each_sensor_names_its_own_localizer_or_takes_the_missions():
+def test_sensors_take_the_missions_localizers_unless_they_name_their_own():
     mission = load(REFERENCE)
-    assert mission.localizer_for("primary").name == "pinhole"
-    secondary = mission.localizer_for("secondary")
-    assert secondary.name == "aruco_scale"
-    assert secondary.params["marker_size"] == 0.3
+    assert [d.name for d in mission.sensors["primary"].detectors] == ["aruco", "blob"]
+    assert [d.name for d in mission.sensors["secondary"].detectors] == ["aruco"]
+    default = mission.localizers_for("primary")
+    assert [r.name for r in default] == ["aruco_scale", "pinhole"]
+    assert default[0].params["marker_size"] == 0.3
+    assert mission.localizers_for("secondary") == default
     text = REFERENCE.read_text(encoding="utf-8").replace(
-        "    localizer: pinhole ", "    # localizer: pinhole ").replace(
-        "initial: takeoff", "localizer: pinhole\ninitial: takeoff")
-    fallback = load_text(text)
-    assert fallback.sensors["primary"].localizer is None
-    assert fallback.localizer_for("primary").name == "pinhole"
+        "    detector: {use: aruco, dictionary: DICT_4X4_50}   #",
+        "    localizer: {use: aruco_scale, marker_size: 20 cm}\n"
+        "    detector: {use: aruco, dictionary: DICT_4X4_50}   #")
+    own = load_text(text)
+    [secondary] = own.localizers_for("secondary")
+    assert secondary.name == "aruco_scale"
+    assert secondary.params["marker_size"] == 0.2
+    assert [(r.name, dict(r.params)) for r in own.localizers_for("primary")] == [
+        (r.name, dict(r.params)) for r in default]
+
+
+def test_a_localizer_after_one_that_takes_everything_is_reported():
+    text = REFERENCE.read_text(encoding="utf-8").replace(
+        "  - {use: aruco_scale, marker_size: 30 cm}\n  - pinhole",
+        "  - pinhole\n  - {use: aruco_scale, marker_size: 30 cm}")
+    result = validate_text(text, "m.yaml")
+    [d] = result.diagnostics
+    assert (d.code, d.severity) == ("W206", "warning")
+    assert "'aruco_scale' never gets a detection" in d.message
+    line = text.splitlines()[d.span.line - 1]
+    assert line[d.span.col - 1:].startswith("aruco_scale, marker_size")
+    assert result.mission is not None
 
 
 def test_a_sensors_localizer_parameters_are_checked_where_they_stand():

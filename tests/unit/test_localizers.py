@@ -140,7 +140,7 @@ def test_an_observation_keeps_the_detections_time_sensor_id_and_names_its_locali
 
 
 def test_the_camera_may_be_a_mission_sensor_or_a_preset_name():
-    sensor = Sensor("primary", (2304, 1296), (102 * DEG, 67 * DEG), 30.0, (0.0, 0.0, 0.0), None,
+    sensor = Sensor("primary", (2304, 1296), (102 * DEG, 67 * DEG), 30.0, (0.0, 0.0, 0.0), (),
                     Span("t.yaml", 1, 1))
     pose = VehicleAttitude(0.0, 0.0, 10.0, 0.05, -0.02, 1.0)
     detections = _detections([(100, 1000), (2000, 50)])
@@ -354,6 +354,27 @@ def test_pinhole_covariance_predicts_the_scatter_from_altitude_and_attitude_nois
     predicted = pinhole_points(pixel, noisy, WIDE, pixel_sigma_px=0.0).covariance_m2[0]
 
     assert _relative_difference(np.cov(np.array(points).T), predicted) < 0.1
+
+
+def test_pinhole_names_the_part_of_its_error_an_altimeter_bias_shares():
+    # Moving the altimeter by one sigma moves the point by altitude_error_m, exactly (the point
+    # is linear in the height), and its outer product is inside the covariance.
+    pose = VehicleAttitude(3.0, -2.0, 12.0, 2 * DEG, -3 * DEG, 0.7, altitude_sigma_m=2.5,
+                           attitude_sigma_rad=2 * DEG)
+    pixels = np.array([[200.0, 150.0], [1152.0, 648.0], [2000.0, 1100.0]])
+    [here, *_] = [PINHOLE.locate(_detections(pixels), pose, WIDE)]
+    raised = PINHOLE.locate(_detections(pixels),
+                            dataclasses.replace(pose, altitude_m=pose.altitude_m + 2.5), WIDE)
+    for a, b in zip(here, raised, strict=True):
+        assert a.altitude_error_m == pytest.approx((b.x_m - a.x_m, b.y_m - a.y_m), abs=1e-9)
+        independent = _covariance(a) - np.outer(a.altitude_error_m, a.altitude_error_m)
+        assert np.linalg.eigvalsh(independent).min() > 0.0
+    # The image's corner is farther off the nadir than its centre: it moves more.
+    assert math.hypot(*here[0].altitude_error_m) > 5 * math.hypot(*here[1].altitude_error_m)
+    # The marker-scaled localizer does not read the altimeter, so shares nothing with it.
+    marker = _marker_detection((5.0, -1.0), 0.3, pose, NARROW)
+    [placed] = ARUCO.locate([marker], pose, NARROW)
+    assert placed.altitude_error_m == (0.0, 0.0)
 
 
 def test_pinhole_covariance_grows_with_the_distance_from_the_nadir():

@@ -37,12 +37,12 @@ TOP = 60 * FT  # 18.288 m
 SPAN = Span("t.yaml", 1, 1)
 FIELD = Field(SIDE, SIDE, BOTTOM, TOP, (-30 * FT, -30 * FT), 30 * FT)
 PRIMARY = Sensor("primary", (2304, 1296), (math.radians(102), math.radians(67)), 30.0,
-                 (0.0, 0.0, 0.0), None, SPAN)
+                 (0.0, 0.0, 0.0), (), SPAN)
 SECONDARY = Sensor("secondary", (2304, 1296), (math.radians(66), math.radians(41)), 30.0,
-                   (0.0, 0.0, 0.0), None, SPAN)
+                   (0.0, 0.0, 0.0), (), SPAN)
 # A camera mounted portrait: its wide axis is the image's y-axis.
 PORTRAIT = Sensor("portrait", (1296, 2304), (math.radians(67), math.radians(102)), 30.0,
-                  (0.0, 0.0, 0.0), None, SPAN)
+                  (0.0, 0.0, 0.0), (), SPAN)
 SENSORS = {"primary": PRIMARY, "secondary": SECONDARY, "portrait": PORTRAIT}
 MISSION = SimpleNamespace(field=FIELD, sensors={"primary": PRIMARY, "secondary": SECONDARY})
 
@@ -688,7 +688,7 @@ def test_every_primitive_returns_finite_setpoints_for_any_state(
 
 def narrow(fov_deg: float) -> Sensor:
     return Sensor("narrow", (2304, 1296), (math.radians(fov_deg), math.radians(fov_deg)), 30.0,
-                  (0.0, 0.0, 0.0), None, SPAN)
+                  (0.0, 0.0, 0.0), (), SPAN)
 
 
 def test_lawnmower_check_reports_a_field_of_view_too_small_to_sweep_the_field() -> None:

@@ -1,0 +1,228 @@
+"""One camera's sensing chain: its frames through its detectors and localizers.
+
+A mission's sensor names one detector or several (``detector: [aruco, blob]``) and one
+localizer or several; :class:`SensorPipeline` runs them the same way for the mock camera, a
+rendered frame and a real ``VideoCapture``:
+
+1. Every detector runs on the frame (or on its search windows), in the mission's order.
+2. A detection that falls on a marker an earlier detector already found is the same vehicle
+   seen twice and is dropped (:func:`merge_detections`), so a vehicle is observed once per
+   frame and its observations stay independent.
+3. Each remaining detection goes to the first localizer that accepts it: a localizer with an
+   ``accepts(detection)`` method takes what it says it takes (``aruco_scale``: detections with
+   four marker corners), one without it takes everything. The localizers run batched, one call
+   per localizer per frame.
+
+Plugin failures are sensor failures, not crashes: a detector or localizer that raises (even
+``SystemExit``; only ``KeyboardInterrupt`` gets through, so Ctrl-C still stops a run), or that
+returns something that is not a list of detections or observations, or values that are not
+finite, costs that output (the plugin's good detections or observations are kept) and is
+reported as a :class:`Fault` with the plugin's name; the other plugins still run. The pipeline
+holds no mutable state, so one may serve worker threads.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from alligatr.api import Detection, Frame, Observation, VehicleAttitude
+
+__all__ = ["Fault", "SensorPipeline", "SensorResult", "merge_detections"]
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A plugin that failed on one frame.
+
+    Attributes:
+        plugin: The plugin's name, as the mission names it.
+        stage: ``"detect"`` or ``"locate"``.
+        message: What went wrong, one line.
+        time_s: The frame's time.
+    """
+
+    plugin: str
+    stage: str
+    message: str
+    time_s: float
+
+
+@dataclass(frozen=True)
+class SensorResult:
+    """What one frame gave.
+
+    Attributes:
+        detections: The merged detections, in pixels.
+        observations: Those the localizers placed on the ground.
+        faults: The plugins that failed on this frame.
+    """
+
+    detections: tuple[Detection, ...]
+    observations: tuple[Observation, ...]
+    faults: tuple[Fault, ...]
+
+
+def _describe(exc: BaseException, limit: int = 160) -> str:
+    text = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def _finite(*values: float) -> bool:
+    try:
+        return all(math.isfinite(v) for v in values)
+    except TypeError:
+        return False
+
+
+def _good_detection(d: object) -> bool:
+    if not isinstance(d, Detection):
+        return False
+    try:
+        return (_finite(d.u_px, d.v_px, d.confidence)
+                and all(v is None or _finite(v) for v in (d.area_px, d.heading_rad))
+                and (d.area_px is None or d.area_px >= 0.0)
+                and (d.corners_px is None
+                     or (len(d.corners_px) == 4
+                         and all(len(c) == 2 and _finite(*c) for c in d.corners_px))))
+    except TypeError:
+        return False
+
+
+def _good_observation(o: object) -> bool:
+    if not isinstance(o, Observation):
+        return False
+    try:
+        (cxx, cxy), (cyx, cyy) = o.covariance_m2
+    except (TypeError, ValueError):
+        return False
+    return _finite(o.x_m, o.y_m, cxx, cxy, cyx, cyy)
+
+
+def _reach_px(d: Detection) -> float:
+    """How far a detection reaches from its centroid, pixels.
+
+    Half a marker's diagonal, the radius of a blob's area, else nothing.
+    """
+    if d.corners_px is not None and len(d.corners_px) == 4:
+        (x0, y0), _, (x2, y2), _ = d.corners_px
+        return 0.5 * math.hypot(x2 - x0, y2 - y0)
+    if d.area_px is not None and d.area_px > 0.0:
+        return math.sqrt(d.area_px / math.pi)
+    return 0.0
+
+
+def merge_detections(groups: Sequence[Sequence[Detection]]) -> list[Detection]:
+    """The detections of several detectors on one frame, a vehicle seen twice kept once.
+
+    ``groups`` are in the mission's order. A later detection without a marker id is dropped
+    when it and an earlier detection with one cover each other: their centroids are closer
+    than the larger of their reaches (half the marker's diagonal, the radius of the blob's
+    area). So a blob on a vehicle whose marker was read is not a second vehicle, while a blob
+    elsewhere, and every marker, is kept.
+    """
+    out: list[Detection] = []
+    markers: list[Detection] = []
+    for group in groups:
+        for d in group:
+            if d.marker_id is None and any(
+                    math.hypot(d.u_px - m.u_px, d.v_px - m.v_px) < max(_reach_px(d),
+                                                                        _reach_px(m))
+                    for m in markers):
+                continue
+            out.append(d)
+        markers.extend(d for d in group if d.marker_id is not None)
+    return out
+
+
+class SensorPipeline:
+    """A camera's detectors and localizers, run on its frames.
+
+    Args:
+        sensor: The sensor's name (the frames' and detections' ``sensor``).
+        camera: Its :class:`~alligatr.camera.CameraModel` (or anything the localizers take as
+            a camera).
+        detectors: ``(name, plugin)`` pairs in the mission's order.
+        localizers: ``(name, plugin)`` pairs in the mission's order.
+    """
+
+    def __init__(self, sensor: str, camera: Any, detectors: Sequence[tuple[str, Any]],
+                 localizers: Sequence[tuple[str, Any]]) -> None:
+        self.sensor = sensor
+        self.camera = camera
+        self.detectors = tuple(detectors)
+        self.localizers = tuple(localizers)
+        self._accepts: tuple[Callable[[Detection], bool] | None, ...] = tuple(
+            getattr(plugin, "accepts", None) for _, plugin in self.localizers)
+
+    def detect(self, frame: Frame, windows: Sequence[Sequence[float]] | None = None
+               ) -> tuple[list[Detection], list[Fault]]:
+        """Every detector on ``frame`` (or its ``windows``), merged; and the failures."""
+        groups: list[list[Detection]] = []
+        faults: list[Fault] = []
+        for name, plugin in self.detectors:
+            try:
+                found = (plugin.detect(frame) if windows is None
+                         else plugin.detect(frame, windows))
+            except (Exception, SystemExit) as exc:  # a plugin's sys.exit too
+                faults.append(Fault(name, "detect", _describe(exc), frame.time_s))
+                continue
+            if not isinstance(found, list):
+                faults.append(Fault(name, "detect", f"returned {type(found).__name__}, not a "
+                                    "list of detections", frame.time_s))
+                continue
+            good = [d for d in found if _good_detection(d)]
+            if len(good) != len(found):
+                faults.append(Fault(name, "detect", f"{len(found) - len(good)} of "
+                                    f"{len(found)} detections were not finite Detection "
+                                    "objects; dropped", frame.time_s))
+            groups.append(good)
+        return merge_detections(groups), faults
+
+    def route(self, detections: Sequence[Detection]) -> list[list[Detection]]:
+        """The detections each localizer gets: each to the first that accepts it."""
+        out: list[list[Detection]] = [[] for _ in self.localizers]
+        for d in detections:
+            for i, accepts in enumerate(self._accepts):
+                try:
+                    ok = accepts is None or bool(accepts(d))
+                except (Exception, SystemExit):
+                    ok = False
+                if ok:
+                    out[i].append(d)
+                    break
+        return out
+
+    def locate(self, detections: Sequence[Detection], pose: VehicleAttitude,
+               time_s: float) -> tuple[list[Observation], list[Fault]]:
+        """The detections on the ground from ``pose``; and the failures."""
+        observations: list[Observation] = []
+        faults: list[Fault] = []
+        for (name, plugin), batch in zip(self.localizers, self.route(detections), strict=True):
+            if not batch:
+                continue
+            try:
+                placed = plugin.locate(batch, pose, self.camera)
+            except (Exception, SystemExit) as exc:  # a plugin's sys.exit too
+                faults.append(Fault(name, "locate", _describe(exc), time_s))
+                continue
+            if not isinstance(placed, list):
+                faults.append(Fault(name, "locate", f"returned {type(placed).__name__}, not a "
+                                    "list of observations", time_s))
+                continue
+            good = [o for o in placed if _good_observation(o)]
+            if len(good) != len(placed):
+                faults.append(Fault(name, "locate", f"{len(placed) - len(good)} of "
+                                    f"{len(placed)} observations were not finite; dropped",
+                                    time_s))
+            observations.extend(good)
+        return observations, faults
+
+    def process(self, frame: Frame, pose: VehicleAttitude,
+                windows: Sequence[Sequence[float]] | None = None) -> SensorResult:
+        """One frame from detection to observations, with the pose at its capture time."""
+        detections, faults = self.detect(frame, windows)
+        observations, more = self.locate(detections, pose, frame.time_s)
+        return SensorResult(tuple(detections), tuple(observations), tuple(faults + more))
