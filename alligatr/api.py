@@ -320,3 +320,90 @@ class Localizer(Protocol):
         Detections whose ray misses the ground, or whose pose is not finite, are left out.
         """
         ...
+
+
+# ---------------------------------------------------------------------------------------------
+# Vehicles
+
+
+@dataclass(frozen=True)
+class VehicleState:
+    """What a vehicle reports of itself: the autopilot's estimate, not the truth.
+
+    Attributes:
+        time_s: When it was measured, on the run's clock.
+        x_m, y_m, z_m: Position in the field frame; ``z_m`` is the height above the ground.
+        vx_mps, vy_mps, vz_mps: Velocity in the field frame.
+        roll_rad, pitch_rad, yaw_rad: Attitude (aerospace roll and pitch; ENU yaw, from east,
+            counter-clockwise).
+        armed: The motors are armed.
+        mode: The autopilot's flight mode by its name (``GUIDED``, ``LOITER``, ...).
+        guided: The mode is the one that takes the engine's setpoints.
+        battery: Remaining charge from 0 to 1, or None when not reported.
+        altitude_sigma_m, attitude_sigma_rad: One-sigma errors of the height and of each
+            attitude angle, for the localizers' covariance.
+    """
+
+    time_s: float
+    x_m: float
+    y_m: float
+    z_m: float
+    vx_mps: float = 0.0
+    vy_mps: float = 0.0
+    vz_mps: float = 0.0
+    roll_rad: float = 0.0
+    pitch_rad: float = 0.0
+    yaw_rad: float = 0.0
+    armed: bool = False
+    mode: str = "GUIDED"
+    guided: bool = True
+    battery: float | None = None
+    altitude_sigma_m: float = 0.0
+    attitude_sigma_rad: float = 0.0
+
+    def drone(self) -> DroneState:
+        """The planner's view of it."""
+        return DroneState(self.x_m, self.y_m, self.z_m, self.vx_mps, self.vy_mps, self.vz_mps,
+                          self.roll_rad, self.pitch_rad, self.yaw_rad)
+
+    def attitude(self) -> VehicleAttitude:
+        """The pose a localizer needs."""
+        return VehicleAttitude(self.x_m, self.y_m, self.z_m, self.roll_rad, self.pitch_rad,
+                               self.yaw_rad, self.altitude_sigma_m, self.attitude_sigma_rad)
+
+
+@runtime_checkable
+class Vehicle(Protocol):
+    """A drone the engine flies. Entry-point group ``alligatr.vehicles``.
+
+    The engine calls :meth:`start` once, then on every planner tick reads :meth:`state` and
+    sends at most one :meth:`command`; :meth:`hold` stops the drone where it is and
+    :meth:`close` releases the vehicle. A vehicle never raises for what the drone does (a
+    refused command, a lost link): it reports it in its state and in :meth:`events`.
+    """
+
+    description: ClassVar[str]
+    params_schema: ClassVar[Mapping[str, Any]]
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        """Build from parameters alone (SI units), offline."""
+
+    def start(self, mission: Mission) -> None:
+        """Connect (or create the simulated drone) and make ready to fly ``mission``."""
+
+    def state(self) -> VehicleState | None:
+        """The latest state, or None before the first."""
+        ...
+
+    def command(self, setpoint: Setpoint) -> None:
+        """Fly to ``setpoint`` (already clamped to the geofence)."""
+
+    def hold(self) -> None:
+        """Stop and hold the current position."""
+
+    def events(self) -> list[str]:
+        """What happened since the last call (mode changes, refusals), one line each."""
+        ...
+
+    def close(self) -> None:
+        """Release the vehicle."""
