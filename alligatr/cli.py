@@ -71,6 +71,29 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--format", choices=("text", "json"), default="text")
     p.add_argument("--debug", action="store_true", help="show tracebacks of broken plugins")
 
+    r = sub.add_parser(
+        "run", help="fly a mission (on the mock vehicle in a simulated world)",
+        description="Validate a mission, then fly it. With the mock vehicle (the default, so "
+        "nothing flies by accident) the drone, the ground vehicles and the cameras are "
+        "simulated, reproducibly for a seed. Prints each phase change as it happens and a "
+        "summary at the end. Exit 0 when the mission completes within its time limit with all "
+        "its data, 1 when it does not (or the mission is invalid), 2 for a usage error.")
+    r.add_argument("file", metavar="MISSION", help="a mission file (.yaml)")
+    r.add_argument("--vehicle", default="mock", metavar="NAME",
+                   help="the vehicle plugin (default: mock)")
+    r.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
+    r.add_argument("--camera", choices=("detections", "render"), default="detections",
+                   help="detections: project the vehicles into pixels (fast, default); render: "
+                   "draw every frame and run the mission's detectors on it")
+    r.add_argument("--speed", default="max", metavar="X",
+                   help="simulated seconds per second: 1 (real time), 10, ... or max (default)")
+    r.add_argument("--detection-failure", type=float, default=0.0, metavar="P",
+                   help="probability a camera misses a vehicle in view, per frame (default 0)")
+    r.add_argument("--false-positive", type=float, default=0.0, metavar="Q",
+                   help="probability of a false detection, per frame (default 0)")
+    r.add_argument("--quiet", action="store_true", help="print the summary only")
+    r.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
+
     s = sub.add_parser("signals", help="list the signals and functions guards may use",
                        description="Print the signal catalogue: every name a guard may read.")
     s.add_argument("--format", choices=("text", "json", "markdown"), default="text")
@@ -92,6 +115,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _plugins(args, sys.stdout)
         if args.command == "signals":
             return _signals(args, sys.stdout)
+        if args.command == "run":
+            return _run(args, sys.stdout, sys.stderr)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
@@ -106,6 +131,64 @@ def main(argv: Sequence[str] | None = None) -> int:
                   file=sys.stderr)
         return EXIT_INTERNAL
     return EXIT_USAGE
+
+
+def _probability(value: float, flag: str, err: TextIO) -> bool:
+    import math
+
+    if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+        print(f"alligatr-fsm run: {flag} {value!r}: expected a probability from 0 to 1",
+              file=err)
+        return False
+    return True
+
+
+def _run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    from alligatr.engine.runner import RunOptions, SimulatedRun
+    from alligatr.errors import PluginError
+    from alligatr.registry import Registry
+    from alligatr.report import RunPrinter
+    from alligatr.validation import validate_path
+
+    speed: float | None = None
+    if args.speed != "max":
+        try:
+            speed = float(args.speed)
+        except ValueError:
+            speed = -1.0
+        if not speed > 0.0 or speed != speed or speed == float("inf"):
+            print(f"alligatr-fsm run: --speed {args.speed!r}: expected a positive number or max",
+                  file=err)
+            return EXIT_USAGE
+    if not (_probability(args.detection_failure, "--detection-failure", err)
+            and _probability(args.false_positive, "--false-positive", err)):
+        return EXIT_USAGE
+    if args.vehicle != "mock":
+        print(f"alligatr-fsm run: --vehicle {args.vehicle!r}: only the mock vehicle flies "
+              "missions in this version", file=err)
+        return EXIT_USAGE
+    registry = Registry()
+    r = validate_path(args.file, registry)
+    for d in r.diagnostics:
+        print(d.format(debug=args.debug), file=err)
+    if r.mission is None:
+        e = len(r.errors)
+        print(f"{r.file}: invalid: {e} error{'s' * (e != 1)}; nothing flown", file=err)
+        return EXIT_INVALID
+    printer = RunPrinter(out, live=not args.quiet, status=out.isatty() and not args.quiet)
+    options = RunOptions(seed=args.seed, camera=args.camera, speed=speed,
+                         detection_failure=args.detection_failure,
+                         false_positive=args.false_positive)
+    try:
+        run = SimulatedRun(r.mission, options, registry, on_change=printer.change,
+                           on_fault=printer.fault, on_tick=printer.tick)
+    except PluginError as exc:
+        print(f"{r.file}: {exc}", file=err)
+        return EXIT_INVALID
+    printer.start(run)
+    result = run.run()
+    printer.summary(result, run)
+    return EXIT_OK if result.success else EXIT_INVALID
 
 
 def _validate(args: argparse.Namespace, out: TextIO) -> int:

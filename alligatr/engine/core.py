@@ -1,0 +1,332 @@
+"""One planner tick: the vehicle's state and the tracker in, a decision out.
+
+:meth:`Engine.tick` does, in order:
+
+1. Build the :class:`~alligatr.mission.guards.Snapshot` of every signal the catalogue names
+   (:mod:`alligatr.mission.signals`) from the vehicle's state and the tracker.
+2. Evaluate every guard of the current phase, safety rules first, in their declared order,
+   each with its own temporal state (so ``held`` and ``recently`` see every tick). The first
+   true guard is the proposal.
+3. A true safety guard fires at once. Any other proposal goes to the phase vote
+   (:class:`~alligatr.engine.vote.PhaseVote`) and fires only when it has the majority.
+4. The machine (:class:`~alligatr.engine.machine.PhaseMachine`) carries out the transition
+   that fires; its callbacks stop the old phase's motion primitive, reset the new phase's
+   guard states and vote, set the focus, and start the new primitive.
+5. Ask the phase's motion primitive for a setpoint and clamp it to the geofence
+   (:func:`alligatr.safety.clamp`), a metre inside its sides and 0.3 m inside its band. A
+   primitive that raises or returns something that is not
+   a finite setpoint is a fault: the engine holds the last safe setpoint (or, before there is
+   one, the drone's position), records the fault with the plugin's name and goes on.
+
+The engine never reads a clock or draws a random number: ``now`` comes from the caller. It
+suspends itself (no transitions, no setpoints) while the vehicle is not in the mode that takes
+its setpoints, and while telemetry is missing or stale: it never fights the pilot.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from alligatr.api import DroneState, MotionContext, Setpoint, TargetView, VehicleState
+from alligatr.engine.machine import PhaseMachine
+from alligatr.engine.vote import PhaseVote
+from alligatr.mission.guards import GuardState, Snapshot
+from alligatr.mission.model import Mission, Transition
+from alligatr.mission.signals import TELEMETRY_STALE_S
+from alligatr.safety import clamp
+from alligatr.tracking import Tracker
+
+__all__ = ["Change", "Decision", "Engine"]
+
+_TAU = 2.0 * math.pi
+#: How far inside the fence's sides and band the engine keeps its setpoints, so that a drone
+#: overshooting by a little never leaves the fence (and trips the boundary rule).
+FENCE_MARGIN_M = 1.0
+FENCE_VERTICAL_MARGIN_M = 0.3
+
+
+@dataclass(frozen=True)
+class Change:
+    """A phase change.
+
+    Attributes:
+        time_s: The tick it happened on.
+        source: The phase left.
+        dest: The phase entered.
+        reason: The guard that fired, as written (``time limit`` and safety rules by name).
+        safety: A safety rule or the time limit (taken without a vote).
+        focus: The focus after the change.
+    """
+
+    time_s: float
+    source: str
+    dest: str
+    reason: str
+    safety: bool
+    focus: str | None
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What one tick decided.
+
+    Attributes:
+        time_s: The tick's time.
+        phase: The phase after the tick.
+        setpoint: The clamped setpoint to send; None to send nothing (suspended).
+        changes: Phase changes made on this tick.
+        faults: Plugin faults on this tick, one line each.
+        suspended: Why the engine did nothing, or "" when it ran.
+    """
+
+    time_s: float
+    phase: str
+    setpoint: Setpoint | None
+    changes: tuple[Change, ...] = ()
+    faults: tuple[str, ...] = ()
+    suspended: str = ""
+
+
+def _finite_setpoint(sp: Any) -> bool:
+    if not isinstance(sp, Setpoint):
+        return False
+    try:
+        return (math.isfinite(sp.x_m) and math.isfinite(sp.y_m) and math.isfinite(sp.z_m)
+                and (sp.yaw_rad is None or math.isfinite(sp.yaw_rad))
+                and (sp.speed_mps is None or math.isfinite(sp.speed_mps)))
+    except TypeError:
+        return False
+
+
+def _describe(exc: BaseException) -> str:
+    text = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+class Engine:
+    """Flies a mission: guards, vote, machine, motion primitives, clamp.
+
+    Args:
+        mission: The loaded mission.
+        motions: The motion primitive of each phase, built by the registry.
+        tracker: The targets.
+    """
+
+    def __init__(self, mission: Mission, motions: Mapping[str, Any], tracker: Tracker) -> None:
+        self.mission = mission
+        self.motions = dict(motions)
+        self.tracker = tracker
+        self.vote = PhaseVote(mission.planner.vote_window, mission.planner.vote_majority)
+        self.focus: str | None = None
+        self.faults: Counter[str] = Counter()
+        self.changes: list[Change] = []
+        self._states: dict[int, GuardState] = {}
+        self._transitions: tuple[Transition, ...] = ()
+        self._phase_since = 0.0
+        self._start: float | None = None
+        self._now = 0.0
+        self._last_tick: float | None = None
+        self._last_safe: Setpoint | None = None
+        self._tick_faults: list[str] = []
+        self._tick_changes: list[Change] = []
+        self._started_motion = False
+        self._drone: DroneState | None = None
+        self.machine = PhaseMachine(mission, self._exit, self._enter)
+        self._arm_phase(mission.initial)
+
+    # -- state
+
+    @property
+    def phase(self) -> str:
+        """The current phase."""
+        return self.machine.phase
+
+    @property
+    def finished(self) -> bool:
+        """The mission is in a final phase."""
+        return self.phase in self.mission.finals
+
+    @property
+    def mission_elapsed_s(self) -> float:
+        """Time since the first tick."""
+        return 0.0 if self._start is None else self._now - self._start
+
+    # -- the tick
+
+    def tick(self, now: float, state: VehicleState | None) -> Decision:
+        """One planner tick at ``now`` with the vehicle's latest ``state``."""
+        self._now = now
+        if self._start is None:
+            self._start = now
+            self._phase_since = now
+        self._tick_faults = []
+        self._tick_changes = []
+        since = self._last_tick if self._last_tick is not None else now
+        self._last_tick = now
+        phase = self.mission.phases[self.phase]
+        if phase.collect is not None:
+            self.tracker.collect(phase.collect, self.focus, since, now)
+        self.tracker.update(now)
+
+        why = self._suspended(now, state)
+        if why:
+            return Decision(now, self.phase, None, suspended=why)
+        assert state is not None
+        self._drone = state.drone()
+        snapshot = self.snapshot(now, state)
+        proposal: Transition | None = None
+        for t in self._transitions:
+            if t.guard(snapshot, self._states[id(t)]) is True and proposal is None:
+                proposal = t
+        if proposal is not None and proposal.safety:
+            self._take(proposal)
+        elif (winner := self.vote.propose(proposal)) is not None:
+            self._take(winner)
+        setpoint = self._setpoint(now, state)
+        return Decision(now, self.phase, setpoint, tuple(self._tick_changes),
+                        tuple(self._tick_faults))
+
+    def _suspended(self, now: float, state: VehicleState | None) -> str:
+        if state is None:
+            return "no telemetry yet"
+        if not state.guided:
+            return f"the vehicle is in {state.mode}, not the guided mode: the pilot has it"
+        if now - state.time_s > TELEMETRY_STALE_S:
+            return f"telemetry is {now - state.time_s:.1f} s old"
+        return ""
+
+    def _take(self, t: Transition) -> None:
+        self.machine.fire(t)
+
+    # -- the machine's callbacks
+
+    def _exit(self, phase: str, t: Transition) -> None:
+        motion = self.motions.get(phase)
+        if motion is not None and self._started_motion:
+            try:
+                motion.stop()
+            except Exception as exc:
+                self._fault(self.mission.phases[phase].motion.name, "stop", exc)
+        self._started_motion = False
+
+    def _enter(self, phase: str, t: Transition) -> None:
+        if t.focus is not None:
+            self.focus = (self.tracker.next_target(self._now) if t.focus == "next_target"
+                          else t.focus)
+        change = Change(self._now, t.source, phase, t.name if t.safety and t.name else t.when,
+                        t.safety, self.focus)
+        self.changes.append(change)
+        self._tick_changes.append(change)
+        self._arm_phase(phase)
+        self._phase_since = self._now
+
+    def _arm_phase(self, phase: str) -> None:
+        self._transitions = self.mission.transitions_from(phase)
+        self._states = {id(t): t.guard.new_state() for t in self._transitions}
+        self.vote.clear()
+        self._started_motion = False
+
+    # -- the motion primitive
+
+    def _context(self, now: float, drone: DroneState) -> MotionContext:
+        views = {}
+        for name, track in self.tracker.tracks.items():
+            views[name] = TargetView(name, track.x_m, track.y_m, track.vx_mps, track.vy_mps,
+                                     track.in_view(now, self.tracker.settings),
+                                     track.localized(self.mission))
+        return MotionContext(now, drone, self.mission.field, views, self.focus,
+                             self.mission.sensors)
+
+    def _setpoint(self, now: float, state: VehicleState) -> Setpoint:
+        drone = state.drone()
+        phase = self.mission.phases[self.phase]
+        motion = self.motions.get(self.phase)
+        name = phase.motion.name
+        ctx = self._context(now, drone)
+        raw: Any = None
+        if motion is not None:
+            try:
+                if not self._started_motion:
+                    self._started_motion = True
+                    motion.start(ctx)
+                raw = motion.step(ctx)
+            except Exception as exc:
+                self._fault(name, "step", exc)
+                raw = None
+            else:
+                if not _finite_setpoint(raw):
+                    self._tick_faults.append(f"{name}: returned {raw!r}, not a finite Setpoint")
+                    self.faults[name] += 1
+                    raw = None
+        if raw is None:
+            raw = self._last_safe or Setpoint(drone.x_m, drone.y_m, drone.z_m,
+                                              transit=not self.mission.field.contains(
+                                                  drone.x_m, drone.y_m))
+        safe = clamp(raw, self.mission.field, margin_m=FENCE_MARGIN_M,
+                     vertical_margin_m=FENCE_VERTICAL_MARGIN_M)
+        self._last_safe = safe
+        return safe
+
+    def _fault(self, plugin: str, stage: str, exc: BaseException) -> None:
+        self.faults[plugin] += 1
+        self._tick_faults.append(f"{plugin}.{stage}: {_describe(exc)}")
+
+    # -- the snapshot
+
+    def snapshot(self, now: float, state: VehicleState) -> Snapshot:
+        """Every signal's value at ``now``, stamped with when it was measured."""
+        values: dict[str, float | bool] = {}
+        stamps: dict[str, float] = {}
+        f = self.mission.field
+        x, y, z = state.x_m, state.y_m, state.z_m
+        in_field = f.contains(x, y)
+        in_band = f.altitude_min_m - 1e-6 <= z <= f.altitude_max_m + 1e-6
+        hx, hy = f.home_m
+        drone: dict[str, float | bool] = {
+            "drone.x": x, "drone.y": y, "drone.altitude": z,
+            "drone.speed": math.hypot(state.vx_mps, state.vy_mps),
+            "drone.climb_rate": state.vz_mps,
+            "drone.heading": (math.pi / 2.0 - state.yaw_rad) % _TAU,
+            "drone.in_field": in_field, "drone.in_band": in_band,
+            "drone.in_bounds": in_field and in_band,
+            "drone.home_distance": math.hypot(x - hx, y - hy),
+            "drone.armed": state.armed, "drone.guided": state.guided,
+        }
+        if state.battery is not None:
+            drone["drone.battery"] = state.battery
+        values.update(drone)
+        stamps.update(dict.fromkeys(drone, state.time_s))
+        tracker = self.tracker
+        tracked: dict[str, float | bool] = {}
+        xy = (x, y)
+        for name in tracker.order:
+            for key, value in tracker.signals(name, now, xy).items():
+                tracked[f"{name}.{key}"] = value
+        for alias, target in (("focus", self.focus), ("next_target", tracker.next_target(now))):
+            if target is not None:
+                for key, value in tracker.signals(target, now, xy).items():
+                    tracked[f"{alias}.{key}"] = value
+        tracked["all_localized"] = tracker.all_localized()
+        tracked["targets_in_view"] = float(tracker.in_view_count(now))
+        tracked["joint_time"] = tracker.joint_s
+        tracked["joint_done"] = tracker.joint_s >= self.mission.collection.joint_s
+        values.update(tracked)
+        stamps.update(dict.fromkeys(tracked, now))
+        values["phase.elapsed"] = now - self._phase_since
+        values["mission.elapsed"] = self.mission_elapsed_s
+        return Snapshot(now, values, stamps)
+
+    def drone(self) -> DroneState | None:
+        """The drone's state at the last tick that ran."""
+        return self._drone
+
+
+def describe_setpoint(sp: Setpoint) -> str:
+    """A setpoint in one short line."""
+    yaw = "" if sp.yaw_rad is None else f" yaw {math.degrees(sp.yaw_rad):.0f} deg"
+    return f"({sp.x_m:.1f}, {sp.y_m:.1f}, {sp.z_m:.1f}) m{yaw}"
+

@@ -1,0 +1,488 @@
+"""A whole run: the mission flown on the mock vehicle in a simulated world.
+
+:class:`SimulatedRun` ties the parts together on one simulated clock (integer microseconds,
+so frame and tick times never drift):
+
+- every camera frame (at each sensor's rate): the physics and the world advance to the
+  frame's time; the camera sees the ground vehicles from the drone's TRUE pose, and the frame
+  is stored with the pose the autopilot REPORTS (its altimeter bias and attitude noise
+  included), which is all the localizer will know;
+- every planner tick (at the mission's rate): the frames since the last tick are localized
+  (through each sensor's :class:`~alligatr.sensing.SensorPipeline`) and fed to the tracker in
+  time order, the engine ticks, and its setpoint goes to the vehicle.
+
+Two camera modes: ``detections`` projects the vehicles into pixels with noise, detection
+failures and false positives (:class:`~alligatr.sim.detections.DetectionsCamera`), so the real
+localizers, tracker and engine run at thousands of times real time; ``render`` draws each
+frame (:mod:`alligatr.sim.render`, at 1280 x 720) and runs the mission's real detectors.
+
+Randomness comes from the run's seed only: the world, each camera and the vehicle draw from
+their own generators seeded from it, so a run is reproducible bit for bit, and changing the
+camera's error rates does not change how the vehicles drive. Nothing here reads the wall
+clock except the pacing of ``speed`` (real time or a multiple of it), which never affects
+what happens.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import random
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from alligatr.api import Detection, Frame, Observation, VehicleAttitude
+from alligatr.engine.core import Change, Decision, Engine
+from alligatr.errors import PluginError
+from alligatr.mission.model import Mission, PluginRef
+from alligatr.registry import Registry
+from alligatr.sensing import Fault, SensorPipeline
+from alligatr.tracking import KINDS, Tracker
+
+__all__ = ["RunOptions", "RunResult", "SimulatedRun", "TargetReport"]
+
+CameraMode = Literal["detections", "render"]
+_US = 1_000_000
+#: How long a run may go on after the time limit, to fly home: then it stops whatever happens.
+HOME_GRACE_S = 90.0
+#: The drone is home when it is this close to the pad, horizontally.
+HOME_RADIUS_M = 1.0
+RENDER_SIZE = (1280, 720)
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """How to run.
+
+    Attributes:
+        seed: The run's seed: the world, the cameras and the vehicle derive theirs from it.
+        camera: ``detections`` or ``render``.
+        speed: Simulated seconds per wall second; None as fast as possible.
+        detection_failure: The probability a camera misses a vehicle in view, per frame.
+        false_positive: The probability of a false detection, per frame.
+        vehicle_params: Parameters of the mock vehicle (``alligatr.vehicles`` ``mock``).
+        world: Options of the ground vehicles' model (``max_speed_mps``, ...), or a callable
+            that builds the world (scenario tests script the vehicles).
+    """
+
+    seed: int = 0
+    camera: CameraMode = "detections"
+    speed: float | None = None
+    detection_failure: float = 0.0
+    false_positive: float = 0.0
+    vehicle_params: Mapping[str, Any] = field(default_factory=dict)
+    world: Mapping[str, Any] | Callable[[Mission, random.Random], Any] = field(
+        default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TargetReport:
+    """One target at the end of a run.
+
+    Attributes:
+        name: The target.
+        data_s: Seconds of data gathered, by kind.
+        estimates: The batch estimate of each kind's data, (x, y, predicted 2DRMS), or None.
+        errors_m: Each estimate's horizontal distance from the ground truth (the vehicle's
+            true position averaged over the data's times).
+        observations: How many observations each kind holds.
+    """
+
+    name: str
+    data_s: Mapping[str, float]
+    estimates: Mapping[str, tuple[float, float, float] | None]
+    errors_m: Mapping[str, float | None]
+    observations: Mapping[str, int]
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a run did.
+
+    Attributes:
+        success: The mission reached a final phase by its own transitions within its time
+            limit, with every kind of data gathered.
+        reason: Why not, or what completed.
+        final_phase: The phase it ended in.
+        duration_s: Simulated time from the first tick to the end.
+        mission_time_s: Time from the first tick to the final phase (None if never).
+        phases: Each phase visited, in order, with its entry and exit times.
+        changes: Every phase change.
+        targets: Each target's report.
+        faults: Faults by plugin.
+        wall_s: Wall-clock seconds the run took.
+        interrupted: Stopped by Ctrl-C.
+    """
+
+    success: bool
+    reason: str
+    final_phase: str
+    duration_s: float
+    mission_time_s: float | None
+    phases: tuple[tuple[str, float, float], ...]
+    changes: tuple[Change, ...]
+    targets: tuple[TargetReport, ...]
+    faults: Mapping[str, int]
+    wall_s: float
+    interrupted: bool = False
+
+
+def _seeded(seed: int, what: str) -> random.Random:
+    """An independent generator per part: str seeds are hashed with SHA-512, not hash()."""
+    return random.Random(f"alligatr:{seed}:{what}")
+
+
+class SimulatedRun:
+    """The mission on the mock vehicle in a simulated world.
+
+    Args:
+        mission: The loaded mission.
+        options: How to run.
+        registry: Where plugins come from.
+        on_change: Called with every phase change as it happens.
+        on_fault: Called with every plugin fault as it happens, one line.
+        on_tick: Called after every planner tick with the engine's decision.
+
+    Raises:
+        PluginError: A plugin the mission names cannot be built.
+    """
+
+    def __init__(self, mission: Mission, options: RunOptions | None = None,
+                 registry: Registry | None = None, *,
+                 on_change: Callable[[Change, SimulatedRun], None] | None = None,
+                 on_fault: Callable[[str], None] | None = None,
+                 on_tick: Callable[[Decision, SimulatedRun], None] | None = None) -> None:
+        from alligatr.camera import CameraModel
+        from alligatr.sim.detections import DetectionsCamera
+
+        self.mission = mission
+        self.options = options or RunOptions()
+        self.registry = registry or Registry()
+        self.on_change = on_change
+        self.on_fault = on_fault
+        self.on_tick = on_tick
+        o = self.options
+        self.vehicle = self._build_named("vehicles", "mock", {"seed": o.seed,
+                                                               **o.vehicle_params})
+        self.world = self._world()
+        motions = {name: self._build(p.motion) for name, p in mission.phases.items()}
+        self.tracker = Tracker(mission)
+        self.engine = Engine(mission, motions, self.tracker)
+        self.cameras: dict[str, CameraModel] = {}
+        self.pipelines: dict[str, SensorPipeline] = {}
+        self.sim_cameras: dict[str, Any] = {}
+        for name, sensor in mission.sensors.items():
+            model = CameraModel.from_sensor(sensor)
+            if o.camera == "render":
+                model = model.scaled(*RENDER_SIZE)
+            self.cameras[name] = model
+            detectors = [(r.name, self._build(r)) for r in sensor.detectors]
+            localizers = [(r.name, self._build(r)) for r in mission.localizers_for(name)]
+            self.pipelines[name] = SensorPipeline(name, model, detectors, localizers)
+            kinds = {r.name for r in sensor.detectors}
+            self.sim_cameras[name] = DetectionsCamera(
+                name, model, _seeded(o.seed, f"camera:{name}"),
+                detection_failure=o.detection_failure, false_positive=o.false_positive,
+                marker_side_m=_marker_side(mission),
+                markers="aruco" in kinds or not kinds - {"blob"},
+                blobs="blob" in kinds or not kinds - {"aruco"})
+        self._renderer: Any = None
+        self._frames: list[tuple[int, str, list[Detection], VehicleAttitude]] = []
+        self._truth: dict[str, list[tuple[float, float, float]]] = {
+            n: [] for n in mission.targets}
+        self.faults: dict[str, int] = {}
+        self.time_us = 0
+
+    # -- building
+
+    def _build(self, ref: PluginRef) -> Any:
+        info = self.registry.find(ref.kind, ref.name, ref.distribution)
+        return self.registry.build(info, ref.params)
+
+    def _build_named(self, kind: str, name: str, params: Mapping[str, Any]) -> Any:
+        """A plugin from parameters in SI units (the command line's, not a mission's)."""
+        from alligatr.mission.schema import resolve_params
+
+        info = self.registry.find(kind, name)
+        cls = self.registry.load(info)
+        try:
+            return self.registry.build(info, resolve_params(cls.params_schema, dict(params)))
+        except ValueError as exc:
+            raise PluginError(f"{name}: {exc}", kind=kind, name=name,
+                              distribution=info.distribution) from exc
+
+    def _world(self) -> Any:
+        from alligatr.sim.world import World
+
+        rng = _seeded(self.options.seed, "world")
+        spec = self.options.world
+        if callable(spec):
+            return spec(self.mission, rng)
+        f = self.mission.field
+        targets = sorted(self.mission.targets.values(), key=lambda t: t.index)
+        return World.random(f.width_m, f.length_m, [(t.name, t.marker) for t in targets], rng,
+                            **dict(spec))
+
+    # -- the loop
+
+    def run(self) -> RunResult:
+        """Fly until the mission ends and the drone is home (or the time runs out)."""
+        wall0 = time.monotonic()
+        self.vehicle.start(self.mission)
+        o = self.options
+        tick_us = round(_US / self.mission.planner.rate_hz)
+        frame_us = {n: round(_US / s.rate_hz) for n, s in self.mission.sensors.items()}
+        next_frame = dict.fromkeys(frame_us, 0)
+        next_tick = 0
+        limit_us = round((self.mission.mission_time_s + HOME_GRACE_S) * _US)
+        finished_at: float | None = None
+        interrupted = False
+        last_us = 0
+        try:
+            while True:
+                now_us = min(next_tick, *next_frame.values())
+                if now_us > last_us:
+                    self._advance(now_us - last_us)
+                    last_us = now_us
+                self.time_us = now_us
+                for name, at in next_frame.items():
+                    if at == now_us:
+                        self._frame(name, now_us)
+                        next_frame[name] = at + frame_us[name]
+                if next_tick == now_us:
+                    self._tick(now_us)
+                    next_tick += tick_us
+                    if self.engine.finished and finished_at is None:
+                        finished_at = now_us / _US
+                    if finished_at is not None and self._home():
+                        break
+                    if now_us >= limit_us:
+                        break
+                    if o.speed is not None:
+                        self._pace(wall0, now_us, o.speed)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            self.vehicle.close()
+        return self._result(time.monotonic() - wall0, finished_at, interrupted)
+
+    def _advance(self, dt_us: int) -> None:
+        dt = dt_us / _US
+        self.vehicle.advance(dt)
+        self.world.step(dt)
+
+    def _pace(self, wall0: float, now_us: int, speed: float) -> None:
+        ahead = now_us / _US / speed - (time.monotonic() - wall0)
+        if ahead > 0:
+            time.sleep(ahead)
+
+    def _home(self) -> bool:
+        state = self.vehicle.state()
+        if state is None:
+            return False
+        hx, hy = self.mission.field.home_m
+        return math.hypot(state.x_m - hx, state.y_m - hy) <= HOME_RADIUS_M and math.hypot(
+            state.vx_mps, state.vy_mps) < 0.2
+
+    def _frame(self, sensor: str, now_us: int) -> None:
+        now = now_us / _US
+        truth = self.vehicle.truth()
+        state = self.vehicle.state()
+        if state is None:
+            return
+        pose = state.attitude()
+        if self.options.camera == "render":
+            detections = self._render_detections(sensor, now, truth)
+        else:
+            detections = self.sim_cameras[sensor].frame(now, truth, self.world.vehicles)
+        self._frames.append((now_us, sensor, detections, pose))
+
+    def _render_detections(self, sensor: str, now: float, truth: Sequence[float]
+                           ) -> list[Detection]:
+        import numpy as np
+
+        from alligatr.sim.render import Renderer, camera_rotation
+        from alligatr.sim.scene import alligatr_scene
+
+        if self._renderer is None:
+            self._renderer = Renderer(alligatr_scene(self.options.seed))
+            self._render_rng = np.random.default_rng(self.options.seed)
+        scene = self._renderer.scene
+        looks = {v.marker_id: v for v in scene.vehicles}
+        drawn = []
+        for i, v in enumerate(self.world.vehicles):
+            look = looks.get(v.marker_id) or scene.vehicles[i % len(scene.vehicles)]
+            drawn.append(look.moved(v.x_m, v.y_m, v.heading_rad))
+        model = self.cameras[sensor]
+        x, y, z, roll, pitch, yaw = truth
+        rotation = camera_rotation(roll, pitch, yaw)
+        mount = model.mount_rotation
+        r_world_to_cam = mount.T @ rotation
+        image = self._renderer.render(model.camera_matrix, model.dist_coeffs,
+                                      (model.width_px, model.height_px), (x, y, max(z, 0.05)),
+                                      r_world_to_cam, self._render_rng, vehicles=drawn).image
+        detections, faults = self.pipelines[sensor].detect(Frame(image, now, sensor))
+        self._faults(faults)
+        return detections
+
+    def _tick(self, now_us: int) -> None:
+        now = now_us / _US
+        frames, self._frames = self._frames, []
+        for _, sensor, detections, pose in frames:  # already in time order
+            if not detections:
+                continue
+            observations, faults = self.pipelines[sensor].locate(
+                detections, pose, detections[0].time_s)
+            self._faults(faults)
+            self.tracker.add(observations)
+        for v in self.world.vehicles:
+            self._truth.setdefault(v.name, []).append((now, v.x_m, v.y_m))
+        decision = self.engine.tick(now, self.vehicle.state())
+        if decision.setpoint is not None:
+            self.vehicle.command(decision.setpoint)
+        for line in decision.faults:
+            self._fault_line(line)
+        for change in decision.changes:
+            if self.on_change is not None:
+                self.on_change(change, self)
+        if self.on_tick is not None:
+            self.on_tick(decision, self)
+
+    def _faults(self, faults: Sequence[Fault]) -> None:
+        for f in faults:
+            self.faults[f.plugin] = self.faults.get(f.plugin, 0) + 1
+            self._fault_line(f"{f.plugin}.{f.stage}: {f.message}")
+
+    def _fault_line(self, line: str) -> None:
+        if self.on_fault is not None:
+            self.on_fault(line)
+
+    # -- the result
+
+    def _result(self, wall_s: float, finished_at: float | None,
+                interrupted: bool) -> RunResult:
+        engine, mission = self.engine, self.mission
+        end = self.time_us / _US
+        phases: list[tuple[str, float, float]] = []
+        entered, current = 0.0, mission.initial
+        for c in engine.changes:
+            phases.append((c.source, entered, c.time_s))
+            entered, current = c.time_s, c.dest
+        phases.append((current, entered, end))
+        reports = tuple(self._target_report(name) for name in self.tracker.order)
+        faults = dict(self.faults)
+        for plugin, count in engine.faults.items():
+            faults[plugin] = faults.get(plugin, 0) + count
+        timed_out = any(c.safety and c.reason == "time_limit" for c in engine.changes)
+        gathered = self.tracker.all_localized() and (
+            self.tracker.joint_s >= mission.collection.joint_s)
+        if interrupted:
+            success, reason = False, f"interrupted in {engine.phase}"
+        elif finished_at is None:
+            success, reason = False, f"never reached a final phase (last: {engine.phase})"
+        elif timed_out:
+            success, reason = False, "the time limit ended the mission before it was done"
+        elif not gathered:
+            success, reason = False, f"reached {engine.phase} without all the data"
+        else:
+            success, reason = True, f"complete in {finished_at:.1f} s, all data gathered"
+        return RunResult(success, reason, engine.phase, end, finished_at, tuple(phases),
+                         tuple(engine.changes), reports, faults, wall_s, interrupted)
+
+    def _target_report(self, name: str) -> TargetReport:
+        from alligatr.estimation import estimate_moving, estimate_stationary
+
+        track = self.tracker.tracks[name]
+        truth = self._truth.get(name, [])
+        estimates: dict[str, tuple[float, float, float] | None] = {}
+        errors: dict[str, float | None] = {}
+        for kind in KINDS:
+            estimates[kind], errors[kind] = None, None
+            where, episode = _longest_stop(track.collected[kind], truth)
+            if episode:  # data taken while the target stood still: the seed's model
+                est = estimate_stationary(episode)
+                at = where
+            else:  # it never stood still: where it was at the end of the longest run
+                episode = _longest_episode(track.collected[kind])
+                if not episode:
+                    continue
+                est = estimate_moving(episode)
+                at = _truth_at(truth, episode[-1].time_s)
+            if est is None or at is None:
+                continue
+            estimates[kind] = (est.x_m, est.y_m, est.two_drms_m)
+            errors[kind] = math.hypot(est.x_m - at[0], est.y_m - at[1])
+        return TargetReport(name, dict(track.data_s), estimates, errors,
+                            {k: len(track.collected[k]) for k in KINDS})
+
+
+#: Collected observations more than this far apart in time are separate episodes.
+EPISODE_GAP_S = 2.0
+#: Between two planner ticks a target that moved less than this was standing still.
+STILL_M = 1e-6
+
+
+def _truth_at(truth: Sequence[tuple[float, float, float]], t: float
+              ) -> tuple[float, float] | None:
+    """The true position at the tick nearest ``t``."""
+    if not truth:
+        return None
+    i = bisect.bisect_left(truth, (t, -math.inf, -math.inf))
+    near = min((truth[k] for k in (i - 1, i) if 0 <= k < len(truth)),
+               key=lambda p: abs(p[0] - t))
+    return near[1], near[2]
+
+
+def _longest_stop(observations: Sequence[Observation],
+                  truth: Sequence[tuple[float, float, float]]
+                  ) -> tuple[tuple[float, float] | None, list[Observation]]:
+    """The observations made during the target's longest stop, and where it stood.
+
+    A stop is a run of planner ticks over which the true position did not change; an
+    observation belongs to the stop whose ticks bracket its time.
+    """
+    stop_of: list[int] = []  # for each tick interval (i-1, i], its stop's number or -1
+    number, previous_still = -1, False
+    for k in range(1, len(truth)):
+        still = math.hypot(truth[k][1] - truth[k - 1][1],
+                           truth[k][2] - truth[k - 1][2]) < STILL_M
+        if still and not previous_still:
+            number += 1
+        stop_of.append(number if still else -1)
+        previous_still = still
+    groups: dict[int, list[Observation]] = {}
+    times = [p[0] for p in truth]
+    for o in observations:
+        k = bisect.bisect_left(times, o.time_s)
+        if 1 <= k < len(truth) and stop_of[k - 1] >= 0:
+            groups.setdefault(stop_of[k - 1], []).append(o)
+    if not groups:
+        return None, []
+    best = max(groups, key=lambda g: (len(groups[g]), -g))
+    obs = sorted(groups[best], key=lambda o: o.time_s)
+    return _truth_at(truth, obs[0].time_s), obs
+
+
+def _longest_episode(observations: Sequence[Observation]) -> list[Observation]:
+    """The longest run of observations without a gap of ``EPISODE_GAP_S``."""
+    best: list[Observation] = []
+    run: list[Observation] = []
+    for o in sorted(observations, key=lambda o: o.time_s):
+        if run and o.time_s - run[-1].time_s > EPISODE_GAP_S:
+            run = []
+        run.append(o)
+        if len(run) > len(best):
+            best = run
+    return best
+
+
+def _marker_side(mission: Mission) -> float:
+    """The marker side the mission's aruco_scale localizer names, else 0.3 m."""
+    for sensor in mission.sensors:
+        for ref in mission.localizers_for(sensor):
+            if ref.name == "aruco_scale" and "marker_size" in ref.params:
+                return float(ref.params["marker_size"])
+    return 0.3
+

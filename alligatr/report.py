@@ -1,0 +1,130 @@
+"""What ``alligatr-fsm run`` prints: a line per phase change, a status line, the summary.
+
+The engine and the runner only emit events; this module turns them into text for people, so
+the same run can be printed, recorded or shown on a dashboard.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, TextIO
+
+if TYPE_CHECKING:
+    from alligatr.engine.core import Change, Decision
+    from alligatr.engine.runner import RunResult, SimulatedRun
+
+__all__ = ["RunPrinter", "format_summary"]
+
+KIND_LABELS = ("coarse", "fine", "joint")
+
+
+def _target_line(run: SimulatedRun, name: str) -> str:
+    track = run.tracker.tracks[name]
+    if track.x_m is None or track.y_m is None:
+        return f"{name} not seen"
+    acc = track.accuracy_m
+    tail = f" +/- {acc:.2f} m" if acc is not None else ""
+    return f"{name} ({track.x_m:.1f}, {track.y_m:.1f}){tail}"
+
+
+class RunPrinter:
+    """Prints a run as it goes.
+
+    Args:
+        out: Where to print.
+        live: Print each phase change and fault as it happens.
+        status: Keep a one-line status at the bottom (a terminal only).
+    """
+
+    def __init__(self, out: TextIO, *, live: bool = True, status: bool = False) -> None:
+        self.out = out
+        self.live = live
+        self.status = status
+        self._status_shown = False
+        self._ticks = 0
+        self._faults_shown = 0
+
+    def _clear(self) -> None:
+        if self._status_shown:
+            self.out.write("\r\x1b[2K")
+            self._status_shown = False
+
+    def start(self, run: SimulatedRun) -> None:
+        """The run's first line."""
+        if not self.live:
+            return
+        o = run.options
+        speed = "as fast as possible" if o.speed is None else f"{o.speed:g}x real time"
+        print(f"flying {run.mission.name!r} on the mock vehicle, seed {o.seed}, {o.camera} "
+              f"camera, {speed}; starting in {run.mission.initial}", file=self.out)
+
+    def change(self, change: Change, run: SimulatedRun) -> None:
+        """One phase change."""
+        if not self.live:
+            return
+        self._clear()
+        focus = f" [focus {change.focus}]" if change.focus else ""
+        why = f"{change.reason} (safety)" if change.safety else change.reason
+        targets = "; ".join(_target_line(run, n) for n in run.tracker.order)
+        print(f"[{change.time_s:7.1f} s] {change.source} -> {change.dest}{focus}: {why} | "
+              f"{targets}", file=self.out)
+
+    def fault(self, line: str) -> None:
+        """A plugin fault (the first 20 are printed; all are counted in the summary)."""
+        self._faults_shown += 1
+        if not self.live or self._faults_shown > 20:
+            return
+        self._clear()
+        print(f"  fault: {line}", file=self.out)
+
+    def tick(self, decision: Decision, run: SimulatedRun) -> None:
+        """A planner tick: refreshes the status line on a terminal."""
+        self._ticks += 1
+        if not self.status or self._ticks % 2:
+            return
+        state = run.vehicle.state()
+        alt = f" alt {state.z_m:5.1f} m" if state is not None else ""
+        data = " ".join(
+            f"{n}:{t.data_s['coarse']:.0f}/{t.data_s['fine']:.0f}/{t.data_s['joint']:.0f}s"
+            for n, t in run.tracker.tracks.items())
+        pause = f" [{decision.suspended}]" if decision.suspended else ""
+        self.out.write(f"\r\x1b[2K{decision.time_s:7.1f} s  {decision.phase:<9}{alt}  "
+                       f"{data}{pause}")
+        self.out.flush()
+        self._status_shown = True
+
+    def summary(self, result: RunResult, run: SimulatedRun) -> None:
+        """The end of the run."""
+        self._clear()
+        print(format_summary(result, run), file=self.out)
+
+
+def format_summary(result: RunResult, run: SimulatedRun) -> str:
+    """The run's summary: outcome, phases, data and errors per target, faults."""
+    m = run.mission
+    rate = result.duration_s / result.wall_s if result.wall_s > 0 else math.inf
+    lines = [f"mission {m.name!r}: {'SUCCESS' if result.success else 'FAILED'}: "
+             f"{result.reason} ({result.duration_s:.1f} s simulated in {result.wall_s:.2f} s, "
+             f"{rate:,.0f}x real time)"]
+    spent: dict[str, float] = {}
+    for phase, t0, t1 in result.phases:
+        spent[phase] = spent.get(phase, 0.0) + (t1 - t0)
+    order = [p for p, _, _ in result.phases]
+    lines.append("phases: " + " -> ".join(order))
+    lines.append("time in phase: " + ", ".join(f"{p} {s:.1f} s" for p, s in spent.items()))
+    need = {"coarse": m.collection.coarse_s, "fine": m.collection.fine_s,
+            "joint": m.collection.joint_s}
+    head = f"{'target':<8} " + " ".join(f"{k + ' s':>12}" for k in KIND_LABELS) + \
+        "   estimate error vs truth (coarse / fine / joint), m"
+    lines.append(head)
+    for t in result.targets:
+        data = " ".join(f"{t.data_s[k]:6.1f}/{need[k]:<5.0f}" for k in KIND_LABELS)
+        errs = " / ".join("-" if t.errors_m[k] is None else f"{t.errors_m[k]:.2f}"
+                          for k in KIND_LABELS)
+        lines.append(f"{t.name:<8} {data}   {errs}")
+    if result.faults:
+        lines.append("faults: " + ", ".join(f"{p} x{n}" for p, n in sorted(
+            result.faults.items())))
+    else:
+        lines.append("faults: none")
+    return "\n".join(lines)

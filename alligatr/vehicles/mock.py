@@ -1,0 +1,246 @@
+"""The ``mock`` vehicle: a simulated quadcopter with an imperfect autopilot estimate.
+
+It flies a :class:`~alligatr.sim.drone.SimDrone` and reports what an autopilot would: its
+estimate, with an altimeter bias drawn once per run and fresh noise on the attitude at every
+reading. The simulation-only methods (:meth:`MockVehicle.advance`, :meth:`MockVehicle.truth`,
+:meth:`MockVehicle.set_mode`) let a simulated run drive the clock, render the cameras from the
+true pose and play an operator's takeover. Randomness comes only from a
+:class:`random.Random` seeded with the ``seed`` parameter, so a run is reproducible bit for
+bit.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+from alligatr.api import Setpoint, VehicleState
+from alligatr.geometry import wrap_angle
+from alligatr.mission.model import Mission
+from alligatr.sim.drone import GUIDED, DroneLimits, SimDrone
+
+_FT = 0.3048
+BATTERY_LIFE_S = 20.0 * 60.0
+"""Flight time from a full battery to an empty one (a linear drain)."""
+
+_DEFAULTS: dict[str, float] = {
+    "max_speed": 5.0,
+    "max_acceleration": 3.0,
+    "max_climb_rate": 2.0,
+    "max_descent_rate": 1.5,
+    "max_yaw_rate": math.radians(90.0),
+    "altitude_sigma": 8.2 * _FT,
+    "attitude_sigma": math.radians(2.0),
+    "rate": 50.0,
+}
+_STEP_SLACK_S = 1e-9  # a step due within this of the clock is taken (1/30 s sums round)
+
+
+def _positive(dimension: str, default: str, description: str) -> dict[str, Any]:
+    return {"x-quantity": dimension, "default": default, "x-exclusive-min": 0.0,
+            "description": description}
+
+
+class MockVehicle:
+    """A simulated drone with an autopilot's estimate: altimeter bias and attitude noise.
+
+    The drone flies on its estimate: setpoints are reached in the reported coordinates, and
+    the true height is the reported height minus the altimeter bias (never below the ground).
+    The bias is drawn once per run, at :meth:`start`, from a normal distribution with
+    ``altitude_sigma``; the reported roll, pitch and yaw are the true ones plus fresh normal
+    noise with ``attitude_sigma`` at every :meth:`state`. Position and velocity are reported
+    as they are. The battery drains linearly over 20 minutes from :meth:`start`.
+
+    The physics steps at ``rate`` on its own clock, whatever lengths :meth:`advance` is given:
+    the trajectory depends on the total time advanced, never on how it was cut up.
+
+    Args:
+        params: ``seed``, ``max_speed``, ``max_acceleration``, ``max_climb_rate``,
+            ``max_descent_rate``, ``max_yaw_rate``, ``altitude_sigma``, ``attitude_sigma``
+            and ``rate``, in SI as the registry converts them; any left out take their
+            defaults.
+    """
+
+    description: ClassVar[str] = (
+        "A simulated quadcopter in guided mode, reporting its altitude with a per-run bias "
+        "and its attitude with noise.")
+    params_schema: ClassVar[Mapping[str, Any]] = {
+        "type": "object",
+        "additionalProperties": False,
+        "properties": {
+            "seed": {"type": "integer", "default": 0,
+                     "description": "Seed of the run's random numbers (bias and noise)."},
+            "max_speed": _positive("speed", "5 m/s", "Horizontal speed limit."),
+            "max_acceleration": _positive("acceleration", "3 m/s^2",
+                                          "Horizontal acceleration limit."),
+            "max_climb_rate": _positive("speed", "2 m/s", "Vertical speed limit upwards."),
+            "max_descent_rate": _positive("speed", "1.5 m/s",
+                                          "Vertical speed limit downwards."),
+            "max_yaw_rate": _positive("angular rate", "90 deg/s", "Turn rate limit."),
+            "altitude_sigma": {"x-quantity": "length", "default": "8.2 ft", "x-min": 0.0,
+                               "description": "One-sigma altimeter bias, drawn once per run."},
+            "attitude_sigma": {"x-quantity": "angle", "default": "2 deg", "x-min": 0.0,
+                               "description": "One-sigma noise on each reported attitude "
+                                              "angle."},
+            "rate": _positive("frequency", "50 Hz", "Rate of the physics step."),
+        },
+    }
+    name: ClassVar[str] = "mock"
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        def number(key: str) -> float:
+            value = params.get(key)
+            return _DEFAULTS[key] if value is None else float(value)
+
+        seed = params.get("seed")
+        self.seed = 0 if seed is None else int(seed)
+        self.limits = DroneLimits(
+            max_speed_mps=number("max_speed"),
+            max_acceleration_mps2=number("max_acceleration"),
+            max_climb_rate_mps=number("max_climb_rate"),
+            max_descent_rate_mps=number("max_descent_rate"),
+            max_yaw_rate_radps=number("max_yaw_rate"))
+        self.altitude_sigma_m = number("altitude_sigma")
+        self.attitude_sigma_rad = number("attitude_sigma")
+        self.rate_hz = number("rate")
+        for key, value in (("altitude_sigma", self.altitude_sigma_m),
+                           ("attitude_sigma", self.attitude_sigma_rad)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{key} must be a number of at least 0, not {value!r}")
+        if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
+            raise ValueError(f"rate must be a positive number, not {self.rate_hz!r}")
+        self._step_s = 1.0 / self.rate_hz
+        self._rng = random.Random(self.seed)
+        self._drone: SimDrone | None = None
+        self._bias_m = 0.0
+        self._clock_s = 0.0
+        self._steps = 0
+        self._events: list[str] = []
+        self._refused = False
+        self._closed = False
+
+    # -- the Vehicle protocol ---------------------------------------------------------------
+
+    def start(self, mission: Mission) -> None:
+        """Create the drone on the mission's pad, armed, in GUIDED; draw the altimeter bias.
+
+        Each call starts a new run from the seed, so two runs with one seed are identical.
+        """
+        self._rng = random.Random(self.seed)
+        self._bias_m = self._rng.gauss(0.0, self.altitude_sigma_m)
+        self._drone = SimDrone(mission.field.home_m, limits=self.limits)
+        self._drone.arm()
+        self._clock_s = 0.0
+        self._steps = 0
+        self._events = []
+        self._refused = False
+        self._closed = False
+
+    def state(self) -> VehicleState | None:
+        """The autopilot's estimate at the latest physics step, or None before :meth:`start`.
+
+        ``time_s`` is that step's time, at most one step (``1 / rate``) behind :attr:`time_s`.
+        Each call draws fresh attitude noise.
+        """
+        d = self._drone
+        if d is None:
+            return None
+        sigma = self.attitude_sigma_rad
+        gauss = self._rng.gauss
+        x, y, z = d.position
+        vx, vy, vz = d.velocity
+        t = self._steps * self._step_s
+        return VehicleState(
+            time_s=t, x_m=x, y_m=y, z_m=z, vx_mps=vx, vy_mps=vy, vz_mps=vz,
+            roll_rad=d.roll_rad + gauss(0.0, sigma),
+            pitch_rad=d.pitch_rad + gauss(0.0, sigma),
+            yaw_rad=wrap_angle(d.yaw_rad + gauss(0.0, sigma)),
+            armed=d.armed, mode=d.mode, guided=d.mode == GUIDED,
+            battery=max(0.0, 1.0 - t / BATTERY_LIFE_S),
+            altitude_sigma_m=self.altitude_sigma_m, attitude_sigma_rad=sigma)
+
+    def command(self, setpoint: Setpoint) -> None:
+        """Fly to ``setpoint``; outside GUIDED it is ignored, and the first refusal reported."""
+        d = self._drone
+        if d is None or self._closed:
+            return
+        if d.command(setpoint):
+            self._refused = False
+        elif not self._refused:
+            self._refused = True
+            why = (f"in mode {d.mode}" if d.mode != GUIDED
+                   else "a coordinate is not finite")
+            self._events.append(f"setpoint refused: {why}")
+
+    def hold(self) -> None:
+        """Brake and hold where the drone comes to rest (see :meth:`SimDrone.hold`)."""
+        if self._drone is not None and not self._closed:
+            self._drone.hold()
+
+    def events(self) -> list[str]:
+        """Mode changes and refusals since the last call, such as ``mode GUIDED -> LOITER``."""
+        out, self._events = self._events, []
+        return out
+
+    def close(self) -> None:
+        """End the run: later commands are ignored; the state stays readable."""
+        self._closed = True
+
+    # -- simulation only --------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        """The simulated clock: the total time given to :meth:`advance` since :meth:`start`."""
+        return self._clock_s
+
+    @property
+    def bias_m(self) -> float:
+        """This run's altimeter bias: reported height minus true height, metres."""
+        return self._bias_m
+
+    @property
+    def drone(self) -> SimDrone | None:
+        """The simulated drone (its true state), or None before :meth:`start`."""
+        return self._drone
+
+    def advance(self, dt_s: float) -> None:
+        """Move the clock on by ``dt_s`` and take every physics step now due, at ``rate``."""
+        d = self._drone
+        if d is None or not dt_s > 0.0 or not math.isfinite(dt_s):
+            return
+        self._clock_s += dt_s
+        h = self._step_s
+        due = math.floor((self._clock_s + _STEP_SLACK_S) * self.rate_hz)
+        step = d.step
+        while self._steps < due:
+            step(h)
+            self._steps += 1
+
+    def truth(self) -> tuple[float, float, float, float, float, float]:
+        """The true pose ``(x_m, y_m, z_m, roll_rad, pitch_rad, yaw_rad)``, for the cameras.
+
+        The true height is the reported one minus the altimeter bias, never below 0. Before
+        :meth:`start`, all zeros.
+        """
+        d = self._drone
+        if d is None:
+            return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        x, y, z = d.position
+        return (x, y, max(0.0, z - self._bias_m), d.roll_rad, d.pitch_rad, d.yaw_rad)
+
+    def set_mode(self, name: str) -> None:
+        """Switch the autopilot's mode, as an operator's transmitter would; logged as an event.
+
+        Leaving GUIDED makes the drone brake and hold; it ignores setpoints until GUIDED
+        returns.
+        """
+        d = self._drone
+        if d is None:
+            return
+        before = d.mode
+        d.set_mode(name)
+        if d.mode != before:
+            self._events.append(f"mode {before} -> {d.mode}")
+            self._refused = False
