@@ -13,11 +13,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from transitions import EventData, Machine, State
+from transitions import EventData, Machine, MachineError, State
 
 from alligatr.mission.model import Mission, Transition
 
-__all__ = ["PhaseMachine", "trigger_name"]
+__all__ = ["MachineError", "PhaseMachine", "trigger_name"]
 
 
 def trigger_name(t: Transition) -> str:
@@ -64,7 +64,8 @@ class PhaseMachine:
         """Carry out ``transition`` (from the current phase), running its callbacks.
 
         Raises:
-            transitions.MachineError: ``transition`` does not leave the current phase.
+            MachineError: ``transition`` does not leave the current phase (``transitions``'
+                error, re-exported here).
         """
         trigger: Any = getattr(self.model, trigger_name(transition))
         trigger(transition=transition)

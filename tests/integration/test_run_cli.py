@@ -1,0 +1,63 @@
+"""``alligatr-fsm run`` as a user runs it: a whole mission, and every way to get it wrong."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+MISSION = "missions/alligatr.yaml"
+
+
+def _run(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "alligatr.cli", "run", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout, check=False)
+
+
+def test_the_reference_mission_flies_to_completion_and_says_so() -> None:
+    done = _run(MISSION, "--seed", "0")
+    assert done.returncode == 0, done.stdout + done.stderr
+    lines = done.stdout.splitlines()
+    assert lines[0].startswith("flying 'alligatr' on the mock vehicle, seed 0")
+    changes = [line for line in lines if line.startswith("[")]
+    assert changes[0].split("]")[1].strip().startswith("takeoff -> search: drone.in_band")
+    assert any("-> complete" in line and "joint_done" in line for line in changes)
+    summary = next(line for line in lines if line.startswith("mission 'alligatr':"))
+    assert "SUCCESS" in summary
+    for target in ("rgv_a", "rgv_b"):
+        row = next(line for line in lines if line.startswith(target))
+        assert len(row.split()) >= 4  # data per kind and the errors
+    assert "faults: none" in lines
+    assert done.stderr == ""
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--speed", "0"], "--speed '0': expected a positive number or max"),
+    (["--speed", "fast"], "--speed 'fast'"),
+    (["--detection-failure", "1.5"], "--detection-failure 1.5: expected a probability"),
+    (["--false-positive", "nan"], "--false-positive nan"),
+    (["--vehicle", "mavlink"], "only the mock vehicle"),
+])
+def test_bad_options_are_usage_errors_with_a_reason(args: list[str], message: str) -> None:
+    done = _run(MISSION, *args)
+    assert done.returncode == 2
+    assert message in done.stderr
+    assert "Traceback" not in done.stderr
+    assert done.stdout == ""
+
+
+def test_an_invalid_mission_is_not_flown() -> None:
+    done = _run("docs/examples/broken.yaml")
+    assert done.returncode == 1
+    assert "nothing flown" in done.stderr
+    assert "docs/examples/broken.yaml:" in done.stderr  # located diagnostics
+    assert done.stdout == ""
+
+
+def test_a_missing_file_is_reported_not_raised() -> None:
+    done = _run("missions/nope.yaml")
+    assert done.returncode == 1
+    assert "Traceback" not in done.stderr

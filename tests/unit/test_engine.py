@@ -1,0 +1,173 @@
+"""The engine's parts: the phase vote, the phase machine, the tick's contract."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from alligatr.api import Setpoint, VehicleState
+from alligatr.engine.core import FENCE_MARGIN_M, Engine
+from alligatr.engine.machine import MachineError, PhaseMachine, trigger_name
+from alligatr.engine.vote import PhaseVote
+from alligatr.registry import Registry
+from alligatr.tracking import Tracker
+from alligatr.validation import load
+
+ROOT = Path(__file__).resolve().parents[2]
+MISSION = load(ROOT / "missions" / "alligatr.yaml")
+FT = 0.3048
+
+
+def _engine() -> Engine:
+    registry = Registry()
+    motions = {name: registry.build(registry.find("motions", p.motion.name), p.motion.params)
+               for name, p in MISSION.phases.items()}
+    return Engine(MISSION, motions, Tracker(MISSION))
+
+
+def _state(t: float, x: float = 10.0, y: float = 10.0, z: float = 40 * FT, **kw: object
+           ) -> VehicleState:
+    return VehicleState(t, x, y, z, armed=True, **kw)  # type: ignore[arg-type]
+
+
+# --- the vote ---------------------------------------------------------------------------------
+
+
+def test_a_transition_needs_the_majority_of_the_window() -> None:
+    a, b = MISSION.phases["search"].transitions[:2]
+    vote = PhaseVote(5, 3)
+    assert [vote.propose(p) for p in (a, None, a)] == [None, None, None]
+    assert vote.propose(a) is a  # 3 of the last 4
+    vote.clear()
+    # two false positives in a row never win; nor do alternating proposals
+    assert [vote.propose(p) for p in (a, a, None, None, None, a, b, a, b)] == [None] * 9
+    assert vote.propose(b) is b  # b has 3 of the last 5: a, b, a, b, b
+
+
+def test_old_proposals_leave_the_window() -> None:
+    a = MISSION.phases["search"].transitions[0]
+    vote = PhaseVote(5, 3)
+    for p in (a, a, None, None, None, None, None):
+        assert vote.propose(p) is None
+    assert vote.history == (None,) * 5
+    assert vote.propose(a) is None
+
+
+@pytest.mark.parametrize(("window", "majority"), [(5, 2), (4, 2), (3, 4), (0, 0)])
+def test_a_vote_that_is_not_a_majority_is_refused(window: int, majority: int) -> None:
+    with pytest.raises(ValueError, match="not a majority"):
+        PhaseVote(window, majority)
+
+
+# --- the machine ------------------------------------------------------------------------------
+
+
+def test_the_machine_carries_out_declared_transitions_with_callbacks_in_order() -> None:
+    calls: list[tuple[str, str, str]] = []
+    machine = PhaseMachine(MISSION, lambda p, t: calls.append(("exit", p, t.dest)),
+                           lambda p, t: calls.append(("enter", p, t.source)))
+    assert machine.phase == "takeoff"
+    [to_search] = MISSION.phases["takeoff"].transitions
+    machine.fire(to_search)
+    assert machine.phase == "search"
+    assert calls == [("exit", "takeoff", "search"), ("enter", "search", "takeoff")]
+    # a transition of another phase is refused, and nothing runs
+    trail_to_coarse = MISSION.phases["trail"].transitions[0]
+    with pytest.raises(MachineError):
+        machine.fire(trail_to_coarse)
+    assert machine.phase == "search"
+    assert len(calls) == 2
+
+
+def test_every_transition_has_its_own_trigger() -> None:
+    names = [trigger_name(t) for p in MISSION.phases for t in MISSION.transitions_from(p)]
+    assert len(names) == len(set(names)) == MISSION.transition_count
+
+
+# --- the tick ---------------------------------------------------------------------------------
+
+
+def test_takeoff_climbs_and_hands_over_to_search_when_in_band() -> None:
+    engine = _engine()
+    d = engine.tick(0.0, _state(0.0, *MISSION.field.home_m, z=0.0))
+    assert d.phase == "takeoff"
+    assert d.setpoint is not None
+    assert d.setpoint.z_m >= MISSION.field.altitude_min_m  # climbs into the band
+    # in band: the vote needs 3 ticks
+    phases = [engine.tick(0.5 * k, _state(0.5 * k, z=35 * FT)).phase for k in range(1, 5)]
+    assert phases == ["takeoff", "takeoff", "search", "search"]
+    [change] = engine.changes
+    assert (change.source, change.dest, change.reason) == ("takeoff", "search", "drone.in_band")
+
+
+def test_the_boundary_rule_fires_on_the_same_tick_without_a_vote() -> None:
+    engine = _engine()
+    for k in range(3):
+        engine.tick(0.5 * k, _state(0.5 * k))
+    assert engine.phase == "search"
+    d = engine.tick(1.5, _state(1.5, x=-3.0))
+    assert d.phase == "boundary"
+    assert d.changes[0].safety
+    assert d.changes[0].reason == "boundary"
+
+
+def test_a_pilot_in_another_mode_suspends_the_engine() -> None:
+    engine = _engine()
+    d = engine.tick(0.0, _state(0.0, mode="LOITER", guided=False))
+    assert d.setpoint is None
+    assert "LOITER" in d.suspended
+    d = engine.tick(0.5, _state(0.0))  # telemetry half a second old: still fresh
+    assert d.setpoint is not None
+    d = engine.tick(3.0, _state(0.5))  # 2.5 s old: stale
+    assert d.setpoint is None
+    assert "old" in d.suspended
+    assert engine.tick(3.5, None).setpoint is None
+
+
+class _Broken:
+    def __init__(self, result: object) -> None:
+        self.result = result
+        self.started = 0
+
+    def start(self, ctx: object) -> None:
+        self.started += 1
+
+    def step(self, ctx: object) -> object:
+        if isinstance(self.result, BaseException):
+            raise self.result
+        return self.result
+
+    def stop(self) -> None:
+        pass
+
+
+@pytest.mark.parametrize("result", [RuntimeError("boom"), Setpoint(math.nan, 1.0, 10.0),
+                                    "north", None, Setpoint(1.0, 2.0, math.inf)])
+def test_a_failing_motion_primitive_is_a_fault_and_the_drone_holds(result: object) -> None:
+    engine = _engine()
+    low = 3.0  # below the band: takeoff goes on climbing
+    first = engine.tick(0.0, _state(0.0, x=20.0, y=20.0, z=low))
+    assert first.setpoint is not None
+    engine.motions["takeoff"] = _Broken(result)
+    engine._started_motion = False
+    d = engine.tick(0.5, _state(0.5, x=21.0, y=20.0, z=low))
+    assert d.setpoint == first.setpoint  # the last safe setpoint, held
+    assert d.faults
+    assert engine.faults["climb"] == 1
+    engine.tick(1.0, _state(1.0, z=low))
+    assert engine.faults["climb"] == 2  # and it goes on, counting
+
+
+def test_setpoints_stay_a_margin_inside_the_fence() -> None:
+    engine = _engine()
+    for k in range(3):
+        engine.tick(0.5 * k, _state(0.5 * k))
+    engine.motions["search"] = _Broken(Setpoint(-50.0, 500.0, 1000.0))
+    engine._started_motion = False
+    d = engine.tick(1.5, _state(1.5))
+    f = MISSION.field
+    assert d.setpoint is not None
+    assert (d.setpoint.x_m, d.setpoint.y_m) == (FENCE_MARGIN_M, f.length_m - FENCE_MARGIN_M)
+    assert f.altitude_min_m < d.setpoint.z_m < f.altitude_max_m

@@ -1,0 +1,147 @@
+"""The tracker: association, the smoother, motion with hysteresis, lost, data gathered."""
+
+from __future__ import annotations
+
+import math
+import random
+from pathlib import Path
+
+import pytest
+
+from alligatr.api import Observation
+from alligatr.tracking import Tracker
+from alligatr.validation import load
+
+ROOT = Path(__file__).resolve().parents[2]
+MISSION = load(ROOT / "missions" / "alligatr.yaml")
+COV = ((0.04, 0.0), (0.0, 0.04))  # 0.2 m one sigma
+FPS = 30.0
+
+
+def _obs(t: float, x: float, y: float, marker: int | None = None, sensor: str = "primary",
+         cov: tuple[tuple[float, float], tuple[float, float]] = COV) -> Observation:
+    return Observation(x, y, cov, t, sensor, marker, "test")
+
+
+def _feed(tracker: Tracker, t0: float, t1: float, where, marker: int | None = None,
+          rng: random.Random | None = None, sensor: str = "primary") -> float:
+    """Frames at 30 fps from t0 to t1 of a target at where(t); ticks at 2 Hz. Returns t1."""
+    rng = rng or random.Random(1)
+    n = round((t1 - t0) * FPS)
+    for i in range(n):
+        t = t0 + (i + 1) / FPS  # frames in (t0, t1], as a tick at t1 sees them
+        x, y = where(t)
+        tracker.add([_obs(t, x + rng.gauss(0, 0.2), y + rng.gauss(0, 0.2), marker, sensor)])
+        if i % 15 == 14:
+            tracker.update(t)
+    return t1
+
+
+def test_markers_name_their_target_and_the_smoother_averages() -> None:
+    tracker = Tracker(MISSION)
+    _feed(tracker, 0.0, 2.0, lambda t: (10.0, 20.0), marker=2)
+    tracker.update(2.0)
+    b = tracker.tracks["rgv_b"]
+    assert b.seen
+    assert b.identified
+    assert not tracker.tracks["rgv_a"].seen
+    assert math.hypot(b.x_m - 10.0, b.y_m - 20.0) < 0.15  # 15 frames of 0.2 m: ~0.05 m
+    assert b.accuracy_m == pytest.approx(2 * math.sqrt(2 * 0.04 / 15), rel=0.2)
+    tracker.add([_obs(2.0, 1.0, 1.0, marker=7)])  # no target carries marker 7
+    assert tracker.ignored == 1
+
+
+def test_a_blob_that_persists_becomes_the_first_unseen_target_and_a_false_one_never() -> None:
+    tracker = Tracker(MISSION)
+    rng = random.Random(3)
+    # false positives: a blob at a new random place every frame for 10 s
+    for i in range(300):
+        tracker.add([_obs(i / FPS, rng.uniform(0, 45), rng.uniform(0, 45))])
+    assert not any(t.seen for t in tracker.tracks.values())
+    # a real vehicle seen as a blob for half a second
+    _feed(tracker, 10.0, 10.5, lambda t: (30.0, 5.0))
+    a = tracker.tracks["rgv_a"]
+    assert a.seen
+    assert not a.identified
+    # ... whose marker is read later: it was rgv_b all along
+    _feed(tracker, 10.5, 11.0, lambda t: (30.0, 5.0), marker=2)
+    tracker.update(11.0)
+    assert tracker.tracks["rgv_b"].seen
+    assert tracker.tracks["rgv_b"].identified
+    assert not tracker.tracks["rgv_a"].seen
+
+
+def test_blobs_near_a_localized_target_are_ignored() -> None:
+    tracker = Tracker(MISSION)
+    _feed(tracker, 0.0, 1.0, lambda t: (10.0, 10.0), marker=1)
+    tracker.update(1.0)
+    a = tracker.tracks["rgv_a"]
+    a.data_s["coarse"], a.data_s["fine"] = 60.0, 30.0
+    before = len(a._obs)
+    ignored = tracker.ignored
+    _feed(tracker, 1.0, 2.0, lambda t: (10.3, 10.0))
+    assert len(a._obs) == before
+    assert tracker.ignored - ignored == 30
+    assert not tracker.tracks["rgv_b"].seen  # never a second target either
+
+
+def test_stopped_and_moving_switch_with_hysteresis_and_lost_clears_both() -> None:
+    tracker = Tracker(MISSION)
+    s = tracker.settings
+    t = _feed(tracker, 0.0, 4.0, lambda t: (5.0 + 1.5 * t, 10.0), marker=1)
+    a = tracker.tracks["rgv_a"]
+    assert a.moving
+    assert not a.stopped
+    assert a.speed_mps == pytest.approx(1.5, abs=0.2)
+    # stops at t = 4 s: not stopped at once (a pause at a turn is not a stop) ...
+    t = _feed(tracker, t, t + 1.0, lambda t: (11.0, 10.0), marker=1)
+    assert not a.stopped
+    assert a.moving
+    # ... but once the speed fit has forgotten the drive and the hysteresis has passed
+    t = _feed(tracker, t, t + s.speed_window_s + s.hysteresis_s, lambda t: (11.0, 10.0),
+              marker=1)
+    assert a.stopped
+    assert not a.moving
+    # nothing more: lost after the timeout, and neither stopped nor moving
+    tracker.update(t + s.lost_after_s - 0.1)
+    assert not a.lost(t + s.lost_after_s - 0.1, s)
+    tracker.update(t + s.lost_after_s + 0.5)
+    assert a.lost(t + s.lost_after_s + 0.5, s)
+    assert not a.stopped
+    assert not a.moving
+    signals = tracker.signals("rgv_a", t + s.lost_after_s + 0.5, (0.0, 0.0))
+    assert signals["lost"]
+    assert "speed" not in signals
+
+
+def test_data_counts_only_the_collecting_sensor_and_joint_needs_everyone() -> None:
+    tracker = Tracker(MISSION)
+    coarse = MISSION.phases["coarse"].collect
+    joint = MISSION.phases["joint"].collect
+    assert coarse is not None
+    assert joint is not None
+    t = 0.0
+    for _ in range(20):  # 10 s, ticks of 0.5 s; rgv_a by both cameras, rgv_b by secondary only
+        _feed(tracker, t, t + 0.5, lambda t: (10.0, 10.0), marker=1)
+        _feed(tracker, t, t + 0.5, lambda t: (30.0, 30.0), marker=2, sensor="secondary")
+        tracker.collect(coarse, "rgv_a", t, t + 0.5)
+        tracker.collect(joint, None, t, t + 0.5)
+        t += 0.5
+    a, b = tracker.tracks["rgv_a"], tracker.tracks["rgv_b"]
+    assert a.data_s["coarse"] == pytest.approx(10.0)
+    assert b.data_s["coarse"] == 0.0  # not the focus
+    assert tracker.joint_s == 0.0  # rgv_b is never seen by the primary camera
+    assert len(a.collected["coarse"]) == 300
+    tracker.collect(coarse, None, t, t + 0.5)  # no focus: nothing
+    assert a.data_s["coarse"] == pytest.approx(10.0)
+
+
+def test_the_tracker_is_deterministic() -> None:
+    def run() -> list[tuple[float | None, float | None]]:
+        tracker = Tracker(MISSION)
+        _feed(tracker, 0.0, 5.0, lambda t: (5.0 + t, 10.0 + 0.5 * t), marker=1,
+              rng=random.Random(9))
+        tracker.update(5.0)
+        return [(t.x_m, t.y_m) for t in tracker.tracks.values()]
+
+    assert run() == run()
