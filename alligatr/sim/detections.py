@@ -12,7 +12,9 @@ The projection is :mod:`alligatr.camera`'s, in pure Python floats: the camera-to
 built once per frame with :mod:`math`, then OpenCV's lens model (``k1, k2, p1, p2, k3`` and the
 rational and thin-prism terms, as :meth:`~alligatr.camera.CameraModel.project` applies them
 through ``cv2.projectPoints``). Pixels count from the top-left pixel's corner, as in
-:class:`~alligatr.api.Detection`. A frame with two vehicles in view costs about 10 us.
+:class:`~alligatr.api.Detection`. A frame costs about 1.5 us with no vehicle in view, and
+about 2 us more per blob and 4.5 us more per marker it reports (a third of which is building
+the :class:`~alligatr.api.Detection`).
 
 A vehicle is a flat body on the ground plane ``z = 0`` with its marker centred on its roof,
 the marker's top edge (OpenCV's corners 0 to 1) towards the vehicle's front, as
@@ -38,7 +40,6 @@ BLOB_CONFIDENCE = 0.9
 #: The body a false positive's area imitates (a :class:`GroundVehicle`'s default size).
 FALSE_POSITIVE_BODY_M = (0.6, 0.45)
 
-Pose = tuple[float, float, float, float, float, float]
 _Pixel = tuple[float, float]
 _TWO_PI = 2.0 * math.pi
 _FALSE_POSITIVE_AREA_M2 = FALSE_POSITIVE_BODY_M[0] * FALSE_POSITIVE_BODY_M[1]
@@ -195,8 +196,8 @@ class DetectionsCamera:
         (fx, _, cx), (_, fy, cy), _ = camera.matrix
         self._fx, self._fy, self._cx, self._cy = fx, fy, cx, cy
         self._width, self._height = float(camera.width_px), float(camera.height_px)
-        # A marker's id is readable while its centre's depth is at most this.
         self._half_side_m = 0.5 * self.marker_side_m
+        # A marker's id is readable while its centre's depth is at most this.
         self._readable_depth_m = 0.5 * (fx + fy) * self.marker_side_m / self.min_marker_px
         self._fxfy = fx * fy
         k = (*camera.distortion, *(0.0,) * (14 - len(camera.distortion)))
@@ -208,8 +209,8 @@ class DetectionsCamera:
             w, h = self._width, self._height
             edge = camera.undistort([[0.0, 0.0], [w, 0.0], [0.0, h], [w, h], [w / 2, 0.0],
                                      [w / 2, h], [0.0, h / 2], [w, h / 2]])
-            self._r2_max = max(float(a) ** 2 + float(b) ** 2 for a, b in edge.tolist()
-                               if math.isfinite(a) and math.isfinite(b))
+            self._r2_max = max((float(a) ** 2 + float(b) ** 2 for a, b in edge.tolist()
+                                if math.isfinite(a) and math.isfinite(b)), default=math.inf)
         self._pixel = _projector(camera, self._r2_max)
         mount = camera.mount_rotation.tolist()
         self._mount: tuple[tuple[float, ...], ...] | None = (
@@ -377,4 +378,4 @@ class DetectionsCamera:
                          ((u0, v0), (u1, v1), (u2, v2), (u3, v3)), heading, area)
 
 
-__all__ = ["BLOB_CONFIDENCE", "FALSE_POSITIVE_BODY_M", "DetectionsCamera", "Pose"]
+__all__ = ["BLOB_CONFIDENCE", "FALSE_POSITIVE_BODY_M", "DetectionsCamera"]

@@ -15,7 +15,7 @@ stream of its own, seeded from the world's generator at construction. A vehicle'
 therefore the same (to rounding) whatever steps the world is advanced by, and a run is
 reproducible bit for bit from the generator's seed.
 
-Pure Python floats and :mod:`math`: a step costs about a microsecond per vehicle.
+Pure Python floats and :mod:`math`: a step costs about 0.3 us per moving vehicle.
 
 Frames and units: the field frame, ENU metres (x east, y north, origin at the field's
 south-west corner; the field is ``[0, width_m] x [0, length_m]``), seconds, radians; a heading
