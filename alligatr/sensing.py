@@ -201,24 +201,69 @@ class SensorPipeline:
         observations: list[Observation] = []
         faults: list[Fault] = []
         for (name, plugin), batch in zip(self.localizers, self.route(detections), strict=True):
+            if batch:
+                placed, more = self._call(name, plugin, batch, pose, time_s)
+                observations.extend(placed)
+                faults.extend(more)
+        return observations, faults
+
+    def locate_frames(self, frames: Sequence[tuple[Sequence[Detection], VehicleAttitude, float]]
+                      ) -> tuple[list[Observation], list[Fault]]:
+        """Several frames' detections on the ground, each from its own pose, in frame order.
+
+        ``frames`` are ``(detections, pose, time_s)``. A localizer with ``locate_frames``
+        places all the frames' detections it gets in one call (one vectorized pass instead of
+        one call per frame: the run loop's hot path); one without it is called frame by frame.
+        The result is the same either way.
+        """
+        per_frame: list[list[Observation]] = [[] for _ in frames]
+        faults: list[Fault] = []
+        routed = [self.route(detections) for detections, _, _ in frames]
+        for i, (name, plugin) in enumerate(self.localizers):
+            batch = [(j, routed[j][i]) for j in range(len(frames)) if routed[j][i]]
             if not batch:
                 continue
+            many = getattr(plugin, "locate_frames", None)
+            if many is None:
+                for j, dets in batch:
+                    placed, more = self._call(name, plugin, dets, frames[j][1], frames[j][2])
+                    per_frame[j].extend(placed)
+                    faults.extend(more)
+                continue
+            time_s = frames[batch[-1][0]][2]
             try:
-                placed = plugin.locate(batch, pose, self.camera)
-            except (Exception, SystemExit) as exc:  # a plugin's sys.exit too
+                results = many([(dets, frames[j][1]) for j, dets in batch], self.camera)
+            except (Exception, SystemExit) as exc:
                 faults.append(Fault(name, "locate", _describe(exc), time_s))
                 continue
-            if not isinstance(placed, list):
-                faults.append(Fault(name, "locate", f"returned {type(placed).__name__}, not a "
-                                    "list of observations", time_s))
+            if not isinstance(results, list) or len(results) != len(batch):
+                faults.append(Fault(name, "locate", "locate_frames returned "
+                                    f"{type(results).__name__}, not a list per frame", time_s))
                 continue
-            good = [o for o in placed if _good_observation(o)]
-            if len(good) != len(placed):
-                faults.append(Fault(name, "locate", f"{len(placed) - len(good)} of "
-                                    f"{len(placed)} observations were not finite; dropped",
-                                    time_s))
-            observations.extend(good)
-        return observations, faults
+            for (j, _), placed in zip(batch, results, strict=True):
+                good, more = self._checked(name, placed, frames[j][2])
+                per_frame[j].extend(good)
+                faults.extend(more)
+        return [o for frame in per_frame for o in frame], faults
+
+    def _call(self, name: str, plugin: Any, detections: Sequence[Detection],
+              pose: VehicleAttitude, time_s: float) -> tuple[list[Observation], list[Fault]]:
+        try:
+            placed = plugin.locate(detections, pose, self.camera)
+        except (Exception, SystemExit) as exc:  # a plugin's sys.exit too
+            return [], [Fault(name, "locate", _describe(exc), time_s)]
+        return self._checked(name, placed, time_s)
+
+    @staticmethod
+    def _checked(name: str, placed: Any, time_s: float) -> tuple[list[Observation], list[Fault]]:
+        if not isinstance(placed, list):
+            return [], [Fault(name, "locate", f"returned {type(placed).__name__}, not a list of "
+                              "observations", time_s)]
+        good = [o for o in placed if _good_observation(o)]
+        if len(good) != len(placed):
+            return good, [Fault(name, "locate", f"{len(placed) - len(good)} of {len(placed)} "
+                                "observations were not finite; dropped", time_s)]
+        return good, []
 
     def process(self, frame: Frame, pose: VehicleAttitude,
                 windows: Sequence[Sequence[float]] | None = None) -> SensorResult:

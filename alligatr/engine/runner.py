@@ -330,13 +330,17 @@ class SimulatedRun:
     def _tick(self, now_us: int) -> None:
         now = now_us / _US
         frames, self._frames = self._frames, []
-        for _, sensor, detections, pose in frames:  # already in time order
-            if not detections:
-                continue
-            observations, faults = self.pipelines[sensor].locate(
-                detections, pose, detections[0].time_s)
+        by_sensor: dict[str, list[tuple[list[Detection], VehicleAttitude, float]]] = {}
+        for at_us, sensor, detections, pose in frames:
+            if detections:
+                by_sensor.setdefault(sensor, []).append((detections, pose, at_us / _US))
+        placed: list[Observation] = []
+        for sensor, batch in by_sensor.items():  # one batched call per sensor and localizer
+            observations, faults = self.pipelines[sensor].locate_frames(batch)
             self._faults(faults)
-            self.tracker.add(observations)
+            placed.extend(observations)
+        placed.sort(key=lambda o: o.time_s)  # stable: a frame's observations keep their order
+        self.tracker.add(placed)
         for v in self.world.vehicles:
             self._truth.setdefault(v.name, []).append((now, v.x_m, v.y_m))
         decision = self.engine.tick(now, self.vehicle.state())

@@ -308,3 +308,36 @@ def test_bad_frames_give_nothing_and_no_fault(image):
     pipe = SensorPipeline("wide", CAMERA, _detectors(), [ARUCO_SCALE, PINHOLE])
     result = pipe.process(Frame(image, 0.0, "wide"), POSE)
     assert result.detections == result.observations == result.faults == ()
+
+
+class _OneByOne:
+    """The pinhole localizer without ``locate_frames``: the pipeline must call it per frame."""
+
+    def __init__(self) -> None:
+        self.inner = PinholeLocalizer({})
+        self.calls = 0
+
+    def locate(self, detections, pose, camera):
+        self.calls += 1
+        return self.inner.locate(detections, pose, camera)
+
+
+def test_locating_several_frames_at_once_is_locating_them_one_by_one():
+    frames = []
+    for k in range(6):
+        pose = VehicleAttitude(1.0 * k, 2.0, 10.0 + k, 0.02 * k, -0.01, 0.3 * k, 2.5, 0.03)
+        dets = [_det(200 + 30 * k, 300, area_px=400.0), _marker(700, 100 + 20 * k, 1)]
+        frames.append((dets if k != 2 else [], pose, 0.1 * k))
+    one_by_one = _OneByOne()
+    pipeline = SensorPipeline("cam", CAMERA, [], [ARUCO_SCALE, ("pinhole", one_by_one)])
+    batched, faults = pipeline.locate_frames(frames)
+    assert faults == []
+    expected = []
+    for dets, pose, t in frames:
+        placed, more = pipeline.locate(dets, pose, t)
+        assert more == []
+        expected.extend(placed)
+    assert batched == expected
+    assert len(batched) == 10  # five frames with a marker and a blob each
+    assert one_by_one.calls == 5 + 5  # the fallback: once per frame with detections, twice over
+    assert {o.source for o in batched} == {"aruco_scale", "pinhole"}
