@@ -124,7 +124,7 @@ class Engine:
         self.focus: str | None = None
         self.faults: Counter[str] = Counter()
         self.changes: list[Change] = []
-        self._states: dict[int, GuardState] = {}
+        self._armed: list[tuple[Transition, Any, GuardState]] = []
         self._transitions: tuple[Transition, ...] = ()
         self._phase_since = 0.0
         self._start: float | None = None
@@ -177,18 +177,29 @@ class Engine:
             return Decision(now, self.phase, None, suspended=why)
         assert state is not None
         self._drone = state.drone()
-        snapshot = self.snapshot(now, state)
-        proposal: Transition | None = None
-        for t in self._transitions:
-            if t.guard(snapshot, self._states[id(t)]) is True and proposal is None:
-                proposal = t
-        if proposal is not None and proposal.safety:
-            self._take(proposal)
-        elif (winner := self.vote.propose(proposal)) is not None:
-            self._take(winner)
+        self.decide(self.snapshot(now, state))
         setpoint = self._setpoint(now, state)
         return Decision(now, self.phase, setpoint, tuple(self._tick_changes),
                         tuple(self._tick_faults))
+
+    def decide(self, snapshot: Snapshot) -> Transition | None:
+        """The phase decision on ``snapshot``: guards, vote, and the transition if one fires.
+
+        Every guard of the current phase is evaluated, in order, so that temporal guards see
+        every tick; the first true one is the proposal. Returns the transition taken, if any.
+        """
+        self._now = snapshot.time_s
+        proposal: Transition | None = None
+        for t, guard, state in self._armed:
+            if guard(snapshot, state) is True and proposal is None:
+                proposal = t
+        if proposal is not None and proposal.safety:
+            self._take(proposal)
+            return proposal
+        winner = self.vote.propose(proposal)
+        if winner is not None:
+            self._take(winner)
+        return winner
 
     def _suspended(self, now: float, state: VehicleState | None) -> str:
         if state is None:
@@ -226,7 +237,7 @@ class Engine:
 
     def _arm_phase(self, phase: str) -> None:
         self._transitions = self.mission.transitions_from(phase)
-        self._states = {id(t): t.guard.new_state() for t in self._transitions}
+        self._armed = [(t, t.guard, t.guard.new_state()) for t in self._transitions]
         self.vote.clear()
         self._started_motion = False
 

@@ -247,10 +247,11 @@ class SimulatedRun:
                     self._advance(now_us - last_us)
                     last_us = now_us
                 self.time_us = now_us
-                for name, at in next_frame.items():
-                    if at == now_us:
-                        self._frame(name, now_us)
-                        next_frame[name] = at + frame_us[name]
+                due = [name for name, at in next_frame.items() if at == now_us]
+                if due:
+                    self._frames_at(due, now_us)
+                    for name in due:
+                        next_frame[name] += frame_us[name]
                 if next_tick == now_us:
                     self._tick(now_us)
                     next_tick += tick_us
@@ -286,18 +287,24 @@ class SimulatedRun:
         return math.hypot(state.x_m - hx, state.y_m - hy) <= HOME_RADIUS_M and math.hypot(
             state.vx_mps, state.vy_mps) < 0.2
 
-    def _frame(self, sensor: str, now_us: int) -> None:
-        now = now_us / _US
-        truth = self.vehicle.truth()
+    def _frames_at(self, sensors: Sequence[str], now_us: int) -> None:
+        """The frames the ``sensors`` take at ``now_us``: one pose for all of them.
+
+        The cameras are triggered together, so they share the drone's true pose and the
+        autopilot's one report of it (its attitude noise drawn once for that instant).
+        """
         state = self.vehicle.state()
         if state is None:
             return
+        now = now_us / _US
+        truth = self.vehicle.truth()
         pose = state.attitude()
-        if self.options.camera == "render":
-            detections = self._render_detections(sensor, now, truth)
-        else:
-            detections = self.sim_cameras[sensor].frame(now, truth, self.world.vehicles)
-        self._frames.append((now_us, sensor, detections, pose))
+        for sensor in sensors:
+            if self.options.camera == "render":
+                detections = self._render_detections(sensor, now, truth)
+            else:
+                detections = self.sim_cameras[sensor].frame(now, truth, self.world.vehicles)
+            self._frames.append((now_us, sensor, detections, pose))
 
     def _render_detections(self, sensor: str, now: float, truth: Sequence[float]
                            ) -> list[Detection]:

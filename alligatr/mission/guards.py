@@ -934,35 +934,58 @@ def _reader(name: str, gtype: GType, stale_after_s: float | None) -> Evaluator:
     has no stamp, or a stamp older than ``stale_after_s``.
     """
     boolean = isinstance(gtype, BoolType)
-
     isfinite = math.isfinite
+    Real = numbers.Real
 
-    def coerce(v: object) -> Value:
-        if boolean:
-            return v if v is True or v is False else None
-        if type(v) is float:  # the common case first: this runs for every read of every tick
-            return v if isfinite(v) else None
-        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+    def number(v: object) -> Value:
+        if isinstance(v, bool) or not isinstance(v, Real):
             return None
-        f = float(v)
+        f = float(v)  # type: ignore[arg-type]
         return f if isfinite(f) else None
 
+    # Four specialised closures (boolean or number, staleness or not), each with the common
+    # case inline: this runs for every read of every guard on every tick.
     if stale_after_s is None:
-        def read(s: Snapshot) -> Value:
-            return coerce(s.values.get(name))
-        return read
+        if boolean:
+            def read_bool(s: Snapshot) -> Value:
+                v = s.values.get(name)
+                return v if v is True or v is False else None
+            return read_bool
+
+        def read_number(s: Snapshot) -> Value:
+            v = s.values.get(name)
+            if type(v) is float:
+                return v if isfinite(v) else None
+            return number(v)
+        return read_number
     bound = stale_after_s
 
-    def read_fresh(s: Snapshot) -> Value:
+    def fresh(s: Snapshot) -> bool:
         stamp: object = s.stamps.get(name)
-        if type(stamp) is not float and (isinstance(stamp, bool)
-                                         or not isinstance(stamp, numbers.Real)):
+        if type(stamp) is float:
+            return s.time_s - stamp <= bound  # false for NaN too
+        if isinstance(stamp, bool) or not isinstance(stamp, Real):
+            return False
+        return s.time_s - float(stamp) <= bound  # type: ignore[arg-type]
+
+    if boolean:
+        def read_fresh_bool(s: Snapshot) -> Value:
+            stamp = s.stamps.get(name)
+            if not (s.time_s - stamp <= bound if type(stamp) is float else fresh(s)):
+                return None
+            v = s.values.get(name)
+            return v if v is True or v is False else None
+        return read_fresh_bool
+
+    def read_fresh_number(s: Snapshot) -> Value:
+        stamp = s.stamps.get(name)
+        if not (s.time_s - stamp <= bound if type(stamp) is float else fresh(s)):
             return None
-        age = s.time_s - float(stamp)
-        if not age <= bound:  # also false for NaN
-            return None
-        return coerce(s.values.get(name))
-    return read_fresh
+        v = s.values.get(name)
+        if type(v) is float:
+            return v if isfinite(v) else None
+        return number(v)
+    return read_fresh_number
 
 
 def _a(gtype: GType) -> str:
