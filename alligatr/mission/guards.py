@@ -940,7 +940,7 @@ def _reader(name: str, gtype: GType, stale_after_s: float | None) -> Evaluator:
     def number(v: object) -> Value:
         if isinstance(v, bool) or not isinstance(v, Real):
             return None
-        f = float(v)  # type: ignore[arg-type]
+        f = float(v)
         return f if isfinite(f) else None
 
     # Four specialised closures (boolean or number, staleness or not), each with the common
@@ -966,7 +966,7 @@ def _reader(name: str, gtype: GType, stale_after_s: float | None) -> Evaluator:
             return s.time_s - stamp <= bound  # false for NaN too
         if isinstance(stamp, bool) or not isinstance(stamp, Real):
             return False
-        return s.time_s - float(stamp) <= bound  # type: ignore[arg-type]
+        return s.time_s - float(stamp) <= bound
 
     if boolean:
         def read_fresh_bool(s: Snapshot) -> Value:
