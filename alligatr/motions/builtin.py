@@ -634,7 +634,11 @@ class Joint(_Motion):
     - ``spin``: turn at ``yaw_rate``, counter-clockwise, until every estimated target is in
       view, then ``descend``.
     - ``descend``: to the lowest altitude, within the band, at which every estimate with
-      ``margin`` of ground around it lies inside the footprint at the aligned yaw; stays.
+      ``margin`` of ground around it lies inside the footprint at the aligned yaw; stays. A
+      tick on which some target is out of view raises that altitude by ``climb_step`` (an
+      altimeter that reads high puts the camera lower than the drone believes, and a target
+      may have driven off), down again by the same once all are back in view; at the top of
+      the band with a target still out of view for ``patience``, ``spin`` again.
 
     The centre is that of the estimates' bounding box in the image frame, which for two
     targets is their midpoint. With fewer than two estimates, hover at the top of the band
@@ -653,6 +657,12 @@ class Joint(_Motion):
                               default="20 deg/s", above=0.0),
         "tolerance": _quantity("length", "Horizontal distance at which the point over the "
                                "targets counts as reached.", default="1 m", above=0.0),
+        "climb_step": _quantity("length", "How much higher to go, per tick, while a target is "
+                                "out of view during the descent.", default="0.5 m",
+                                minimum=0.0),
+        "patience": _quantity("time", "How long a target may stay out of view at the top of "
+                              "the band before spinning to find it again.", default="5 s",
+                              minimum=0.0),
     }, "sensor")
     _entry_point = "joint"
 
@@ -661,8 +671,12 @@ class Joint(_Motion):
         self._margin_m = float(params["margin"])
         self._yaw_rate_radps = float(params["yaw_rate"])
         self._tolerance_m = float(params["tolerance"])
+        self._climb_step_m = float(params.get("climb_step", 0.5))
+        self._patience_s = float(params.get("patience", 5.0))
         self._stage: JointStage = "rise"
         self._spin_yaw_rad = 0.0
+        self._extra_m = 0.0
+        self._missing_s = 0.0
 
     @property
     def stage(self) -> JointStage:
@@ -671,6 +685,8 @@ class Joint(_Motion):
 
     def _reset(self, ctx: MotionContext) -> None:
         self._stage = "rise"
+        self._extra_m = 0.0
+        self._missing_s = 0.0
 
     def _setpoint(self, ctx: MotionContext, dt_s: float) -> Setpoint:
         field = ctx.field
@@ -692,6 +708,7 @@ class Joint(_Motion):
         elif self._stage == "spin":
             if all_in_view:
                 self._stage = "descend"
+                self._missing_s = 0.0
             else:
                 self._spin_yaw_rad = wrap_angle(self._spin_yaw_rad + self._yaw_rate_radps * dt_s)
         if self._stage == "spin":
@@ -702,7 +719,19 @@ class Joint(_Motion):
         # axis needs the estimates' half-spread plus the margin, so the higher need wins.
         tan_x, tan_y = (math.tan(f / 2.0) for f in sensor.fov_rad)
         need_m = max((half_x_m + self._margin_m) / tan_x, (half_y_m + self._margin_m) / tan_y)
-        altitude_m = min(max(need_m, field.altitude_min_m), top_m)
+        if all_in_view:
+            self._extra_m = max(0.0, self._extra_m - self._climb_step_m)
+            self._missing_s = 0.0
+        else:
+            self._extra_m += self._climb_step_m
+            if need_m + self._extra_m >= top_m:
+                self._missing_s += dt_s
+                if self._missing_s >= self._patience_s:
+                    self._stage, self._spin_yaw_rad = "spin", yaw_rad
+                    self._extra_m = self._missing_s = 0.0
+                    return Setpoint(*centre, top_m, yaw_rad=yaw_rad)
+        self._extra_m = min(self._extra_m, max(0.0, top_m - need_m))
+        altitude_m = min(max(need_m + self._extra_m, field.altitude_min_m), top_m)
         return Setpoint(*centre, altitude_m, yaw_rad=yaw_rad)
 
     @staticmethod

@@ -511,6 +511,30 @@ def test_joint_descends_to_the_lowest_altitude_that_keeps_every_target_in_the_fo
         assert not fits(points, sp, sensor, margin_m, sp.z_m * 0.99)
 
 
+def test_joint_climbs_while_a_target_is_out_of_view_and_spins_again_at_the_top() -> None:
+    # A biased altimeter puts the camera lower than the drone believes: the footprint the
+    # descent computed may not hold the targets. Each tick with one out of view climbs by
+    # climb_step; all back in view, it comes down again; stuck at the top, it spins.
+    joint = build(Joint, sensor="primary", climb_step="1 m", patience="2 s")
+    seen, lost = pair(in_view=True), pair(in_view=False)
+    rise = joint.step(context(0.0, at=(0.0, 0.0, BOTTOM), targets=seen))
+    low = joint.step(context(0.5, at=(rise.x_m, rise.y_m, TOP), targets=seen))
+    assert joint.stage == "descend"
+    over = (low.x_m, low.y_m, low.z_m)
+    heights = [joint.step(context(1.0 + 0.5 * k, at=over, targets=lost)).z_m for k in range(3)]
+    assert heights == pytest.approx([low.z_m + 1.0, low.z_m + 2.0, low.z_m + 3.0])
+    back = joint.step(context(2.5, at=over, targets=seen))
+    assert back.z_m == pytest.approx(low.z_m + 2.0)
+    t = 3.0
+    while joint.stage == "descend" and t < 30.0:
+        sp = joint.step(context(t, at=over, targets=lost))
+        assert sp.z_m <= TOP + 1e-9
+        t += 0.5
+    assert joint.stage == "spin"
+    # the top reached at about (TOP - low) / 1 m ticks, then 2 s of patience
+    assert t - 3.0 <= 0.5 * math.ceil(TOP - low.z_m) + 2.0 + 1.0
+
+
 def test_joint_never_descends_below_the_band() -> None:
     sp = descend_setpoint([(20.0, 20.0), (20.5, 20.0)], margin="0 m")
 
@@ -643,7 +667,7 @@ def test_params_schema_rejects_bad_params(cls: type[Any], raw: dict[str, str],
 def test_params_schema_defaults_are_filled_in_si() -> None:
     assert resolve_params(Joint.params_schema, {"sensor": "primary"}) == {
         "sensor": "primary", "margin": 3.0, "yaw_rate": pytest.approx(math.radians(20)),
-        "tolerance": 1.0}
+        "tolerance": 1.0, "climb_step": 0.5, "patience": 5.0}
     assert resolve_params(Lawnmower.params_schema, {"sensor": "primary"}) == {
         "sensor": "primary", "overlap": 0.2, "tolerance": 1.0}
     assert resolve_params(Trail.params_schema, {}) == {"altitude": pytest.approx(BOTTOM),
