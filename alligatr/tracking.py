@@ -5,12 +5,14 @@ The tracker sits between the localizers and the engine (``docs/architecture.md``
 - **Association.** An observation with a marker id belongs to the target that carries that
   marker. One without (a blob) belongs to the track whose predicted position it falls near (a
   chi-square gate on the Mahalanobis distance, with the target's possible motion since it was
-  last seen added to the track's uncertainty). A blob near a target that is already localized
-  is ignored, so a localized vehicle is never acquired again (AUT 5.2). A blob near no track is
-  a *candidate*; a candidate seen in ``confirm_hits`` frames within ``confirm_window_s``
-  becomes the track of the first target, in the mission's order, that has not been seen yet,
-  and a false positive, which does not persist, never does. A marker read later on a track
-  born of blobs gives it its true identity.
+  last seen added to the track's uncertainty), unless that camera read the target's marker
+  within the smoother's window: then the camera's blob of the target was dropped as the
+  marker's duplicate, and another blob is something else. A blob near a target that is
+  already localized is ignored, so a localized vehicle is never acquired again (AUT 5.2). A
+  blob near no track is a *candidate*; a candidate seen in ``confirm_hits`` frames within
+  ``confirm_window_s`` becomes the track of the first target, in the mission's order, that
+  has not been seen yet, and a false positive, which does not persist, never does. A marker
+  read later on a track born of blobs gives it its true identity.
 - **The smoother.** A track's position is the closed-form weighted mean of its observations
   of the last ``window_s`` (the seed's computer-vision smoother: 15 frames at 30 fps), each
   weighted by the inverse of its covariance, with one pass that drops the observations outside
@@ -107,15 +109,25 @@ class _Obs:
         return 0.5 * (self.w11 + self.w22)
 
 
+#: Positions and variances no real observation has (as the estimator bounds them): beyond
+#: these the tracker's arithmetic could overflow, so such observations are dropped.
+_MAX_ABS_M = 1e6
+_MAX_VARIANCE_M2 = 1e10
+
+
 def _reduce(o: Observation) -> _Obs | None:
     try:
         (a, b), (_, c) = o.covariance_m2
         x, y, t = float(o.x_m), float(o.y_m), float(o.time_s)
-    except (TypeError, ValueError):
+        a, b, c = float(a), float(b), float(c)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    if not (abs(x) <= _MAX_ABS_M and abs(y) <= _MAX_ABS_M and math.isfinite(t)
+            and 0.0 < a <= _MAX_VARIANCE_M2 and 0.0 < c <= _MAX_VARIANCE_M2
+            and abs(b) <= _MAX_VARIANCE_M2):
         return None
     det = a * c - b * b
-    if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(t) and math.isfinite(det)
-            and det > 1e-18 and a > 0.0):
+    if not det > 1e-18:
         return None
     return _Obs(t, x, y, c / det, -b / det, a / det, o.sensor, o)
 
@@ -155,6 +167,7 @@ class Track:
     collected: dict[str, list[Observation]] = field(
         default_factory=lambda: {k: [] for k in KINDS})
     last_by_sensor: dict[str, float] = field(default_factory=dict)
+    last_marker_by_sensor: dict[str, float] = field(default_factory=dict)
     _obs: deque[_Obs] = field(default_factory=deque)
     _slow_since: float | None = None
     _fast_since: float | None = None
@@ -266,11 +279,13 @@ class Tracker:
                     break
         track.identified = True
         track._add(o)
+        if o.t > track.last_marker_by_sensor.get(o.sensor, -math.inf):
+            track.last_marker_by_sensor[o.sensor] = o.t
 
     def _swap(self, into: Track, other: Track) -> None:
         for attr in ("seen", "last_seen_s", "x_m", "y_m", "covariance_m2", "vx_mps", "vy_mps",
                      "stopped", "moving", "_obs", "_slow_since", "_fast_since",
-                     "_estimate_time", "last_by_sensor"):
+                     "_estimate_time", "last_by_sensor", "last_marker_by_sensor"):
             mine, theirs = getattr(into, attr), getattr(other, attr)
             setattr(into, attr, theirs)
             setattr(other, attr, mine)
@@ -284,7 +299,8 @@ class Tracker:
             return math.inf
         s = self.settings
         age = max(0.0, o.t - track.last_seen_s)
-        q = s.base_sigma_m ** 2 + (s.max_target_speed_mps * age) ** 2
+        reach = s.max_target_speed_mps * age
+        q = s.base_sigma_m * s.base_sigma_m + reach * reach
         xx, xy, yy = track.covariance_m2
         if not math.isfinite(xx + yy):
             xx, xy, yy = 0.0, 0.0, 0.0
@@ -296,8 +312,13 @@ class Tracker:
     def _add_blob(self, o: _Obs) -> None:
         best: Track | None = None
         best_d2 = self.settings.gate_chi2
+        window = self.settings.window_s
         for track in self.tracks.values():
             if not track.seen or track.lost(o.t, self.settings):
+                continue
+            if o.t - track.last_marker_by_sensor.get(o.sensor, -math.inf) <= window:
+                # This camera reads the target's marker from here: the blob the same frame saw
+                # of it was dropped as a duplicate, so this blob is something else.
                 continue
             d2 = self._distance2(track, o)
             if d2 <= best_d2:
@@ -308,10 +329,10 @@ class Tracker:
             else:
                 best._add(o)
             return
-        r2 = self.settings.ignore_radius_m ** 2
+        radius = self.settings.ignore_radius_m
         for track in self.tracks.values():
             if track.x_m is not None and track.y_m is not None and track.localized(
-                    self.mission) and (o.x - track.x_m) ** 2 + (o.y - track.y_m) ** 2 <= r2:
+                    self.mission) and math.hypot(o.x - track.x_m, o.y - track.y_m) <= radius:
                 self.ignored += 1
                 return
         self._add_candidate(o)
@@ -320,11 +341,11 @@ class Tracker:
         s = self.settings
         horizon = o.t - s.confirm_window_s
         self._candidates = [c for c in self._candidates if c.hits[-1].t >= horizon]
-        gate2 = (s.base_sigma_m * 2.0) ** 2
+        gate = s.base_sigma_m * 2.0
         for c in self._candidates:
             last = c.hits[-1]
-            if (o.x - last.x) ** 2 + (o.y - last.y) ** 2 <= gate2 + (
-                    s.max_target_speed_mps * (o.t - last.t)) ** 2:
+            if math.hypot(o.x - last.x, o.y - last.y) <= math.hypot(
+                    gate, s.max_target_speed_mps * (o.t - last.t)):
                 c.hits.append(o)
                 while c.hits[0].t < horizon:
                     c.hits.popleft()
@@ -368,10 +389,12 @@ class Tracker:
             return
         x, y, cov = mean
         a, b, c = cov
-        inside = [o for o in recent if _mahalanobis2(
-            o.x - x, o.y - y, o.w22 / (o.w11 * o.w22 - o.w12 ** 2) + a,
-            -o.w12 / (o.w11 * o.w22 - o.w12 ** 2) + b,
-            o.w11 / (o.w11 * o.w22 - o.w12 ** 2) + c) <= s.gate_chi2]
+        inside = []
+        for o in recent:
+            det = o.w11 * o.w22 - o.w12 * o.w12  # the inverse's determinant: > 0 (_reduce)
+            if _mahalanobis2(o.x - x, o.y - y, o.w22 / det + a, -o.w12 / det + b,
+                             o.w11 / det + c) <= s.gate_chi2:
+                inside.append(o)
         if inside and len(inside) < len(recent):
             again = _weighted_mean(inside)
             if again is not None:

@@ -98,7 +98,7 @@ def _finite_setpoint(sp: Any) -> bool:
         return (math.isfinite(sp.x_m) and math.isfinite(sp.y_m) and math.isfinite(sp.z_m)
                 and (sp.yaw_rad is None or math.isfinite(sp.yaw_rad))
                 and (sp.speed_mps is None or math.isfinite(sp.speed_mps)))
-    except TypeError:
+    except (TypeError, ValueError, OverflowError):  # text, or an int too big for a float
         return False
 
 
@@ -206,8 +206,9 @@ class Engine:
             return "no telemetry yet"
         if not state.guided:
             return f"the vehicle is in {state.mode}, not the guided mode: the pilot has it"
-        if now - state.time_s > TELEMETRY_STALE_S:
-            return f"telemetry is {now - state.time_s:.1f} s old"
+        age = now - state.time_s
+        if not age <= TELEMETRY_STALE_S:  # NaN too: a time that is not one is not fresh
+            return f"telemetry is {age:.1f} s old"
         return ""
 
     def _take(self, t: Transition) -> None:

@@ -145,3 +145,17 @@ def test_the_tracker_is_deterministic() -> None:
         return [(t.x_m, t.y_m) for t in tracker.tracks.values()]
 
     assert run() == run()
+
+
+def test_a_camera_that_reads_the_marker_lends_its_blobs_to_no_one_near_it() -> None:
+    # A false positive next to a vehicle whose marker the camera reads is not that vehicle (the
+    # camera's blob of it was merged into the marker): it must not move the track. A camera
+    # that reads no marker there still feeds it blobs.
+    tracker = Tracker(MISSION)
+    _feed(tracker, 0.0, 1.0, lambda t: (10.0, 10.0), marker=1, sensor="primary")
+    a = tracker.tracks["rgv_a"]
+    before = len(a._obs)
+    tracker.add([_obs(1.01, 10.8, 10.0, sensor="primary")])  # inside the gate
+    assert len(a._obs) == before
+    tracker.add([_obs(1.02, 10.1, 10.0, sensor="secondary")])
+    assert len(a._obs) == before + 1
