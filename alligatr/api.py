@@ -305,6 +305,14 @@ class Localizer(Protocol):
     A localizer may also define ``accepts(detection) -> bool``, saying which detections it can
     place (``aruco_scale``: those with four marker corners). A sensor with a list of localizers
     gives each detection to the first that accepts it; one without ``accepts`` takes all.
+
+    It may also define ``locate_frames(frames, camera) -> list[list[Observation]]``, with
+    ``frames`` a sequence of ``(detections, pose)`` pairs: for each frame, in order, exactly
+    what ``locate(detections, pose, camera)`` returns for it (an empty list for a frame that
+    places nothing), computed in one call over all the frames' detections, each with its own
+    frame's pose. The run loop places all of a planner tick's frames with one such call
+    instead of one ``locate`` per frame; a localizer without it is called frame by frame,
+    with the same result. Both built-in localizers have it.
     """
 
     description: ClassVar[str]

@@ -19,9 +19,10 @@ The tracker sits between the localizers and the engine (``docs/architecture.md``
   the gate of the first mean: the linear-loss solution of :mod:`alligatr.estimation`'s
   stationary model, in plain Python, because it runs for every target on every planner tick.
 - **Motion.** Speed is the slope of a weighted straight-line fit to the last ``speed_window_s``
-  of observations; ``stopped`` (speed under ``stopped_below_mps`` for ``hysteresis_s``) and
-  ``moving`` (over ``moving_above_mps`` for ``hysteresis_s``) switch with hysteresis, and
-  neither holds while the target is lost (``lost_after_s`` without an observation).
+  of observations (of markers only, when there are enough of them); ``stopped`` (speed under
+  ``stopped_below_mps`` for ``hysteresis_s``) and ``moving`` (over ``moving_above_mps`` for
+  ``hysteresis_s``) switch with hysteresis, and neither holds while the target is lost
+  (``lost_after_s`` without an observation).
 - **Data.** While the current phase collects data of a kind for some targets with a sensor,
   each planner tick in which a target was observed by that sensor adds the tick's length to
   its seconds of that kind (joint: the tick counts only when every target was), and the
@@ -44,6 +45,8 @@ from alligatr.mission.model import Collect, Mission
 __all__ = ["Track", "Tracker", "TrackerSettings"]
 
 KINDS = ("coarse", "fine", "joint")
+#: With at least this many marker observations in the speed window, the fit uses only them.
+_MIN_MARKED_FOR_SPEED = 6
 
 
 @dataclass(frozen=True)
@@ -408,7 +411,12 @@ class Tracker:
             track.stopped = track.moving = False
             track._slow_since = track._fast_since = None
             return
-        fit = _velocity([o for o in track._obs if o.t > now - s.speed_window_s])
+        recent = [o for o in track._obs if o.t > now - s.speed_window_s]
+        marked = [o for o in recent if o.source.marker_id is not None]
+        # One kind of observation for the fit: a marker's point is scaled by the marker, a
+        # blob's by the altimeter, whose bias moves it as the drone moves round the target,
+        # which a mix of the two would read as the target's own motion.
+        fit = _velocity(marked if len(marked) >= _MIN_MARKED_FOR_SPEED else recent)
         if fit is not None:
             track.vx_mps, track.vy_mps = fit
         speed = track.speed_mps

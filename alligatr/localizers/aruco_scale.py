@@ -24,6 +24,7 @@ class ArucoScaleLocalizer:
     down or meet the ground farther than ten heights away; a pose whose position or attitude
     is not finite places nothing. The covariance propagates ``pixel_sigma`` on each of the
     eight corner coordinates and ``pose.attitude_sigma_rad`` on each of roll, pitch and yaw.
+    :meth:`locate_frames` does the same for many frames, each with its own pose, in one pass.
 
     Args:
         params: ``marker_size`` (metres) and ``pixel_sigma`` (pixels), in SI as the registry
@@ -82,3 +83,23 @@ class ArucoScaleLocalizer:
 
         return locate_aruco(detections, pose, camera, self.marker_size_m,
                             self.pixel_sigma_px, self.name)
+
+    def locate_frames(self, frames: Sequence[tuple[Sequence[Detection], VehicleAttitude]],
+                      camera: Any) -> list[list[Observation]]:
+        """:meth:`locate` on each ``(detections, pose)`` frame, in one vectorized pass.
+
+        For each frame exactly what :meth:`locate` returns for it, in the frames' order (an
+        empty list for a frame with no markers or an unusable pose), with one numpy pass over
+        every frame's markers, each with its own frame's pose.
+
+        Raises:
+            TypeError: ``camera`` is none of those :meth:`locate` takes (only if some frame
+                has detections).
+            KeyError: ``camera`` names no preset (likewise).
+        """
+        if not any(len(detections) for detections, _ in frames):
+            return [[] for _ in frames]
+        from alligatr.localizers.ground import locate_aruco_frames
+
+        return locate_aruco_frames(frames, camera, self.marker_size_m, self.pixel_sigma_px,
+                                   self.name)

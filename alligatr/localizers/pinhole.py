@@ -25,6 +25,8 @@ class PinholeLocalizer:
     ``pose.altitude_sigma_m`` and ``pose.attitude_sigma_rad`` (on each of roll, pitch and yaw)
     through the intersection's Jacobian.
 
+    :meth:`locate_frames` does the same for many frames, each with its own pose, in one pass.
+
     Unlike the seed's equations 12 and 13, which add roll and pitch to the pointing angles
     one axis at a time (:func:`~alligatr.localizers.ground.seed_ground_point`), this stays
     exact at an orbit's bank angle and at the image's corners.
@@ -67,3 +69,23 @@ class PinholeLocalizer:
         from alligatr.localizers.ground import locate_pinhole
 
         return locate_pinhole(detections, pose, camera, self.pixel_sigma_px, self.name)
+
+    def locate_frames(self, frames: Sequence[tuple[Sequence[Detection], VehicleAttitude]],
+                      camera: Any) -> list[list[Observation]]:
+        """:meth:`locate` on each ``(detections, pose)`` frame, in one vectorized pass.
+
+        For each frame exactly what :meth:`locate` returns for it, in the frames' order (an
+        empty list for a frame with no detections or an unusable pose), with one numpy pass
+        over every frame's detections, each with its own frame's pose: the run loop places a
+        planner tick's frames in one call instead of one per frame.
+
+        Raises:
+            TypeError: ``camera`` is none of those :meth:`locate` takes (only if some frame
+                has detections).
+            KeyError: ``camera`` names no preset (likewise).
+        """
+        if not any(len(detections) for detections, _ in frames):
+            return [[] for _ in frames]
+        from alligatr.localizers.ground import locate_pinhole_frames
+
+        return locate_pinhole_frames(frames, camera, self.pixel_sigma_px, self.name)

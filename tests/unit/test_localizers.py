@@ -10,14 +10,19 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from alligatr.api import Detection, Localizer, VehicleAttitude
+from alligatr.api import Detection, Localizer, Observation, VehicleAttitude
 from alligatr.camera import PRESETS, CameraModel
 from alligatr.errors import Span
 from alligatr.localizers import ArucoScaleLocalizer, PinholeLocalizer
 from alligatr.localizers.ground import (
     MAX_RANGE_RATIO,
+    POSE_FIELDS,
     aruco_points,
+    ground_offsets,
     pinhole_points,
+    pose_is_usable,
+    pose_table,
+    rows_are_usable,
     seed_ground_point,
 )
 from alligatr.mission.model import Sensor
@@ -320,6 +325,155 @@ def test_locating_a_batch_gives_what_locating_each_detection_alone_gives():
         np.array([(o.x_m, o.y_m) for o in alone]), abs=1e-9)
     assert np.array([o.covariance_m2 for o in batch]) == pytest.approx(
         np.array([o.covariance_m2 for o in alone]), rel=1e-6)
+
+
+# --- many frames in one call -------------------------------------------------------------------
+
+
+def _assert_same_observations(got: list[Observation], want: list[Observation]) -> None:
+    """The same observations in the same order: fields equal, floats within 1e-9."""
+    assert len(got) == len(want)
+    for a, b in zip(got, want, strict=True):
+        assert (a.time_s, a.sensor, a.marker_id, a.source) == (b.time_s, b.sensor, b.marker_id,
+                                                                b.source)
+        floats_a = [a.x_m, a.y_m, *np.ravel(a.covariance_m2), *a.altitude_error_m]
+        floats_b = [b.x_m, b.y_m, *np.ravel(b.covariance_m2), *b.altitude_error_m]
+        for x, y in zip(floats_a, floats_b, strict=True):
+            assert math.isclose(x, y, rel_tol=1e-9, abs_tol=1e-9), (a, b)
+
+
+USABLE_POSES = st.builds(
+    VehicleAttitude, x_m=st.floats(-50.0, 50.0), y_m=st.floats(-50.0, 50.0),
+    altitude_m=st.floats(2.0, 60.0), roll_rad=st.floats(-35 * DEG, 35 * DEG),
+    pitch_rad=st.floats(-35 * DEG, 35 * DEG), yaw_rad=st.floats(-math.pi, math.pi),
+    altitude_sigma_m=st.floats(0.0, 3.0), attitude_sigma_rad=st.floats(0.0, 3 * DEG))
+# NaN roll places nothing; no height above the ground stops pinhole only (aruco_scale does not
+# read the altimeter).
+POSES = st.one_of(USABLE_POSES, USABLE_POSES, USABLE_POSES,
+                  USABLE_POSES.map(lambda p: dataclasses.replace(p, roll_rad=math.nan)),
+                  USABLE_POSES.map(lambda p: dataclasses.replace(p, altitude_m=0.0)))
+
+
+@st.composite
+def _frame_detections(draw, cam: CameraModel) -> list[Detection]:
+    """0 to 4 detections anywhere around the image: squares of four corners (rotated, any
+    size), and some with three corners or none."""
+    out = []
+    for marker_id in range(draw(st.integers(0, 4))):
+        u = draw(st.floats(-0.1 * cam.width_px, 1.1 * cam.width_px))
+        v = draw(st.floats(-0.1 * cam.height_px, 1.1 * cam.height_px))
+        turn = draw(st.floats(0.0, 2 * math.pi))
+        radius = draw(st.floats(2.0, 150.0))
+        corners = tuple((u + radius * math.cos(turn + k * math.pi / 2),
+                         v + radius * math.sin(turn + k * math.pi / 2)) for k in range(4))
+        kind = draw(st.sampled_from(["four", "four", "four", "three", "none"]))
+        corners_px = {"four": corners, "three": corners[:3], "none": None}[kind]
+        out.append(Detection(u, v, 0.9, draw(st.floats(0.0, 100.0)), "primary",
+                             marker_id=marker_id, corners_px=corners_px))
+    return out
+
+
+@st.composite
+def _frames(draw) -> tuple[CameraModel, list[tuple[list[Detection], VehicleAttitude]]]:
+    cam = draw(st.sampled_from([WIDE, NARROW, WIDE_BARREL]))
+    frames = draw(st.lists(st.tuples(_frame_detections(cam), POSES), min_size=1, max_size=20))
+    return cam, frames
+
+
+@settings(max_examples=150, deadline=None)
+@given(case=_frames())
+def test_locating_many_frames_at_once_gives_what_locating_each_frame_gives(case):
+    cam, frames = case
+
+    for localizer in (PINHOLE, ARUCO):
+        batched = localizer.locate_frames(frames, cam)
+        one_by_one = [localizer.locate(detections, pose, cam) for detections, pose in frames]
+
+        assert isinstance(batched, list)
+        assert len(batched) == len(frames)
+        for got, want in zip(batched, one_by_one, strict=True):
+            _assert_same_observations(got, want)
+
+
+def test_locate_frames_places_markers_seen_from_different_poses_where_they_are():
+    poses = [VehicleAttitude(0.0, 0.0, 9.0, 5 * DEG, -3 * DEG, 0.3, 0.5, 1 * DEG),
+             VehicleAttitude(4.0, -2.0, 12.0, -20 * DEG, 8 * DEG, 2.0, 0.5, 1 * DEG)]
+    targets = [(1.0, 1.0), (5.0, -1.5)]
+    frames = [([_marker_detection(xy, 0.4, pose, NARROW, marker_id=i)], pose)
+              for i, (xy, pose) in enumerate(zip(targets, poses, strict=True))]
+    frames.append((frames[0][0], dataclasses.replace(poses[0], roll_rad=math.nan)))
+
+    pinhole = PINHOLE.locate_frames(frames, NARROW)
+    aruco = ARUCO.locate_frames(frames, NARROW)
+
+    for placed in (pinhole, aruco):
+        assert [len(frame) for frame in placed] == [1, 1, 0]
+        for frame, xy in zip(placed[:2], targets, strict=True):
+            # The pinhole places the marker's centroid in the image, a little off its centre.
+            assert (frame[0].x_m, frame[0].y_m) == pytest.approx(xy, abs=0.02)
+    assert [o.source for frame in aruco for o in frame] == ["aruco_scale"] * 2
+
+
+@pytest.mark.parametrize("localizer", [PINHOLE, ARUCO], ids=["pinhole", "aruco_scale"])
+def test_locate_frames_of_nothing_gives_nothing_and_does_not_read_the_camera(localizer):
+    assert localizer.locate_frames([], NARROW) == []
+    assert localizer.locate_frames([([], LEVEL), ([], LEVEL)], 42) == [[], []]
+    with pytest.raises(TypeError, match="CameraModel"):
+        localizer.locate_frames([([], LEVEL), (_detections([(1.0, 1.0)]), LEVEL)], 42)
+
+
+def test_ground_offsets_take_one_attitude_per_pixel():
+    rng = np.random.default_rng(21)
+    pixels = rng.uniform([0, 0], [WIDE_BARREL.width_px, WIDE_BARREL.height_px], (12, 2))
+    roll, pitch, yaw = rng.uniform(-0.4, 0.4, (3, 12))
+
+    together = ground_offsets(pixels, roll, pitch, yaw, WIDE_BARREL)
+    alone = [ground_offsets(pixels[i], roll[i], pitch[i], yaw[i], WIDE_BARREL)
+             for i in range(12)]
+
+    assert together.offset.shape == (12, 2)
+    assert together.jac_pixel.shape == (12, 2, 2)
+    assert together.jac_attitude.shape == (12, 2, 3)
+    for field in range(4):
+        assert np.array_equal(together[field], np.concatenate([a[field] for a in alone]))
+    with pytest.raises(ValueError, match="broadcast"):
+        ground_offsets(pixels, roll[None], pitch, yaw, WIDE_BARREL)
+
+
+def test_a_pose_table_places_each_row_with_its_own_pose():
+    rng = np.random.default_rng(22)
+    poses = [VehicleAttitude(*rng.uniform(-9, 9, 2), rng.uniform(5, 30),
+                             *rng.uniform(-0.3, 0.3, 2), rng.uniform(-3, 3), 0.5, 0.01)
+             for _ in range(6)]
+    corners = np.array([_pixels_of(_marker_corners_enu(
+        (p.x_m + 1.0, p.y_m - 0.5), 0.3), p, NARROW) for p in poses])
+    poses[2] = dataclasses.replace(poses[2], altitude_m=-1.0)   # not for pinhole
+    poses[4] = dataclasses.replace(poses[4], yaw_rad=math.inf)  # for neither
+    table = pose_table(poses)
+
+    pinhole = pinhole_points(corners[:, 0], table, NARROW, 0.7)
+    aruco = aruco_points(corners, table, NARROW, MARKER_M, 0.7)
+
+    assert table.shape == (6, len(POSE_FIELDS))
+    assert rows_are_usable(table).tolist() == [pose_is_usable(p) for p in poses]
+    assert rows_are_usable(table, needs_altitude=False).tolist() == [
+        pose_is_usable(p, needs_altitude=False) for p in poses]
+    assert pinhole.ok.tolist() == [True, True, False, True, False, True]
+    assert aruco.ok.tolist() == [True, True, True, True, False, True]
+    for i, pose in enumerate(poses):
+        one = pinhole_points(corners[i, :1], pose, NARROW, 0.7)
+        assert np.array_equal(pinhole.xy_m[i], one.xy_m[0], equal_nan=True)
+        assert np.array_equal(pinhole.covariance_m2[i], one.covariance_m2[0], equal_nan=True)
+        assert np.array_equal(pinhole.altitude_error_m[i], one.altitude_error_m[0],
+                              equal_nan=True)
+        marker = aruco_points(corners[i:i + 1], pose, NARROW, MARKER_M, 0.7)
+        assert np.array_equal(aruco.xy_m[i], marker.xy_m[0], equal_nan=True)
+        assert np.array_equal(aruco.covariance_m2[i], marker.covariance_m2[0], equal_nan=True)
+    # One row is every row's pose.
+    assert np.array_equal(pinhole_points(corners[:, 0], table[:1], NARROW).xy_m,
+                          pinhole_points(corners[:, 0], poses[0], NARROW).xy_m)
+    with pytest.raises(ValueError, match="pose table"):
+        pinhole_points(corners[:, 0], table[:2], NARROW)
 
 
 # --- covariance ---------------------------------------------------------------------------------
