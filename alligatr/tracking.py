@@ -5,9 +5,9 @@ The tracker sits between the localizers and the engine (``docs/architecture.md``
 - **Association.** An observation with a marker id belongs to the target that carries that
   marker. One without (a blob) belongs to the track whose predicted position it falls near (a
   chi-square gate on the Mahalanobis distance, with the target's possible motion since it was
-  last seen added to the track's uncertainty), unless that camera read the target's marker
-  within the smoother's window: then the camera's blob of the target was dropped as the
-  marker's duplicate, and another blob is something else. A blob near a target that is
+  last seen added to the track's uncertainty), but only while no camera has identified the
+  target by its marker (``identified_takes_blobs`` lets identified targets take blobs when
+  their marker has not been read for ``marker_memory_s``). A blob near a target that is
   already localized is ignored, so a localized vehicle is never acquired again (AUT 5.2). A
   blob near no track is a *candidate*; a candidate seen in ``confirm_hits`` frames within
   ``confirm_window_s`` becomes the track of the first target, in the mission's order, that
@@ -69,6 +69,13 @@ class TrackerSettings:
         stopped_below_mps: Under this speed a target is stopping...
         moving_above_mps: ... and over this it is moving,
         hysteresis_s: ... once the condition has held this long.
+        marker_memory_s: A target whose marker any camera read within this long takes no
+            blobs: its position comes from its marker.
+        identified_takes_blobs: Whether a target once identified by its marker takes blobs
+            at all (when its marker has not been read for ``marker_memory_s``). Off by
+            default: a blob near a target whose marker cannot be read right now is as likely
+            to be clutter, and following clutter loses the target; turn it on for markers
+            that are unreadable for long stretches (too small, too high).
     """
 
     window_s: float = 0.5
@@ -84,6 +91,8 @@ class TrackerSettings:
     stopped_below_mps: float = 0.2
     moving_above_mps: float = 0.5
     hysteresis_s: float = 1.0
+    marker_memory_s: float = 1.0
+    identified_takes_blobs: bool = False
 
     @classmethod
     def for_mission(cls, mission: Mission) -> TrackerSettings:
@@ -315,13 +324,16 @@ class Tracker:
     def _add_blob(self, o: _Obs) -> None:
         best: Track | None = None
         best_d2 = self.settings.gate_chi2
-        window = self.settings.window_s
+        memory = self.settings.marker_memory_s
         for track in self.tracks.values():
             if not track.seen or track.lost(o.t, self.settings):
                 continue
-            if o.t - track.last_marker_by_sensor.get(o.sensor, -math.inf) <= window:
-                # This camera reads the target's marker from here: the blob the same frame saw
-                # of it was dropped as a duplicate, so this blob is something else.
+            if track.identified and not self.settings.identified_takes_blobs:
+                continue
+            if o.t - max(track.last_marker_by_sensor.values(), default=-math.inf) <= memory:
+                # Its marker is being read: a blob of it was dropped as the marker's duplicate
+                # in the frame that saw both, and a camera that cannot read it (a narrower
+                # one, looking elsewhere) sees something else near it, not the target.
                 continue
             d2 = self._distance2(track, o)
             if d2 <= best_d2:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 from pathlib import Path
@@ -9,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from alligatr.api import Observation
-from alligatr.tracking import Tracker
+from alligatr.tracking import Tracker, TrackerSettings
 from alligatr.validation import load
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -147,15 +148,19 @@ def test_the_tracker_is_deterministic() -> None:
     assert run() == run()
 
 
-def test_a_camera_that_reads_the_marker_lends_its_blobs_to_no_one_near_it() -> None:
-    # A false positive next to a vehicle whose marker the camera reads is not that vehicle (the
-    # camera's blob of it was merged into the marker): it must not move the track. A camera
-    # that reads no marker there still feeds it blobs.
-    tracker = Tracker(MISSION)
-    _feed(tracker, 0.0, 1.0, lambda t: (10.0, 10.0), marker=1, sensor="primary")
-    a = tracker.tracks["rgv_a"]
-    before = len(a._obs)
-    tracker.add([_obs(1.01, 10.8, 10.0, sensor="primary")])  # inside the gate
-    assert len(a._obs) == before
-    tracker.add([_obs(1.02, 10.1, 10.0, sensor="secondary")])
-    assert len(a._obs) == before + 1
+def test_a_target_whose_marker_is_being_read_takes_no_blobs() -> None:
+    # A false positive next to a vehicle whose marker is read is not that vehicle (a blob of it
+    # was merged into the marker), whichever camera saw it: it must not move the track. Once
+    # the marker has not been read for marker_memory_s, blobs feed the track again.
+    for takes in (False, True):
+        tracker = Tracker(MISSION, dataclasses.replace(TrackerSettings.for_mission(MISSION),
+                                                       identified_takes_blobs=takes))
+        _feed(tracker, 0.0, 1.0, lambda t: (10.0, 10.0), marker=1, sensor="primary")
+        a = tracker.tracks["rgv_a"]
+        before = len(a._obs)
+        tracker.add([_obs(1.01, 10.8, 10.0, sensor="primary")])  # inside the gate
+        tracker.add([_obs(1.02, 10.1, 10.0, sensor="secondary")])
+        assert len(a._obs) == before
+        later = 1.0 + tracker.settings.marker_memory_s + 0.1
+        tracker.add([_obs(later, 10.1, 10.0, sensor="secondary")])
+        assert len(a._obs) == before + takes
