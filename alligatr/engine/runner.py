@@ -413,13 +413,13 @@ class SimulatedRun:
             estimates[kind], errors[kind] = None, None
             where, episode = _longest_stop(track.collected[kind], truth)
             if episode:  # data taken while the target stood still: the seed's model
-                est = estimate_stationary(episode)
+                est = estimate_stationary(episode, solver="irls")
                 at = where
             else:  # it never stood still: where it was at the end of the longest run
                 episode = _longest_episode(track.collected[kind])
                 if not episode:
                     continue
-                est = estimate_moving(episode)
+                est = estimate_moving(episode, solver="irls")
                 at = _truth_at(truth, episode[-1].time_s)
             if est is None or at is None:
                 continue
