@@ -324,25 +324,18 @@ class Tracker:
     def _add_blob(self, o: _Obs) -> None:
         best: Track | None = None
         best_d2 = self.settings.gate_chi2
-        memory = self.settings.marker_memory_s
         for track in self.tracks.values():
             if not track.seen or track.lost(o.t, self.settings):
-                continue
-            if track.identified and not self.settings.identified_takes_blobs:
-                continue
-            if o.t - max(track.last_marker_by_sensor.values(), default=-math.inf) <= memory:
-                # Its marker is being read: a blob of it was dropped as the marker's duplicate
-                # in the frame that saw both, and a camera that cannot read it (a narrower
-                # one, looking elsewhere) sees something else near it, not the target.
                 continue
             d2 = self._distance2(track, o)
             if d2 <= best_d2:
                 best, best_d2 = track, d2
         if best is not None:
-            if best.localized(self.mission):
-                self.ignored += 1
-            else:
+            # Near a track: that target's, or clutter beside it; never a new target.
+            if self._takes_blob(best, o):
                 best._add(o)
+            else:
+                self.ignored += 1
             return
         radius = self.settings.ignore_radius_m
         for track in self.tracks.values():
@@ -351,6 +344,19 @@ class Tracker:
                 self.ignored += 1
                 return
         self._add_candidate(o)
+
+    def _takes_blob(self, track: Track, o: _Obs) -> bool:
+        """Whether a blob in ``track``'s gate goes into it."""
+        s = self.settings
+        if track.localized(self.mission):
+            return False  # AUT 5.2: a localized target is not acquired again
+        if track.identified and not s.identified_takes_blobs:
+            return False
+        # Its marker is being read: a blob of it was dropped as the marker's duplicate in the
+        # frame that saw both, and a camera that cannot read it (a narrower one, looking
+        # elsewhere) sees something else near it, not the target.
+        return o.t - max(track.last_marker_by_sensor.values(), default=-math.inf) > \
+            s.marker_memory_s
 
     def _add_candidate(self, o: _Obs) -> None:
         s = self.settings

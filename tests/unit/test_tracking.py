@@ -164,3 +164,14 @@ def test_a_target_whose_marker_is_being_read_takes_no_blobs() -> None:
         later = 1.0 + tracker.settings.marker_memory_s + 0.1
         tracker.add([_obs(later, 10.1, 10.0, sensor="secondary")])
         assert len(a._obs) == before + takes
+
+
+def test_blobs_beside_an_identified_target_never_become_another_target() -> None:
+    # rgv_b's marker is read; then its blob alone, for a second (the marker unread): that is
+    # rgv_b (or clutter beside it), not rgv_a, which is still somewhere unseen.
+    tracker = Tracker(MISSION)
+    _feed(tracker, 0.0, 1.0, lambda t: (20.0, 10.0), marker=2)
+    _feed(tracker, 1.0, 3.0, lambda t: (20.1, 10.0))
+    tracker.update(3.0)
+    assert not tracker.tracks["rgv_a"].seen
+    assert tracker.ignored == 60
