@@ -1,4 +1,4 @@
-"""A run on rendered frames: the real detectors, localizers, tracker and engine together."""
+"""Runs end to end: on rendered frames, and with a plugin that fails on every call."""
 
 from __future__ import annotations
 
@@ -40,3 +40,37 @@ def test_rendered_frames_find_a_vehicle_by_its_marker_and_trail_it() -> None:
         if other.seen and other.x_m is not None and other.y_m is not None:
             v = run.world.vehicle(name)
             assert math.hypot(other.x_m - v.x_m, other.y_m - v.y_m) < 2.0
+
+
+class _Failing:
+    """A localizer that raises on every call: a sensor failure, not a crash of the run."""
+
+    calls = 0
+
+    def locate(self, detections: object, pose: object, camera: object) -> list[object]:
+        _Failing.calls += 1
+        raise RuntimeError("lens cap on")
+
+
+def test_a_localizer_that_always_fails_is_counted_and_the_run_goes_on() -> None:
+    mission = load(ROOT / "missions" / "alligatr.yaml")
+    run = SimulatedRun(mission, RunOptions(seed=3))
+    pipeline = run.pipelines["secondary"]
+    pipeline.localizers = (("aruco_scale", _Failing()),)
+    pipeline._accepts = (None,)
+    faults: list[str] = []
+    run.on_fault = faults.append
+    ticks = [0]
+
+    def stop(decision: object, _: object) -> None:
+        ticks[0] += 1
+        if ticks[0] >= 120:
+            raise KeyboardInterrupt
+
+    run.on_tick = stop
+    result = run.run()
+    assert _Failing.calls > 0
+    assert result.faults["aruco_scale"] == len(faults) == _Failing.calls
+    assert all(line.startswith("aruco_scale.locate: RuntimeError: lens cap on") for line in faults)
+    # the primary camera alone still finds and trails a vehicle
+    assert any(c.dest == "trail" for c in result.changes)
