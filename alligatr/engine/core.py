@@ -315,12 +315,13 @@ class Engine:
         tracker = self.tracker
         tracked: dict[str, float | bool] = {}
         xy = (x, y)
-        for name in tracker.order:
-            for key, value in tracker.signals(name, now, xy).items():
+        per_target = {name: tracker.signals(name, now, xy) for name in tracker.order}
+        for name, signals in per_target.items():
+            for key, value in signals.items():
                 tracked[f"{name}.{key}"] = value
         for alias, target in (("focus", self.focus), ("next_target", tracker.next_target(now))):
             if target is not None:
-                for key, value in tracker.signals(target, now, xy).items():
+                for key, value in per_target[target].items():
                     tracked[f"{alias}.{key}"] = value
         tracked["all_localized"] = tracker.all_localized()
         tracked["targets_in_view"] = float(tracker.in_view_count(now))
