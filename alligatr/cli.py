@@ -1,7 +1,8 @@
 """``alligatr-fsm``: the command line. The only module that prints or exits.
 
-Exit codes: 0 success, 1 the input is invalid (or a command failed), 2 usage error,
-3 an internal error (a bug in alligatr: please report it with the ``--debug`` output).
+Exit codes: 0 success, 1 the input is invalid (or a command failed, such as a mission that did
+not complete), 2 usage error, 3 an internal error (a bug in alligatr: please report it with the
+``--debug`` output), 130 interrupted (Ctrl-C; ``run`` still prints its summary).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from typing import TextIO
 from alligatr import __version__
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
+EXIT_INTERRUPTED = 130  # Ctrl-C, as shells report SIGINT
 GRAPH_FORMATS = ("dot", "svg", "png", "pdf", "mermaid")
 _SUFFIXES = {".dot": "dot", ".gv": "dot", ".svg": "svg", ".png": "png", ".pdf": "pdf",
              ".mmd": "mermaid", ".mermaid": "mermaid"}
@@ -119,7 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _run(args, sys.stdout, sys.stderr)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_OK
     except Exception as exc:  # a bug in alligatr, never the user's mistake
@@ -188,6 +190,8 @@ def _run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     printer.start(run)
     result = run.run()
     printer.summary(result, run)
+    if result.interrupted:
+        return EXIT_INTERRUPTED
     return EXIT_OK if result.success else EXIT_INVALID
 
 

@@ -56,7 +56,7 @@ class RunPrinter:
         o = run.options
         speed = "as fast as possible" if o.speed is None else f"{o.speed:g}x real time"
         print(f"flying {run.mission.name!r} on the mock vehicle, seed {o.seed}, {o.camera} "
-              f"camera, {speed}; starting in {run.mission.initial}", file=self.out)
+              f"camera, {speed}; starting in {run.mission.initial}", file=self.out, flush=True)
 
     def change(self, change: Change, run: SimulatedRun) -> None:
         """One phase change."""
@@ -67,7 +67,7 @@ class RunPrinter:
         why = f"{change.reason} (safety)" if change.safety else change.reason
         targets = "; ".join(_target_line(run, n) for n in run.tracker.order)
         print(f"[{change.time_s:7.1f} s] {change.source} -> {change.dest}{focus}: {why} | "
-              f"{targets}", file=self.out)
+              f"{targets}", file=self.out, flush=True)
 
     def fault(self, line: str) -> None:
         """A plugin fault (the first 20 are printed; all are counted in the summary)."""
@@ -75,7 +75,7 @@ class RunPrinter:
         if not self.live or self._faults_shown > 20:
             return
         self._clear()
-        print(f"  fault: {line}", file=self.out)
+        print(f"  fault: {line}", file=self.out, flush=True)
 
     def tick(self, decision: Decision, run: SimulatedRun) -> None:
         """A planner tick: refreshes the status line on a terminal."""
@@ -96,7 +96,7 @@ class RunPrinter:
     def summary(self, result: RunResult, run: SimulatedRun) -> None:
         """The end of the run."""
         self._clear()
-        print(format_summary(result, run), file=self.out)
+        print(format_summary(result, run), file=self.out, flush=True)
 
 
 def format_summary(result: RunResult, run: SimulatedRun) -> str:

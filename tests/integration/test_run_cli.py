@@ -61,3 +61,22 @@ def test_a_missing_file_is_reported_not_raised() -> None:
     done = _run("missions/nope.yaml")
     assert done.returncode == 1
     assert "Traceback" not in done.stderr
+
+
+def test_ctrl_c_stops_the_run_with_its_summary() -> None:
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "alligatr.cli", "run", MISSION, "--speed",
+                             "5"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout is not None
+    first = proc.stdout.readline()  # the run has started
+    assert first.startswith("flying 'alligatr'")
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    assert "FAILED: interrupted in" in out
+    assert "faults:" in out
+    assert "Traceback" not in err
