@@ -34,7 +34,8 @@ from typing import Any
 from alligatr.api import DroneState, MotionContext, Setpoint, TargetView, VehicleState
 from alligatr.engine.machine import PhaseMachine
 from alligatr.engine.vote import PhaseVote
-from alligatr.mission.guards import GuardState, Snapshot
+from alligatr.mission.guards import Decision as _Decide
+from alligatr.mission.guards import GuardState, Snapshot, compile_decision
 from alligatr.mission.model import Mission, Transition
 from alligatr.mission.signals import TELEMETRY_STALE_S
 from alligatr.safety import clamp
@@ -124,7 +125,9 @@ class Engine:
         self.focus: str | None = None
         self.faults: Counter[str] = Counter()
         self.changes: list[Change] = []
-        self._armed: list[tuple[Transition, Any, GuardState]] = []
+        self._guard_states: list[GuardState] = []
+        self._decisions: dict[str, _Decide] = {}
+        self._decision: _Decide = compile_decision(())
         self._transitions: tuple[Transition, ...] = ()
         self._phase_since = 0.0
         self._start: float | None = None
@@ -186,13 +189,13 @@ class Engine:
         """The phase decision on ``snapshot``: guards, vote, and the transition if one fires.
 
         Every guard of the current phase is evaluated, in order, so that temporal guards see
-        every tick; the first true one is the proposal. Returns the transition taken, if any.
+        every tick; the first true one is the proposal. The guards run as one generated
+        function per phase (:func:`~alligatr.mission.guards.compile_decision`), equal to
+        their closures and several times faster. Returns the transition taken, if any.
         """
         self._now = snapshot.time_s
-        proposal: Transition | None = None
-        for t, guard, state in self._armed:
-            if guard(snapshot, state) is True and proposal is None:
-                proposal = t
+        first = self._decision(snapshot, self._guard_states)
+        proposal = None if first is None else self._transitions[first]
         if proposal is not None and proposal.safety:
             self._take(proposal)
             return proposal
@@ -238,7 +241,12 @@ class Engine:
 
     def _arm_phase(self, phase: str) -> None:
         self._transitions = self.mission.transitions_from(phase)
-        self._armed = [(t, t.guard, t.guard.new_state()) for t in self._transitions]
+        self._guard_states = [t.guard.new_state() for t in self._transitions]
+        decision = self._decisions.get(phase)
+        if decision is None:
+            decision = self._decisions[phase] = compile_decision(
+                [t.guard for t in self._transitions])
+        self._decision = decision
         self.vote.clear()
         self._started_motion = False
 

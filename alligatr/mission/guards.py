@@ -261,8 +261,8 @@ class Guard:
         temporal: How many held()/recently() calls it holds (the size of its state).
     """
 
-    __slots__ = ("_cell", "_default", "_fn", "_updaters", "constant", "logic", "reads",
-                 "source", "temporal")
+    __slots__ = ("_cell", "_code", "_decisions", "_default", "_fn", "_updaters", "constant",
+                 "logic", "reads", "source", "temporal")
 
     def __init__(self, source: str, reads: frozenset[str], logic: Logic, constant: bool | None,
                  fn: Evaluator, updaters: tuple[_Updater, ...], cell: _Cell) -> None:
@@ -275,6 +275,10 @@ class Guard:
         self._updaters = updaters
         self._cell = cell
         self._default = GuardState(len(updaters))
+        self._code: _Code | None = None
+        # compile_decision's cache, kept on the first guard of each list it compiled: the
+        # guards in the key stay alive with it, so their ids cannot be reused.
+        self._decisions: dict[tuple[int, ...], tuple[tuple[Guard, ...], Decision]] = {}
 
     def __repr__(self) -> str:
         return f"Guard({self.source!r})"
@@ -302,6 +306,134 @@ class Guard:
         self._default.reset()
 
 
+@dataclass(frozen=True)
+class _Code:
+    """A guard as statements for the generated evaluator (:func:`compile_decision`).
+
+    ``lines`` assign temporaries ``T<n>``; ``result`` is the guard's value (a temporary or a
+    literal); ``reads`` maps each signal read to its local ``R<n>``, whether it is boolean, and
+    its staleness bound. Every name in the text is generated here: the only things taken from
+    the mission are signal names (written as ``repr`` string literals, and only names the
+    catalogue holds) and numbers (``repr`` of finite floats).
+    """
+
+    lines: tuple[str, ...]
+    result: str
+    reads: Mapping[str, tuple[str, bool, float | None]]
+
+
+def _stamp_is_fresh(stamp: object, now: float, bound: float) -> bool:
+    """The slow path of a staleness check: a stamp that is not a float."""
+    if isinstance(stamp, bool) or not isinstance(stamp, numbers.Real):
+        return False
+    return now - float(stamp) <= bound
+
+
+def _as_number(v: object) -> Value:
+    """The slow path of a numeric read: anything but a finite float."""
+    if isinstance(v, bool) or not isinstance(v, numbers.Real):
+        return None
+    f = float(v)
+    return f if math.isfinite(f) else None
+
+
+def _safe_divide(a: float, b: float) -> float:
+    return a / b if b != 0 else math.nan
+
+
+_GENERATED_GLOBALS: dict[str, object] = {
+    "__builtins__": {}, "_fresh": _stamp_is_fresh, "_num": _as_number, "_div": _safe_divide,
+    "abs": abs, "min": min, "max": max, "type": type, "float": float}
+
+Decision = Callable[[Snapshot, Sequence[GuardState]], "int | None"]
+
+
+def compile_decision(guards: Sequence[Guard]) -> Decision:
+    """One function that evaluates ``guards`` in order: the index of the first true one.
+
+    Equivalent to calling each guard with its state (``guards[i](snapshot, states[i])``, every
+    one, every tick, so temporal functions see every tick) and taking the first that returns
+    True, but generated as straight-line Python over the snapshot's dictionaries: each signal
+    is read and checked for staleness once for all the guards, and no closure is called per
+    node. The engine runs this on every planner tick; the closures stay the reference (the
+    tests hold the two equal on arbitrary snapshots).
+
+    Args:
+        guards: Compiled guards (from :func:`compile_guard`).
+
+    Returns:
+        ``decide(snapshot, states)`` with ``states[i]`` the :class:`GuardState` of guard i.
+        The same list of guards gives the same function (compiled once).
+    """
+    key = tuple(id(g) for g in guards)
+    if guards:
+        cached = guards[0]._decisions.get(key)
+        if cached is not None:
+            return cached[1]
+    decide = _generate(guards)
+    if guards:
+        guards[0]._decisions[key] = (tuple(guards), decide)
+    return decide
+
+
+def _generate(guards: Sequence[Guard]) -> Decision:
+    reads: dict[str, tuple[str, bool, float | None]] = {}
+    for g in guards:
+        assert g._code is not None
+        for name, (_, boolean, bound) in g._code.reads.items():
+            reads.setdefault(name, (f"R{len(reads)}", boolean, bound))
+    body = ["v = s.values", "st = s.stamps", "now = s.time_s"]
+    updaters: dict[str, object] = {}
+    for i, g in enumerate(guards):
+        if g._updaters:
+            updaters[f"U{i}"] = g._updaters
+            body.append(f"S{i} = states[{i}].slots")
+            body.append(f"for u in U{i}: u(s, S{i})")
+    def read(name: str) -> list[str]:
+        var, boolean, bound = reads[name]
+        key = repr(name)
+        lines = []
+        if bound is None:
+            lines.append(f"{var} = v.get({key})")
+        else:
+            b = repr(float(bound))
+            lines.append(f"_s = st.get({key})")
+            lines.append(f"{var} = v.get({key}) if ((now - _s <= {b}) if type(_s) is float "
+                         f"else _fresh(_s, now, {b})) else None")
+        if boolean:
+            lines.append(f"{var} = {var} if {var} is True or {var} is False else None")
+        else:
+            lines.append(f"{var} = {var} if type({var}) is float and {var} - {var} == 0.0 "
+                         f"else (None if {var} is None else _num({var}))")
+        return lines
+
+    done: set[str] = set()
+    for i, g in enumerate(guards):
+        code = g._code
+        assert code is not None
+        local = {spec[0]: reads[n][0] for n, spec in code.reads.items()}
+
+        def subst(text: str, i: int = i, local: Mapping[str, str] = local) -> str:
+            text = re.sub(r"\bT(\d+)\b", rf"G{i}_\1", text)
+            text = re.sub(r"\bR(\d+)\b", lambda m: local[m.group(0)], text)
+            return re.sub(r"\bS\[", f"S{i}[", text)
+        # Each signal is read just before the first guard that needs it: a decision made by
+        # an early guard reads nothing more.
+        for name in code.reads:
+            if name not in done:
+                done.add(name)
+                body.extend(read(name))
+        body.extend(subst(line) for line in code.lines)
+        body.append(f"if {subst(code.result)} is True: return {i}")
+    body.append("return None")
+    source = "def decide(s, states):\n" + "".join(f"    {line}\n" for line in body)
+    namespace: dict[str, object] = dict(_GENERATED_GLOBALS, **updaters)
+    exec(compile(source, "<alligatr guards>", "exec"), namespace)  # only text built here (_Code)
+    decide = namespace["decide"]
+    decide.__doc__ = source
+    return decide  # type: ignore[return-value]
+
+
 @dataclass
 class _Node:
     type: GType
@@ -312,6 +444,7 @@ class _Node:
     bare: bool = False  # a plain number literal written without a unit
     signal: str | None = None
     logic: Logic | None = None
+    code: str = ""  # the node's value in the generated evaluator: a local's name or a literal
 
 
 _UNSIGNED_NUMBER = re.compile(r"(?<![\w.])(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
@@ -435,6 +568,22 @@ class _Compiler:
         self.cell = _Cell()
         self.quantities: dict[str, tuple[float, Dimension, int]] = {}
         self.src = text
+        # The generated evaluator (see compile_decision): statements over temporaries T<n>,
+        # signal reads R<n> and temporal slots S[k].
+        self.lines: list[str] = []
+        self.read_specs: dict[str, tuple[str, bool, float | None]] = {}
+
+    @staticmethod
+    def unknown(nodes: Sequence[_Node]) -> str:
+        """The generated test that some of ``nodes`` is unknown (constants never are)."""
+        tests = [f"{n.code} is None" for n in nodes if not n.is_const]
+        return " or ".join(tests) if tests else "False"
+
+    def tmp(self, expression: str) -> str:
+        """A new temporary holding ``expression``; its name."""
+        name = f"T{len(self.lines)}"
+        self.lines.append(f"{name} = {expression}")
+        return name
 
     def compile(self) -> Guard:
         prepared, self.quantities = _prepare(self.text)
@@ -477,8 +626,10 @@ class _Compiler:
                              node.offset)
         logic = node.logic or Logic("const", value=bool(node.const))
         constant = bool(node.const) if node.is_const and node.const is not None else None
-        return Guard(self.text, frozenset(self.reads), logic, constant, node.fn,
-                     tuple(self.updaters), self.cell)
+        guard = Guard(self.text, frozenset(self.reads), logic, constant, node.fn,
+                      tuple(self.updaters), self.cell)
+        guard._code = _Code(tuple(self.lines), node.code, dict(self.read_specs))
+        return guard
 
     # -- dispatch ------------------------------------------------------------------------
 
@@ -573,7 +724,11 @@ class _Compiler:
         assert entry.signal is not None
         read = _reader(dotted, entry.type, entry.signal.stale_after_s)
         logic = Logic("atom", atom=Atom(dotted, signal=dotted)) if entry.type == BOOL else None
-        return _Node(entry.type, read, node.col_offset, signal=dotted, logic=logic)
+        spec = self.read_specs.setdefault(dotted, (f"R{len(self.read_specs)}",
+                                                   isinstance(entry.type, BoolType),
+                                                   entry.signal.stale_after_s))
+        return _Node(entry.type, read, node.col_offset, signal=dotted, logic=logic,
+                     code=spec[0])
 
     # -- boolean structure ---------------------------------------------------------------
 
@@ -609,7 +764,11 @@ class _Compiler:
             folded = _fold_kleene([p for p in parts if p.is_const], all_true=False)
         if all(p.is_const for p in parts):
             return _const(BOOL, folded, parts[0].offset, logic=logic)
-        return _Node(BOOL, fn, parts[0].offset, logic=logic)
+        codes = [p.code for p in parts]
+        decisive, other = ("False", "True") if isinstance(node.op, ast.And) else ("True", "False")
+        code = self.tmp(f"{decisive} if ({' or '.join(f'{c} is {decisive}' for c in codes)}) "
+                        f"else (None if ({self.unknown(parts)}) else {other})")
+        return _Node(BOOL, fn, parts[0].offset, logic=logic, code=code)
 
     def unary(self, node: ast.UnaryOp, depth: int) -> _Node:
         inner = self.visit(node.operand, depth + 1)
@@ -623,7 +782,8 @@ class _Compiler:
             logic = Logic("not", (inner.logic or Logic("const", value=bool(inner.const)),))
             if inner.is_const:
                 return _const(BOOL, not inner.const, node.col_offset, logic=logic)
-            return _Node(BOOL, fn, node.col_offset, logic=logic)
+            code = self.tmp(f"None if {inner.code} is None else (not {inner.code})")
+            return _Node(BOOL, fn, node.col_offset, logic=logic, code=code)
         if isinstance(node.op, (ast.USub, ast.UAdd)):
             self.expect_number(inner, "-" if isinstance(node.op, ast.USub) else "+")
             sign = -1.0 if isinstance(node.op, ast.USub) else 1.0
@@ -636,7 +796,8 @@ class _Compiler:
                 out = _const(inner.type, sign * float(inner.const or 0.0), node.col_offset)
                 out.bare = inner.bare
                 return out
-            return _Node(inner.type, neg, node.col_offset)
+            code = self.tmp(f"None if {inner.code} is None else ({sign!r} * {inner.code})")
+            return _Node(inner.type, neg, node.col_offset, code=code)
         raise GuardError("E304", "operator ~ is not allowed in a guard", "use not",
                          node.col_offset)
 
@@ -683,7 +844,10 @@ class _Compiler:
         logic = _and([p.logic or Logic("const", value=bool(p.const)) for p in pairs])
         if all(p.is_const for p in pairs):
             return _const(BOOL, all(bool(p.const) for p in pairs), operands[0].offset, logic)
-        return _Node(BOOL, chained, operands[0].offset, logic=logic)
+        codes = [p.code for p in pairs]
+        code = self.tmp(f"False if ({' or '.join(f'{c} is False' for c in codes)}) else "
+                        f"(None if ({self.unknown(pairs)}) else True)")
+        return _Node(BOOL, chained, operands[0].offset, logic=logic, code=code)
 
     def compare_pair(self, left: _Node, op: tuple[str, Callable[[Any, Any], bool]],
                      right: _Node, key: str) -> _Node:
@@ -713,7 +877,9 @@ class _Compiler:
             return _const(BOOL, func(left.const, right.const), left.offset)
         logic = self.bool_compare_logic(left, symbol, right) or Logic(
             "atom", atom=self.atom_for(left, symbol, right, key))
-        return _Node(BOOL, fn, left.offset, logic=logic)
+        a, b = left.code, right.code
+        code = self.tmp(f"None if {self.unknown([left, right])} else ({a} {symbol} {b})")
+        return _Node(BOOL, fn, left.offset, logic=logic, code=code)
 
     def bool_compare_logic(self, left: _Node, symbol: str, right: _Node) -> Logic | None:
         """``x == true`` is x itself, ``x == false`` and ``x != true`` are not x."""
@@ -798,7 +964,11 @@ class _Compiler:
             out = _const(NumType(dim), value, left.offset)
             out.bare = left.bare and right.bare
             return out
-        return _Node(NumType(dim), fn, left.offset)
+        a, b = left.code, right.code
+        raw = f"_div({a}, {b})" if symbol == "/" else f"{a} {symbol} {b}"
+        t = self.tmp(f"None if {self.unknown([left, right])} else ({raw})")
+        code = self.tmp(f"{t} if {t} is None or {t} - {t} == 0.0 else None")  # finite only
+        return _Node(NumType(dim), fn, left.offset, code=code)
 
     # -- calls ---------------------------------------------------------------------------
 
@@ -844,7 +1014,8 @@ class _Compiler:
                 out = _const(a.type, abs(float(a.const or 0.0)), node.col_offset)
                 out.bare = a.bare
                 return out
-            return _Node(a.type, absolute, node.col_offset)
+            code = self.tmp(f"None if {a.code} is None else abs({a.code})")
+            return _Node(a.type, absolute, node.col_offset, code=code)
         first = args[0]
         for other in args[1:]:
             self.check_dims(first, other, name + "()")
@@ -862,7 +1033,9 @@ class _Compiler:
             return pick(values)
         if all(a.is_const for a in args):
             return _const(dim_type, pick(float(a.const or 0.0) for a in args), node.col_offset)
-        return _Node(dim_type, extreme, node.col_offset)
+        codes = [a.code for a in args]
+        code = self.tmp(f"None if ({self.unknown(args)}) else {name}({', '.join(codes)})")
+        return _Node(dim_type, extreme, node.col_offset, code=code)
 
     def temporal_call(self, name: str, args: list[_Node], node: ast.Call) -> _Node:
         cond, duration = args
@@ -904,7 +1077,7 @@ class _Compiler:
             # sees c and a warm-up of its own.
             warm = Logic("atom", atom=Atom(f"warm-up of {text}"))
             logic = _and([cond.logic or Logic("const", value=bool(cond.const)), warm])
-            return _Node(BOOL, value, node.col_offset, logic=logic)
+            return _Node(BOOL, value, node.col_offset, logic=logic, code=self.tmp(f"S[{k}].value"))
 
         def update_recently(s: Snapshot, slots: list[_Temporal]) -> None:
             t = slots[k]
@@ -923,7 +1096,8 @@ class _Compiler:
             else:
                 t.value = False
         self.updaters.append(update_recently)
-        return _Node(BOOL, value, node.col_offset, logic=Logic("atom", atom=Atom(text)))
+        return _Node(BOOL, value, node.col_offset, logic=Logic("atom", atom=Atom(text)),
+                     code=self.tmp(f"S[{k}].value"))
 
 
 def _reader(name: str, gtype: GType, stale_after_s: float | None) -> Evaluator:
@@ -1002,7 +1176,8 @@ def _const(gtype: GType, value: Value, offset: int, logic: Logic | None = None) 
         return _v
     if logic is None and isinstance(gtype, BoolType):
         logic = Logic("const", value=bool(value))
-    return _Node(gtype, fn, offset, const=value, is_const=True, logic=logic)
+    code = repr(value) if isinstance(value, bool) or value is None else repr(float(value))
+    return _Node(gtype, fn, offset, const=value, is_const=True, logic=logic, code=code)
 
 
 def _fold_kleene(consts: list[_Node], *, all_true: bool) -> bool:
