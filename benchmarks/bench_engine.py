@@ -162,7 +162,7 @@ def replay_engine(snapshots: list[Snapshot], engine: Engine | None = None) -> li
     engine = engine or engine_for_replay()
     out = []
     for s in snapshots:
-        engine.decide(s)
+        engine.decide(s, fresh=True)  # as the tick decides on the snapshots it builds
         out.append(engine.phase)
     return out
 

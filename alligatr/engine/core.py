@@ -126,8 +126,8 @@ class Engine:
         self.faults: Counter[str] = Counter()
         self.changes: list[Change] = []
         self._guard_states: list[GuardState] = []
-        self._decisions: dict[str, _Decide] = {}
         self._decision: _Decide = compile_decision(())
+        self._fresh_decision: _Decide = self._decision
         self._transitions: tuple[Transition, ...] = ()
         self._phase_since = 0.0
         self._start: float | None = None
@@ -180,21 +180,26 @@ class Engine:
             return Decision(now, self.phase, None, suspended=why)
         assert state is not None
         self._drone = state.drone()
-        self.decide(self.snapshot(now, state))
+        self.decide(self.snapshot(now, state), fresh=True)
         setpoint = self._setpoint(now, state)
         return Decision(now, self.phase, setpoint, tuple(self._tick_changes),
                         tuple(self._tick_faults))
 
-    def decide(self, snapshot: Snapshot) -> Transition | None:
+    def decide(self, snapshot: Snapshot, *, fresh: bool = False) -> Transition | None:
         """The phase decision on ``snapshot``: guards, vote, and the transition if one fires.
 
         Every guard of the current phase is evaluated, in order, so that temporal guards see
         every tick; the first true one is the proposal. The guards run as one generated
         function per phase (:func:`~alligatr.mission.guards.compile_decision`), equal to
         their closures and several times faster. Returns the transition taken, if any.
+
+        ``fresh=True`` is the promise :meth:`tick` makes for the snapshots it builds: every
+        value stamped and none older than the telemetry bound (it suspends itself otherwise),
+        so no signal's staleness check can fail and they are left out.
         """
         self._now = snapshot.time_s
-        first = self._decision(snapshot, self._guard_states)
+        decide = self._fresh_decision if fresh else self._decision
+        first = decide(snapshot, self._guard_states)
         proposal = None if first is None else self._transitions[first]
         if proposal is not None and proposal.safety:
             self._take(proposal)
@@ -242,11 +247,9 @@ class Engine:
     def _arm_phase(self, phase: str) -> None:
         self._transitions = self.mission.transitions_from(phase)
         self._guard_states = [t.guard.new_state() for t in self._transitions]
-        decision = self._decisions.get(phase)
-        if decision is None:
-            decision = self._decisions[phase] = compile_decision(
-                [t.guard for t in self._transitions])
-        self._decision = decision
+        guards = [t.guard for t in self._transitions]
+        self._decision = compile_decision(guards)
+        self._fresh_decision = compile_decision(guards, fresh_within_s=TELEMETRY_STALE_S)
         self.vote.clear()
         self._started_motion = False
 

@@ -278,7 +278,7 @@ class Guard:
         self._code: _Code | None = None
         # compile_decision's cache, kept on the first guard of each list it compiled: the
         # guards in the key stay alive with it, so their ids cannot be reused.
-        self._decisions: dict[tuple[int, ...], tuple[tuple[Guard, ...], Decision]] = {}
+        self._decisions: dict[tuple[float, ...], tuple[tuple[Guard, ...], Decision]] = {}
 
     def __repr__(self) -> str:
         return f"Guard({self.source!r})"
@@ -348,7 +348,8 @@ _GENERATED_GLOBALS: dict[str, object] = {
 Decision = Callable[[Snapshot, Sequence[GuardState]], "int | None"]
 
 
-def compile_decision(guards: Sequence[Guard]) -> Decision:
+def compile_decision(guards: Sequence[Guard], *, fresh_within_s: float | None = None
+                     ) -> Decision:
     """One function that evaluates ``guards`` in order: the index of the first true one.
 
     Equivalent to calling each guard with its state (``guards[i](snapshot, states[i])``, every
@@ -360,23 +361,27 @@ def compile_decision(guards: Sequence[Guard]) -> Decision:
 
     Args:
         guards: Compiled guards (from :func:`compile_guard`).
+        fresh_within_s: The caller's promise that every value in the snapshots it passes is
+            stamped, and no older than this: the staleness check of each signal whose bound
+            is at least this long is then left out (it could never fail). The engine makes
+            that promise for the snapshots it builds itself; None checks every stamp.
 
     Returns:
         ``decide(snapshot, states)`` with ``states[i]`` the :class:`GuardState` of guard i.
         The same list of guards gives the same function (compiled once).
     """
-    key = tuple(id(g) for g in guards)
+    key = (*(id(g) for g in guards), -1 if fresh_within_s is None else fresh_within_s)
     if guards:
         cached = guards[0]._decisions.get(key)
         if cached is not None:
             return cached[1]
-    decide = _generate(guards)
+    decide = _generate(guards, fresh_within_s)
     if guards:
         guards[0]._decisions[key] = (tuple(guards), decide)
     return decide
 
 
-def _generate(guards: Sequence[Guard]) -> Decision:
+def _generate(guards: Sequence[Guard], fresh_within_s: float | None) -> Decision:
     reads: dict[str, tuple[str, bool, float | None]] = {}
     for g in guards:
         assert g._code is not None
@@ -393,7 +398,7 @@ def _generate(guards: Sequence[Guard]) -> Decision:
         var, boolean, bound = reads[name]
         key = repr(name)
         lines = []
-        if bound is None:
+        if bound is None or (fresh_within_s is not None and bound >= fresh_within_s):
             lines.append(f"{var} = v.get({key})")
         else:
             b = repr(float(bound))

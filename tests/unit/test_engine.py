@@ -171,3 +171,20 @@ def test_setpoints_stay_a_margin_inside_the_fence() -> None:
     assert d.setpoint is not None
     assert (d.setpoint.x_m, d.setpoint.y_m) == (FENCE_MARGIN_M, f.length_m - FENCE_MARGIN_M)
     assert f.altitude_min_m < d.setpoint.z_m < f.altitude_max_m
+
+
+def test_the_engine_keeps_its_promise_of_fresh_snapshots() -> None:
+    # The tick decides without staleness checks: sound only while every bound in the catalogue
+    # is at least the telemetry bound the engine suspends itself at, and every value it puts
+    # in a snapshot is stamped.
+    from alligatr.engine.core import TELEMETRY_STALE_S
+    from alligatr.mission.signals import catalogue
+
+    assert all(s.stale_after_s >= TELEMETRY_STALE_S for s in catalogue()
+               if s.stale_after_s is not None)
+    engine = _engine()
+    engine.tick(0.0, _state(0.0))
+    snap = engine.snapshot(0.6, _state(0.0, battery=0.8))
+    unstamped = {k for k in snap.values if k not in snap.stamps}
+    assert unstamped == {"phase.elapsed", "mission.elapsed"}  # the two that never go stale
+    assert max(0.6 - t for t in snap.stamps.values()) <= TELEMETRY_STALE_S

@@ -97,3 +97,29 @@ def test_the_generated_code_names_nothing_from_the_mission_but_signals_and_numbe
     assert "'drone.altitude'" in source
     assert "import" not in source
     assert "__" not in source  # no dunder reached through the generated text
+
+
+@st.composite
+def fresh_ticks(draw: st.DrawFn) -> list[Snapshot]:
+    """Snapshots whose every value is stamped no more than 1 s before the tick."""
+    out = []
+    t = draw(st.floats(0.0, 100.0))
+    for _ in range(draw(st.integers(1, 8))):
+        values = draw(st.dictionaries(st.sampled_from(NAMES), VALUE, max_size=10))
+        out.append(Snapshot(t, values, {k: t - draw(st.floats(0.0, 1.0)) for k in values}))
+        t += 0.5
+    return out
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.lists(expr, min_size=1, max_size=4), fresh_ticks())
+def test_a_promise_of_freshness_leaves_the_decision_unchanged(texts: list[str],
+                                                              run: list[Snapshot]) -> None:
+    guards = _compile(texts)
+    assume(guards)
+    decide = compile_decision(guards, fresh_within_s=1.0)
+    assert "st.get" not in (decide.__doc__ or "")  # every catalogue bound is at least 1 s
+    by_closures = [g.new_state() for g in guards]
+    by_code = [g.new_state() for g in guards]
+    for snapshot in run:
+        assert decide(snapshot, by_code) == _reference(guards, snapshot, by_closures)
