@@ -9,6 +9,19 @@ from alligatr.api import Setpoint
 from alligatr.geometry import Box, wrap_angle
 from alligatr.mission.model import Field
 
+#: How far inside the fence's sides and its altitude band the engine keeps its setpoints (as an
+#: autopilot's fence margin does), so that a drone overshooting by a little never leaves the
+#: fence and trips the boundary rule. Primitives judge "reached" against the point the engine
+#: will really send (:func:`reachable_xy`).
+FENCE_MARGIN_M = 1.0
+FENCE_VERTICAL_MARGIN_M = 0.3
+
+
+def reachable_xy(x_m: float, y_m: float, field: Field) -> tuple[float, float]:
+    """Where the engine's clamp sends a point of the field: ``FENCE_MARGIN_M`` inside it."""
+    sp = clamp(Setpoint(x_m, y_m, field.altitude_min_m), field, margin_m=FENCE_MARGIN_M)
+    return sp.x_m, sp.y_m
+
 
 def clamp(setpoint: Setpoint, field: Field, *, margin_m: float = 0.0,
           vertical_margin_m: float = 0.0) -> Setpoint:

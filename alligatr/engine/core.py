@@ -38,16 +38,12 @@ from alligatr.mission.guards import Decision as _Decide
 from alligatr.mission.guards import GuardState, Snapshot, compile_decision
 from alligatr.mission.model import Mission, Transition
 from alligatr.mission.signals import TELEMETRY_STALE_S
-from alligatr.safety import clamp
+from alligatr.safety import FENCE_MARGIN_M, FENCE_VERTICAL_MARGIN_M, clamp
 from alligatr.tracking import Tracker
 
 __all__ = ["Change", "Decision", "Engine"]
 
 _TAU = 2.0 * math.pi
-#: How far inside the fence's sides and band the engine keeps its setpoints, so that a drone
-#: overshooting by a little never leaves the fence (and trips the boundary rule).
-FENCE_MARGIN_M = 1.0
-FENCE_VERTICAL_MARGIN_M = 0.3
 
 
 @dataclass(frozen=True)

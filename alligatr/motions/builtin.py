@@ -26,6 +26,7 @@ from alligatr.api import MotionContext, ParamProblem, Setpoint, TargetView
 from alligatr.errors import PluginError
 from alligatr.geometry import nearest, rect_corners, wrap_angle
 from alligatr.mission.model import Field, Sensor
+from alligatr.safety import reachable_xy
 from alligatr.units import LENGTH, format_quantity
 
 XY = tuple[float, float]
@@ -495,7 +496,10 @@ class Lawnmower(_Motion):
     def _setpoint(self, ctx: MotionContext, dt_s: float) -> Setpoint:
         # One waypoint per tick at most: a tolerance wider than the legs' spacing must not
         # spin through the whole list in one call.
-        if _horizontal_distance(ctx, self._waypoints[self._index]) <= self._tolerance_m:
+        # Judged against the point the engine's clamp will really send: a waypoint on the
+        # field's edge is flown to a metre inside it.
+        target = reachable_xy(*self._waypoints[self._index], ctx.field)
+        if _horizontal_distance(ctx, target) <= self._tolerance_m:
             self._index = (self._index + 1) % len(self._waypoints)
         x, y = self._waypoints[self._index]
         return Setpoint(x, y, self._altitude_m, yaw_rad=self._yaw_rad,

@@ -8,10 +8,11 @@ from pathlib import Path
 import pytest
 
 from alligatr.api import Setpoint, VehicleState
-from alligatr.engine.core import FENCE_MARGIN_M, Engine
+from alligatr.engine.core import Engine
 from alligatr.engine.machine import MachineError, PhaseMachine, trigger_name
 from alligatr.engine.vote import PhaseVote
 from alligatr.registry import Registry
+from alligatr.safety import FENCE_MARGIN_M
 from alligatr.tracking import Tracker
 from alligatr.validation import load
 

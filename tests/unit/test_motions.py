@@ -28,6 +28,7 @@ from alligatr.motions.builtin import (
     ReturnHome,
     Trail,
 )
+from alligatr.safety import FENCE_MARGIN_M, clamp, reachable_xy
 from alligatr.validation import validate_text
 
 FT = 0.3048
@@ -248,12 +249,33 @@ def test_lawnmower_advances_only_within_tolerance_of_the_waypoint() -> None:
     mower.start(context(at=(-1.0, -1.0, 0.0)))
     wps = mower.waypoints
 
-    far = mower.step(context(0.5, at=(wps[0][0] + 2.5, wps[0][1], BOTTOM)))
-    near = mower.step(context(1.0, at=(wps[0][0] + 1.5, wps[0][1], BOTTOM)))
+    # distances from where the engine really sends the drone: the waypoint kept in the fence
+    rx, ry = reachable_xy(*wps[0], FIELD)
+    far = mower.step(context(0.5, at=(rx + 2.5, ry, BOTTOM)))
+    near = mower.step(context(1.0, at=(rx + 1.5, ry, BOTTOM)))
 
     assert (far.x_m, far.y_m) == wps[0]
     assert (near.x_m, near.y_m) == wps[1]
     assert mower.waypoint_index == 1
+
+
+def test_a_lawnmower_waypoint_on_the_edge_is_reached_where_the_clamp_sends_the_drone() -> None:
+    # The legs run edge to edge; the engine keeps setpoints a margin inside the fence, so a
+    # tolerance under that margin must still move on once the drone is where it was sent.
+    mower = build(Lawnmower, sensor="secondary", altitude="30 ft", tolerance="0.2 m")
+    mower.start(context(at=(-1.0, -1.0, 0.0)))
+    wps = mower.waypoints
+    on_edge = [i for i, (x, y) in enumerate(wps) if x in (0.0, SIDE) or y in (0.0, SIDE)]
+    assert on_edge
+    i = on_edge[0]
+    for k in range(i):
+        mower.step(context(float(k), at=(*reachable_xy(*wps[k], FIELD), BOTTOM)))
+    assert mower.waypoint_index == i
+    sent = clamp(mower.step(context(50.0, at=(20.0, 20.0, BOTTOM))), FIELD,
+                 margin_m=FENCE_MARGIN_M)
+    assert mower.waypoint_index == i
+    mower.step(context(51.0, at=(sent.x_m, sent.y_m, BOTTOM)))
+    assert mower.waypoint_index == (i + 1) % len(wps)
 
 
 def test_lawnmower_restarts_from_the_first_waypoint_after_the_last() -> None:
