@@ -63,8 +63,6 @@ _DISTORTION_LENGTHS = (4, 5, 8, 12, 14)
 # error towards a wide lens's corners; iterate to convergence instead (the eps is a reprojection
 # error in pixels). 1e-10 px is far below any detector's noise and keeps round trips exact.
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
-# T in the module docstring: NED -> ENU.
-_NED_TO_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
 class CalibrationError(AlligatrError, ValueError):
@@ -81,23 +79,69 @@ def _opencv_message(exc: BaseException, limit: int = 200) -> str:
 # --- rotations -----------------------------------------------------------------------------
 
 
+def _trig(angles: FloatArray, shape: tuple[int, ...]) -> FloatArray:
+    """``4 x 3 x shape``: the sines, cosines, minus the sines and minus the cosines of angles.
+
+    ``angles`` is ``3 x ...`` (roll, pitch, heading), broadcasting to ``shape``. So laid out,
+    the negated factors that :func:`_rotation_columns` multiplies by are one slice.
+    """
+    trig = np.empty((4, 3, *shape))
+    np.sin(angles, out=trig[0])
+    np.cos(angles, out=trig[1])
+    np.negative(trig[:2], out=trig[2:])
+    return trig
+
+
+def _rotation_columns(trig: FloatArray, out: FloatArray, enu: bool) -> None:
+    """``Rz(heading) @ Ry(pitch) @ Rx(roll)`` from :func:`_trig`, column by column.
+
+    ``out[j, i]`` (``3 x 3 x ...``, perhaps a view) gets the entry ``R[i, j]``: entry by entry
+    the products and sums of :func:`rotation_zyx`'s formulas, in the same order (so the same
+    to the bit: a product by a negated factor is the negated product, exactly), two rows per
+    array operation. ``enu``: the entries of ``T @ R`` instead (the module docstring's
+    NED-to-ENU ``T``: the first two rows swapped and the third negated).
+    """
+    cp, sr, cr = trig[1, 1], trig[0, 0], trig[1, 0]
+    # q: the heading's pair in the first two rows' pitch terms; b: in their roll terms.
+    if enu:  # q = (sin h, cos h), b = (cos h, -sin h); the third row (sp, -cp sr, -cp cr)
+        q, b, corner, third = trig[0:2, 2], trig[1:3, 2], trig[0, 1], trig[2:, 0]
+    else:    # q = (cos h, sin h), b = (-sin h, cos h); the third row (-sp, cp sr, cp cr)
+        q, b, corner, third = trig[1::-1, 2], trig[2:0:-1, 2], trig[2, 1], trig[:2, 0]
+    np.multiply(q, cp, out=out[0, :2])
+    out[0, 2] = corner
+    qs = q * trig[0, 1]
+    # Columns 1 and 2 of the first two rows: (q sp) sr + b cr and (q sp) cr - b sr.
+    np.multiply(qs, sr, out=out[1, :2])
+    out[1, :2] += b * cr
+    np.multiply(qs, cr, out=out[2, :2])
+    out[2, :2] += b * trig[2, 0]
+    np.multiply(third, cp, out=out[1:, 2])
+
+
+def _rotation(roll_rad: Any, pitch_rad: Any, yaw_rad: Any, enu: bool) -> FloatArray:
+    """:func:`rotation_zyx` (``enu``: :func:`body_to_enu`), ``broadcast x 3 x 3``."""
+    r, p, y = (np.asarray(roll_rad, dtype=np.float64), np.asarray(pitch_rad, dtype=np.float64),
+               np.asarray(yaw_rad, dtype=np.float64))
+    shape = np.broadcast_shapes(r.shape, p.shape, y.shape)
+    angles = np.empty((3, *shape))
+    angles[0], angles[1], angles[2] = r, p, np.pi / 2.0 - y if enu else y
+    out: FloatArray = np.empty((*shape, 3, 3))
+    nd = len(shape)
+    _rotation_columns(_trig(angles, shape), out.transpose(nd + 1, nd, *range(nd)), enu)
+    return out
+
+
 def rotation_zyx(roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> FloatArray:
     """``Rz(yaw) @ Ry(pitch) @ Rx(roll)``: the aerospace sequence, broadcast over arrays.
 
     Each argument is a float or an array; the result has shape ``broadcast + (3, 3)``. The
-    rotation takes vectors from the rotated frame to the reference frame.
+    rotation takes vectors from the rotated frame to the reference frame::
+
+        [[cy cp, cy sp sr - sy cr, cy sp cr + sy sr],
+         [sy cp, sy sp sr + cy cr, sy sp cr - cy sr],
+         [-sp,   cp sr,            cp cr           ]]
     """
-    r, p, y = np.broadcast_arrays(np.asarray(roll_rad, dtype=np.float64),
-                                  np.asarray(pitch_rad, dtype=np.float64),
-                                  np.asarray(yaw_rad, dtype=np.float64))
-    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
-    rows = [
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ]
-    out: FloatArray = np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
-    return out
+    return _rotation(roll_rad, pitch_rad, yaw_rad, enu=False)
 
 
 def body_to_enu(roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> FloatArray:
@@ -109,11 +153,33 @@ def body_to_enu(roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> FloatArray:
         yaw_rad: Heading of body x from east, counter-clockwise (ENU yaw).
 
     Returns:
-        ``R`` with ``v_enu = R @ v_body``; shape ``broadcast + (3, 3)``.
+        ``R`` with ``v_enu = R @ v_body``; shape ``broadcast + (3, 3)``: ``T @ rotation_zyx(roll,
+        pitch, pi/2 - yaw)`` with ``T`` the module docstring's, whose rows it permutes and
+        negates (exactly).
     """
-    ned = rotation_zyx(roll_rad, pitch_rad, np.pi / 2.0 - np.asarray(yaw_rad, dtype=np.float64))
-    out: FloatArray = _NED_TO_ENU @ ned
-    return out
+    return _rotation(roll_rad, pitch_rad, yaw_rad, enu=True)
+
+
+def body_to_enu_columns(angles_rad: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """:func:`body_to_enu` column by column, and what it is built from; for vectorized code.
+
+    Args:
+        angles_rad: ``3 x ...``: roll, pitch and yaw.
+
+    Returns:
+        ``3 x 3 x ...``, C-contiguous, whose ``[j, i]`` is the array of the entries ``R[i,
+        j]`` (the same numbers as :func:`body_to_enu`'s); and ``4 x 3 x ...``: the sines, the
+        cosines, minus the sines and minus the cosines of roll, pitch and the NED heading
+        ``pi/2 - yaw``.
+    """
+    shape = angles_rad.shape[1:]
+    angles = np.empty((3, *shape))
+    angles[:2] = angles_rad[:2]
+    np.subtract(np.pi / 2.0, angles_rad[2], out=angles[2, ...])
+    trig = _trig(angles, shape)
+    out: FloatArray = np.empty((3, 3, *shape))
+    _rotation_columns(trig, out, enu=True)
+    return out, trig
 
 
 # --- the model ------------------------------------------------------------------------------
@@ -336,10 +402,18 @@ class CameraModel:
         d.flags.writeable = False
         return d
 
-    @property
+    @cached_property
     def is_distorted(self) -> bool:
         """True if any distortion coefficient is non-zero."""
         return any(x != 0.0 for x in self.distortion)
+
+    @cached_property
+    def _principal_and_focal(self) -> tuple[FloatArray, FloatArray]:
+        """``(cx, cy)`` and ``(fx, fy)``, read-only, for :meth:`normalize`."""
+        (fx, _, cx), (_, fy, cy), _ = self.matrix
+        principal, focal = np.array([cx, cy]), np.array([fx, fy])
+        principal.flags.writeable = focal.flags.writeable = False
+        return principal, focal
 
     @cached_property
     def mount_rotation(self) -> FloatArray:
@@ -351,9 +425,12 @@ class CameraModel:
     def camera_to_enu(self, roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> FloatArray:
         """The rotation from this camera's frame to ENU for a body attitude, broadcast.
 
-        ``body_to_enu(roll, pitch, yaw) @ mount_rotation``; see the module docstring.
+        ``body_to_enu(roll, pitch, yaw) @ mount_rotation``; see the module docstring. (Without
+        a mount, ``body_to_enu``'s: multiplying by the identity would change nothing.)
         """
-        out: FloatArray = body_to_enu(roll_rad, pitch_rad, yaw_rad) @ self.mount_rotation
+        out: FloatArray = body_to_enu(roll_rad, pitch_rad, yaw_rad)
+        if self.mount_rad != (0.0, 0.0, 0.0):
+            out = out @ self.mount_rotation
         return out
 
     @property
@@ -378,6 +455,29 @@ class CameraModel:
 
     # -- points ----------------------------------------------------------------------------
 
+    def normalize(self, pixels_px: npt.ArrayLike, axis: int = -1) -> FloatArray:
+        """``K^-1 (u, v, 1)`` of pixels, elementwise, leaving the lens's distortion out.
+
+        What :meth:`undistort` gives for an ideal pinhole, ``y = (v - cy) / fy`` and
+        ``x = (u - cx - skew y) / fx``, for pixels of any shape whose ``axis`` holds ``(u,
+        v)`` (``... x 2`` by default; ``2 x ...`` with ``axis=0``), without its NaN for rows
+        that are not finite (inf in gives inf or NaN out; call under ``np.errstate`` to keep
+        that quiet).
+        """
+        pts = np.asarray(pixels_px, dtype=np.float64)
+        principal, focal = self._principal_and_focal
+        axis %= pts.ndim
+        if axis != pts.ndim - 1:
+            shape = (2, *(1,) * (pts.ndim - 1 - axis))
+            principal, focal = principal.reshape(shape), focal.reshape(shape)
+        out: FloatArray = pts - principal
+        out /= focal
+        skew = self.matrix[0][1]
+        if skew != 0.0:
+            first, second = ((slice(None),) * axis + (k,) for k in (0, 1))
+            out[first] = (pts[first] - self.matrix[0][2] - skew * out[second]) / self.matrix[0][0]
+        return out
+
     def undistort(self, pixels_px: npt.ArrayLike) -> FloatArray:
         """Normalized image coordinates ``(x/z, y/z)`` of pixels, vectorized.
 
@@ -385,27 +485,67 @@ class CameraModel:
             pixels_px: ``N x 2`` pixel coordinates ``(u, v)``.
 
         Returns:
-            ``N x 2`` float64. Exact for an ideal pinhole; with distortion, OpenCV's iterative
-            ``cv2.undistortPoints`` run to convergence. Rows that are not finite in, or whose
-            iteration does not converge to a finite value, are NaN out.
+            ``N x 2`` float64. Exact for an ideal pinhole (:meth:`normalize`); with distortion,
+            OpenCV's iterative ``cv2.undistortPoints`` run to convergence. Rows that are not
+            finite in, or whose iteration does not converge to a finite value, are NaN out.
         """
         pts = np.asarray(pixels_px, dtype=np.float64).reshape(-1, 2)
-        (fx, skew, cx), (_, fy, cy), _ = self.matrix
         if not self.is_distorted:
             with np.errstate(over="ignore", invalid="ignore"):  # inf in, NaN out, no warning
-                y = (pts[:, 1] - cy) / fy
-                x = (pts[:, 0] - cx - skew * y) / fx
-                out: FloatArray = np.stack([x, y], axis=1)
-            out[~np.isfinite(out).all(axis=1)] = np.nan
+                out = self.normalize(pts)
+        else:
+            out = np.full(pts.shape, np.nan)
+            finite = np.isfinite(pts).all(axis=1)
+            if finite.any():
+                und = cv2.undistortPoints(np.ascontiguousarray(pts[finite]).reshape(-1, 1, 2),
+                                          self.camera_matrix, self.dist_coeffs,
+                                          criteria=_UNDISTORT_CRITERIA)
+                out[finite] = und.reshape(-1, 2)
+        bad = ~np.isfinite(out).all(axis=1)
+        if bad.any():
+            out[bad] = np.nan
+        return out
+
+    def undistortion_jacobian(self, normalized: npt.ArrayLike) -> FloatArray:
+        """The derivatives of :meth:`undistort` in the pixel, at the points it gave.
+
+        ``d (x, y) / d (u, v)`` is the inverse of the lens model's ``d (u, v) / d (x, y)`` at
+        ``(x, y)``, which OpenCV's ``cv2.projectPoints`` computes analytically: so this is
+        exact where the undistortion converged (to rounding; a difference quotient of
+        :meth:`undistort` is as good as its convergence, about 1e-9 relative).
+
+        Args:
+            normalized: ``N x 2`` normalized image coordinates, as :meth:`undistort` gives them.
+
+        Returns:
+            ``N x 2 x 2``: per point, ``[[dx/du, dx/dv], [dy/du, dy/dv]]``; ``K^-1``'s for an
+            ideal pinhole. NaN for rows that are not finite, or where the lens model's
+            Jacobian is not invertible.
+        """
+        n = np.asarray(normalized, dtype=np.float64).reshape(-1, 2)
+        (fx, skew, _), (_, fy, _), _ = self.matrix
+        out: FloatArray = np.full((n.shape[0], 2, 2), np.nan)
+        finite = np.isfinite(n).all(axis=1)
+        if not self.is_distorted:
+            out[finite] = ((1.0 / fx, -skew / (fx * fy)), (0.0, 1.0 / fy))
             return out
-        out = np.full(pts.shape, np.nan)
-        finite = np.isfinite(pts).all(axis=1)
         if finite.any():
-            und = cv2.undistortPoints(np.ascontiguousarray(pts[finite]).reshape(-1, 1, 2),
-                                      self.camera_matrix, self.dist_coeffs,
-                                      criteria=_UNDISTORT_CRITERIA)
-            out[finite] = und.reshape(-1, 2)
-        out[~np.isfinite(out).all(axis=1)] = np.nan
+            points = np.ones((int(np.count_nonzero(finite)), 3))
+            points[:, :2] = n[finite]
+            _, jac = cv2.projectPoints(points, np.zeros(3), np.zeros(3), self.camera_matrix,
+                                       self.dist_coeffs)
+            # Rows alternate u and v; columns 3 to 5 are d/d(translation), here d/d(point),
+            # whose z is fixed at 1.
+            du, dv = jac[0::2, 3:5], jac[1::2, 3:5]
+            inverse = np.empty((points.shape[0], 2, 2))
+            inverse[:, 0, 0], inverse[:, 0, 1] = dv[:, 1], -du[:, 1]
+            inverse[:, 1, 0], inverse[:, 1, 1] = -dv[:, 0], du[:, 0]
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                inverse /= (du[:, 0] * dv[:, 1] - du[:, 1] * dv[:, 0])[:, None, None]
+            out[finite] = inverse
+        bad = ~np.isfinite(out).all(axis=(1, 2))
+        if bad.any():
+            out[bad] = np.nan
         return out
 
     def project(self, points_cam: npt.ArrayLike) -> FloatArray:
@@ -580,6 +720,7 @@ __all__ = [
     "CameraModel",
     "as_camera",
     "body_to_enu",
+    "body_to_enu_columns",
     "calibrate",
     "preset",
     "rotation_zyx",

@@ -15,9 +15,11 @@ the body's FRD frame (through the mount) -> ENU (through roll, pitch and yaw). A
 direction ``d`` in ENU meets the ground plane ``z = 0`` from the camera at height ``h`` at
 ``C + h * g`` with ``g = (d_x, d_y) / -d_z``, the *ground offset per metre of height*.
 Everything here is built on ``g`` and its Jacobians with respect to the pixel and to the
-attitude (central differences, vectorized over detections: the undistortion of every stepped
-pixel is one OpenCV call, and the rotations of every stepped attitude one
-:meth:`~alligatr.camera.CameraModel.camera_to_enu` call).
+attitude, which are analytic (:func:`_rays`).
+
+Arrays inside are laid out component first (``2 x ...`` for ``g``, ``3 x 3 x ...`` for a
+rotation), so that each component is one contiguous run over the rows and a few numpy calls do
+a whole batch; a numpy call costs far more than its arithmetic on a planner tick's rows.
 """
 
 from __future__ import annotations
@@ -26,13 +28,14 @@ import math
 import operator
 from collections.abc import Sequence
 from dataclasses import dataclass
+from itertools import chain
 from typing import Any, NamedTuple, cast
 
 import numpy as np
 import numpy.typing as npt
 
 from alligatr.api import Detection, Observation, VehicleAttitude
-from alligatr.camera import CameraModel, as_camera
+from alligatr.camera import CameraModel, as_camera, body_to_enu_columns
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -41,29 +44,17 @@ BoolArray = npt.NDArray[np.bool_]
 #: degrees above the horizon) are dropped: there the flat-ground model and the attitude's error
 #: dominate, and a wrong point is worse than none.
 MAX_RANGE_RATIO = 10.0
-# Central-difference steps. The ground offset is smooth in both; these are small enough that
-# the truncation error (relative, ~step^2) is negligible and large enough that the converged
-# undistortion (1e-10 px) and float64 rounding do not show.
-_STEP_PX = 0.05
-_STEP_RAD = 1e-5
-# The eleven rays of each pixel: the pixel and its four steps (+u, -u, +v, -v) under the
-# unstepped attitude, then the unstepped pixel under the six attitude steps (+/- roll, pitch,
-# yaw). _RAY_PIXEL and _RAY_ATTITUDE pick each ray's pixel and attitude from the steps below;
-# rays 2k + 1 and 2k + 2 are the central difference of the k-th variable (u, v, roll, pitch,
-# yaw), whose step is _DIVISORS[k] / 2.
-_PIXEL_STEPS = np.array([[0.0, 0.0], [_STEP_PX, 0.0], [-_STEP_PX, 0.0], [0.0, _STEP_PX],
-                         [0.0, -_STEP_PX]])
-_ATTITUDE_STEPS = np.array([[0.0, 0.0, 0.0], [_STEP_RAD, 0.0, 0.0], [-_STEP_RAD, 0.0, 0.0],
-                            [0.0, _STEP_RAD, 0.0], [0.0, -_STEP_RAD, 0.0],
-                            [0.0, 0.0, _STEP_RAD], [0.0, 0.0, -_STEP_RAD]])
-_RAY_PIXEL = np.array([0, 1, 2, 3, 4, 0, 0, 0, 0, 0, 0])
-_RAY_ATTITUDE = np.array([0, 0, 0, 0, 0, 1, 2, 3, 4, 5, 6])
-_DIVISORS = np.array([2.0 * _STEP_PX] * 2 + [2.0 * _STEP_RAD] * 3)
 # A marker's corners, each one's successor and predecessor around it.
 _NEXT = np.array([1, 2, 3, 0])
 _PREV = np.array([3, 0, 1, 2])
+# The pinhole covariance's weight of each of the six columns of _rays' result, from the rows
+# (1, (pixel sigma h)^2, (attitude sigma h)^2).
+_WEIGHT_ROWS = np.array([0, 1, 1, 2, 2, 2])
 # Reductions called as ufuncs: ndarray.all and np.sum go through Python wrappers that cost
-# more than the reduction itself on a frame's few rows.
+# more than the reduction itself on a frame's few rows. Every sum here runs over one axis,
+# either of fewer than eight entries or the first of an array with other axes of two, and
+# numpy adds those in order whatever the rest of the array: so a row's result does not
+# depend on the rest of the batch.
 _all = np.logical_and.reduce
 _sum = np.add.reduce
 
@@ -111,67 +102,107 @@ class GroundPoints:
     altitude_error_m: FloatArray
 
 
-_STEPS: dict[int, tuple[FloatArray, FloatArray, FloatArray, tuple[int, ...]]] = {}
-
-
-def _steps(nd: int) -> tuple[FloatArray, FloatArray, FloatArray, tuple[int, ...]]:
-    """The steps and divisors shaped for pixels with ``nd`` leading axes.
-
-    Also the axes that bring the last one (the six columns of :func:`_rays`) first.
-    """
-    found = _STEPS.get(nd)
-    if found is None:
-        ones = (1,) * nd
-        found = _STEPS[nd] = (_PIXEL_STEPS.reshape(5, *ones, 2),
-                              _ATTITUDE_STEPS.reshape(7, *ones, 3),
-                              _DIVISORS.reshape(5, *ones, 1), (nd + 1, *range(nd + 1)))
-    return found
-
-
-def _rays(pix: FloatArray, attitude: FloatArray,
+def _rays(pix: FloatArray, angles: FloatArray,
           camera: CameraModel) -> tuple[FloatArray, BoolArray]:
     """The ground offsets of pixels and their Jacobians, packed; call under ``np.errstate``.
 
+    With ``R`` the camera-to-ENU rotation and ``c = (x_n, y_n, 1)`` the pixel's normalized
+    ray, ``d = R c`` and ``g = d_xy / n`` with ``n = -d_z``. For any change ``dd`` of the ray,
+    ``dg = (dd_xy + g dd_z) / n``; the five ``dd`` are
+
+    - for ``u`` and ``v``, ``R[:, :2] J`` with ``J = d (x_n, y_n) / d (u, v)`` (``K^-1`` for
+      an ideal pinhole, :meth:`~alligatr.camera.CameraModel.undistortion_jacobian` for a
+      lens);
+    - for an attitude angle, which turns the ray about an axis ``w`` fixed in ENU, ``w x d``:
+      roll turns it about the body's x (the first column of
+      :func:`~alligatr.camera.body_to_enu`), pitch about ``(cos h, -sin h, 0)`` with ``h =
+      pi/2 - yaw`` the NED heading (the body's y before it rolls), yaw about up.
+
+    These are exact, to rounding. The central differences they replaced (0.05 px, 1e-5 rad)
+    were off by up to about 1e-8, relative, towards :data:`MAX_RANGE_RATIO` (truncation).
+
+    Every array here is ``k x ...`` (a few contiguous runs), the poses' broadcasting along
+    the pixels', so that few numpy calls do each step: on a planner tick's rows a call costs
+    far more than its arithmetic.
+
     Args:
-        pix: ``... x 2`` pixels.
-        attitude: ``... x 3`` (roll, pitch, yaw), broadcasting against the pixels' ``...``.
+        pix: ``2 x ...``: the pixels' ``u`` and ``v``.
+        angles: ``3 x ...'``: roll, pitch and yaw, whose ``...'`` broadcasts against the
+            pixels' ``...`` (aligned on the right, as numpy's broadcasting does).
         camera: The camera.
 
     Returns:
-        ``... x 2 x 6``: per ground axis, ``g`` then its derivatives in u, v, roll, pitch and
-        yaw (zeros where not ok); and the ``...`` ok booleans of :class:`GroundOffsets`.
+        ``6 x 2 x ...``: ``g`` (east, north), then its derivatives in u, v, roll, pitch and
+        yaw; and the ``...`` booleans: the ray points down and meets the ground within
+        :data:`MAX_RANGE_RATIO` heights (not whether the derivatives are finite).
     """
-    lead = pix.shape[:-1]
-    nd = len(lead)
-    pixel_steps, attitude_steps, divisors, columns_first = _steps(nd)
-    stepped = pix + pixel_steps
-    normalized = camera.undistort(stepped.reshape(-1, 2)).reshape(stepped.shape)
-    # Each row of attitudes is rotated once (a marker's four corners share one), in one flat
-    # call: camera_to_enu is elementwise, so a row's rotation does not depend on the others.
-    angles = attitude.reshape(*(1,) * (nd + 1 - attitude.ndim), *attitude.shape) + attitude_steps
-    flat = angles.reshape(-1, 3)
-    rotations = camera.camera_to_enu(flat[:, 0], flat[:, 1], flat[:, 2]).reshape(
-        *angles.shape, 3)
-    n = normalized[_RAY_PIXEL]        # 11 x ... x 2
-    r = rotations[_RAY_ATTITUDE]      # 11 x (broadcasting ...) x 3 x 3
-    # d = R @ (x_n, y_n, 1), elementwise rather than einsum so that a row's arithmetic is the
-    # same in any batch; summed (x + 1) + y, the order in which numpy's einsum (which this
-    # replaced) sums it here, so that the results stay the same to the bit.
-    d = (r[..., 0] * n[..., 0:1] + r[..., 2]) + r[..., 1] * n[..., 1:2]
-    g = d[..., :2] / -d[..., 2:3]
-    out = np.empty((*lead, 2, 6))
-    by_column = out.transpose(columns_first)  # a view: 6 x ... x 2
-    by_column[0] = g[0]
-    # A ray parallel to the ground gives an infinite offset, and differences of infinities
-    # are NaN: such rows are not ok (the caller ignores the warnings).
-    np.subtract(g[1::2], g[2::2], out=by_column[1:])
-    by_column[1:] /= divisors
-    ok = _all(d[..., 2] < 0.0, axis=0)
-    ok &= _all(np.isfinite(out.reshape(*lead, 12)), axis=-1)
-    ok &= np.hypot(out[..., 0, 0], out[..., 1, 0]) <= MAX_RANGE_RATIO
-    # Rows that are not ok carry zeros, so that arithmetic on them stays quiet downstream.
-    if not _all(ok, axis=None):
-        out[~ok] = 0.0
+    lead = pix.shape[1:]
+    # Each pose is rotated once (a marker's four corners share one), shaped to broadcast
+    # against the pixels.
+    pose_shape = (1,) * (len(lead) + 1 - angles.ndim) + angles.shape[1:]
+    body, trig = body_to_enu_columns(angles)
+    body = body.reshape(3, 3, *pose_shape)  # body[j, i] = R[i, j]
+    trig = trig.reshape(4, 3, *pose_shape)
+    if camera.is_distorted:
+        flat = camera.undistort(pix.reshape(2, -1).T)  # M x 2
+        normalized = flat.T.reshape(pix.shape)
+    else:
+        normalized = camera.normalize(pix, axis=0)
+    x, y = normalized[0], normalized[1]
+    rot = body
+    mounted = camera.mount_rad != (0.0, 0.0, 0.0)
+    if mounted:  # R @ mount, multiplied as camera_to_enu does; b = mount @ c, in the body
+        nd = len(lead)
+        rows = np.ascontiguousarray(body.transpose(*range(2, nd + 2), 1, 0))
+        rot = np.ascontiguousarray((rows @ camera.mount_rotation).transpose(
+            nd + 1, nd, *range(nd)))
+        mount = camera.mount_rotation.reshape(3, 3, *(1,) * nd)
+        b = mount[:, 0] * x + mount[:, 1] * y + mount[:, 2]
+    # d = R @ (x_n, y_n, 1), elementwise rather than einsum or matmul so that a row's
+    # arithmetic is the same in any batch; summed (x + 1) + y, the order in which numpy's
+    # einsum (which this replaced) summed it, so that g stays the same to the bit.
+    terms = rot[:2] * normalized[:, None]
+    d = terms[0] + rot[2]
+    d += terms[1]
+    # dd: d d / d (u, v, roll, pitch); yaw's comes out of g below.
+    dd = np.empty((4, 3, *lead))
+    if camera.is_distorted:
+        jac = camera.undistortion_jacobian(flat).transpose(1, 2, 0).reshape(2, 2, *lead)
+        np.multiply(rot[0], jac[0, :, None], out=dd[:2])
+        dd[:2] += rot[1] * jac[1, :, None]
+    else:
+        (fx, skew, _), (_, fy, _), _ = camera.matrix
+        focal = camera.camera_matrix.diagonal()[:2].reshape(2, *(1,) * (len(lead) + 1))
+        np.divide(rot[:2], focal, out=dd[:2])
+        if skew != 0.0:
+            dd[1] -= rot[0] * (skew / (fx * fy))
+    # Roll: w = R_body e_x, so w x d = R_body (e_x x b) = R_body (0, -b_z, b_y), b = (x_n,
+    # y_n, 1) without a mount.
+    if mounted:
+        np.multiply(body[2], b[1], out=dd[2])
+        dd[2] -= body[1] * b[2]
+    else:
+        np.multiply(body[2], y, out=dd[2])
+        dd[2] -= body[1]
+    # Pitch: w = (cos h, -sin h, 0), w x d = (-sin h d_z, -cos h d_z, sin h d_x + cos h d_y).
+    np.multiply(trig[2:4, 2], d[2], out=dd[3, :2])
+    sines = trig[0:2, 2] * d[:2]
+    np.add(sines[0], sines[1], out=dd[3, 2])
+    down = np.negative(d[2])
+    out = np.empty((6, 2, *lead))
+    g = out[0]
+    np.divide(d[:2], down, out=g)
+    # A ray parallel to the ground gives an infinite offset and NaN derivatives: such rows
+    # are not ok (the caller ignores the warnings).
+    ok = down > 0.0
+    ok &= np.hypot(g[0], g[1]) <= MAX_RANGE_RATIO
+    jacobian = out[1:5]
+    np.multiply(dd[:, 2:3], g, out=jacobian)
+    jacobian += dd[:, :2]
+    jacobian /= down
+    # Yaw: w = (0, 0, 1), w x d = (-d_y, d_x, 0), so dg = (-g_y, g_x).
+    np.negative(g[1], out=out[5, 0])
+    out[5, 1] = g[0]
     return out, ok
 
 
@@ -180,7 +211,8 @@ def ground_offsets(pixels_px: npt.ArrayLike, roll_rad: npt.ArrayLike, pitch_rad:
     """Exact ray-ground offsets of pixels and their Jacobians, vectorized.
 
     The full rotation is used (mount, then roll, pitch and yaw; :mod:`alligatr.camera`), and
-    the pixel is undistorted with the camera's model first.
+    the pixel is undistorted with the camera's model first. The Jacobians are analytic
+    (:func:`_rays`).
 
     Args:
         pixels_px: ``M x 2`` pixel coordinates (or ``... x 2``: the result has the same leading
@@ -201,12 +233,17 @@ def ground_offsets(pixels_px: npt.ArrayLike, roll_rad: npt.ArrayLike, pitch_rad:
         pix = pix.reshape(-1, 2)
     attitude = np.stack(np.broadcast_arrays(np.asarray(roll_rad, dtype=np.float64),
                                             np.asarray(pitch_rad, dtype=np.float64),
-                                            np.asarray(yaw_rad, dtype=np.float64)), axis=-1)
-    if np.broadcast_shapes(attitude.shape[:-1], pix.shape[:-1]) != pix.shape[:-1]:
-        raise ValueError(f"attitudes of shape {attitude.shape[:-1]} do not broadcast against "
+                                            np.asarray(yaw_rad, dtype=np.float64)))
+    if np.broadcast_shapes(attitude.shape[1:], pix.shape[:-1]) != pix.shape[:-1]:
+        raise ValueError(f"attitudes of shape {attitude.shape[1:]} do not broadcast against "
                          f"pixels of shape {pix.shape[:-1]}")
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        out, ok = _rays(pix, attitude, camera)
+        packed, ok = _rays(np.moveaxis(pix, -1, 0), attitude, camera)
+        ok &= _all(np.isfinite(packed.reshape(12, *ok.shape)), axis=0)
+    out = np.moveaxis(packed, (0, 1), (-1, -2))  # ... x 2 x 6
+    # Rows that are not ok carry zeros, so that arithmetic on them stays quiet downstream.
+    if not _all(ok, axis=None):
+        out[~ok] = 0.0
     return GroundOffsets(out[..., 0], out[..., 1:3], out[..., 3:], ok)
 
 
@@ -235,12 +272,17 @@ def _pose_row(pose: VehicleAttitude) -> tuple[float, ...]:
     return row
 
 
+def _all_finite(values: Sequence[float]) -> bool:
+    # A sum that is finite has no NaN or infinity in it (one that is not may have overflowed).
+    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
+
+
 def _row_is_usable(row: tuple[float, ...], needs_altitude: bool) -> bool:
     x, y, altitude, roll, pitch, yaw, altitude_sigma, attitude_sigma = row
     if needs_altitude:
-        return (all(map(math.isfinite, row)) and attitude_sigma >= 0.0
-                and altitude_sigma >= 0.0 and altitude > 0.0)
-    return (all(map(math.isfinite, (x, y, roll, pitch, yaw, attitude_sigma)))
+        return (_all_finite(row) and attitude_sigma >= 0.0 and altitude_sigma >= 0.0
+                and altitude > 0.0)
+    return ((math.isfinite(sum(row)) or _all_finite((x, y, roll, pitch, yaw, attitude_sigma)))
             and attitude_sigma >= 0.0)
 
 
@@ -307,42 +349,53 @@ def _empty(n: int) -> GroundPoints:
                         np.zeros(n, dtype=bool), np.full((n, 2), np.nan))
 
 
+# A packed result is 8 x N: the point (x, y), the altitude error (x, y), then the covariance
+# row by row (xx, xy, yx, yy); its transpose's rows are what an Observation is built from.
+
+
 def _unpack(packed: FloatArray, ok: BoolArray) -> GroundPoints:
-    """:class:`GroundPoints` from ``N x 2 x 4`` rows of (point, altitude error, covariance)."""
-    return GroundPoints(packed[..., 0], packed[..., 2:], ok, packed[..., 1])
+    """:class:`GroundPoints` from a packed ``8 x N`` result."""
+    return GroundPoints(packed[0:2].T, packed[4:].T.reshape(-1, 2, 2), ok, packed[2:4].T)
 
 
 def _finish(packed: FloatArray, ok: BoolArray, usable: BoolArray | None) -> BoolArray:
-    """Drop rows that are not finite or whose pose is not usable: NaN in ``packed``."""
-    ok &= _all(np.isfinite(packed.reshape(-1, 8)), axis=1)
+    """Drop rows that are not finite or whose pose is not usable: NaN in ``packed``.
+
+    Derivatives that are not finite show here: they make the covariance NaN or infinite.
+    """
+    ok &= _all(np.isfinite(packed), axis=0)
     if usable is not None:
         ok &= usable
     if not _all(ok, axis=None):
-        packed[~ok] = np.nan
+        packed[:, ~ok] = np.nan
     return ok
 
 
 def _pinhole(pix: FloatArray, table: FloatArray, usable: BoolArray | None, camera: CameraModel,
              pixel_sigma_px: float) -> tuple[FloatArray, BoolArray]:
-    """:func:`pinhole_points`, packed as :func:`_unpack` reads it; under ``np.errstate``."""
-    rays, ok = _rays(pix, table[:, _ROLL:_YAW + 1], camera)  # N x 2 x 6: g, d g / d ...
-    h = table[:, _ALTITUDE:_ALTITUDE + 1]
-    packed = np.empty((pix.shape[0], 2, 4))
-    np.multiply(h, rays[..., 0], out=packed[..., 0])
-    packed[..., 0] += table[:, _X:_Y + 1]
+    """:func:`pinhole_points`, packed (``8 x N``, :func:`_unpack`); under ``np.errstate``."""
+    n = pix.shape[0]
+    rays, ok = _rays(pix.T, table[:, _ROLL:_YAW + 1].T, camera)  # 6 x 2 x N: g, d g / d ...
+    h = table[:, _ALTITUDE]
+    g = rays[0]
+    packed = np.empty((8, n))
+    np.multiply(h, g, out=packed[0:2])
+    packed[0:2] += table[:, _X:_Y + 1].T
     # The point C + h g moves by g per metre of height (scaled by its sigma: the shared
     # altitude error), by h dg/d(u, v) per pixel and by h dg/d(roll, pitch, yaw) per radian.
     # The covariance is the sum of the outer products of those six columns, each with the
     # square of its sigma (the first already scaled): squared before the products, as ever,
     # so that what overflows and is dropped stays the same.
-    np.multiply(table[:, _ALTITUDE_SIGMA:_ALTITUDE_SIGMA + 1], rays[..., 0], out=packed[..., 1])
-    rays[..., 0] = packed[..., 1]
-    weights = np.empty((table.shape[0], 6))
-    weights[:, 0] = 1.0
-    weights[:, 1:3] = (np.float64(pixel_sigma_px) * h) ** 2
-    weights[:, 3:] = (table[:, _ATTITUDE_SIGMA:] * h) ** 2
-    _sum(rays[:, :, None, :] * rays[:, None, :, :] * weights[:, None, None, :], axis=-1,
-         out=packed[..., 2:])
+    np.multiply(table[:, _ALTITUDE_SIGMA], g, out=packed[2:4])
+    g[...] = packed[2:4]
+    sigmas = np.empty((3, table.shape[0]))  # 1, then the pixel's and the attitude's sigma h
+    sigmas[0] = 1.0
+    np.multiply(np.float64(pixel_sigma_px), h, out=sigmas[1])
+    np.multiply(table[:, _ATTITUDE_SIGMA], h, out=sigmas[2])
+    np.square(sigmas, out=sigmas)
+    products = rays[:, :, None] * rays[:, None]  # 6 x 2 x 2 x N
+    products *= sigmas.take(_WEIGHT_ROWS, axis=0)[:, None, None]
+    _sum(products, axis=0, out=packed[4:].reshape(2, 2, n))
     return packed, _finish(packed, ok, usable)
 
 
@@ -381,41 +434,48 @@ def pinhole_points(pixels_px: npt.ArrayLike, pose: VehicleAttitude | npt.ArrayLi
 def _aruco(corners: FloatArray, table: FloatArray, usable: BoolArray | None,
            camera: CameraModel, marker_size_m: float,
            pixel_sigma_px: float) -> tuple[FloatArray, BoolArray]:
-    """:func:`aruco_points`, packed as :func:`_unpack` reads it; under ``np.errstate``."""
-    rays, corner_ok = _rays(corners, table[:, None, _ROLL:_YAW + 1], camera)  # N x 4 x 2 x 6
-    g = rays[..., 0]
-    jac = rays[..., 1:]  # N x 4 x 2 x 5: per corner, d g / d (u, v, roll, pitch, yaw)
-    ok = _all(corner_ok, axis=1)
-    edges = g[:, _NEXT] - g  # edge i runs from corner i to corner i + 1
-    lengths = np.hypot(edges[..., 0], edges[..., 1])
-    positive = lengths > 0.0
-    ok &= _all(positive, axis=1)
-    side = np.where(ok, _sum(lengths, axis=1) / 4.0, 1.0)
-    units = edges / np.where(positive, lengths, 1.0)[..., None]
-    centre = _sum(g, axis=1) / 4.0
-    ok &= np.hypot(centre[:, 0], centre[:, 1]) <= MAX_RANGE_RATIO
-    height = np.float64(marker_size_m) / side
-    packed = np.empty((corners.shape[0], 2, 4))
-    np.multiply(height[:, None], centre, out=packed[..., 0])
-    packed[..., 0] += table[:, _X:_Y + 1]
-    packed[..., 1] = 0.0
+    """:func:`aruco_points`, packed (``8 x N``, :func:`_unpack`); under ``np.errstate``."""
+    n = corners.shape[0]
+    # Corners before markers: 6 x 2 x 4 x N, the markers' poses broadcasting along the last.
+    rays, corner_ok = _rays(corners.transpose(2, 1, 0), table[:, _ROLL:_YAW + 1].T, camera)
+    g = rays[0]     # 2 x 4 x N
+    jac = rays[1:]  # 5 x 2 x 4 x N: per corner, d g / d (u, v, roll, pitch, yaw)
+    ok = _all(corner_ok, axis=0)
+    edges = g.take(_NEXT, axis=1)  # edge i runs from corner i to corner i + 1
+    edges -= g
+    lengths = np.hypot(edges[0], edges[1])
+    # An edge of no length gives NaN here, and a NaN covariance: the marker is dropped.
+    units = edges / lengths
+    # The side is the perimeter / 4 and the centre the sum of the corners / 4; dividing by
+    # 4 is exact, so it is folded into the factors below (the same numbers to the bit).
+    perimeter = _sum(lengths, axis=0)
+    corners_sum = _sum(g, axis=1)
+    ok &= np.hypot(corners_sum[0], corners_sum[1]) <= 4.0 * MAX_RANGE_RATIO
+    height = np.float64(4.0 * marker_size_m) / perimeter  # L / side
+    quarter = height / 4.0
+    packed = np.empty((8, n))
+    np.multiply(quarter, corners_sum, out=packed[0:2])
+    packed[0:2] += table[:, _X:_Y + 1].T
+    packed[2:4] = 0.0
     # d side / d g_k = (u_(k-1) - u_k) / 4, with u_i the unit vector along edge i; then
     # d xy / d g_k = (L / side) * I / 4 - (L / side^2) * centre (x) d side / d g_k, applied
-    # here to d g_k / d (u, v, roll, pitch, yaw).
-    dside = (units[:, _PREV] - units) / 4.0
-    along = dside[..., 0:1] * jac[..., 0, :] + dside[..., 1:2] * jac[..., 1, :]  # N x 4 x 5
-    spread = (height / side)[:, None] * centre
-    per_corner = ((height / 4.0)[:, None, None, None] * jac
-                  - spread[:, None, :, None] * along[:, :, None, :])
+    # here to d g_k / d (u, v, roll, pitch, yaw). With h = L / side, side = perimeter / 4
+    # and centre = sum / 4 that is (h / 4) I - (h / 4 / perimeter) sum (x) (u_(k-1) - u_k).
+    dside = units.take(_PREV, axis=1)
+    dside -= units
+    along = _sum(jac * dside, axis=1)  # 5 x 4 x N
+    per_corner = jac * quarter
+    per_corner -= ((quarter / perimeter) * corners_sum)[:, None] * along[:, None]
     # The pixel errors are independent corner by corner; the attitude is one error for all
-    # four, so its columns add up over the corners.
-    pixel = per_corner[..., :2]                  # N x 4 x 2 x 2
-    attitude = _sum(per_corner[..., 2:], axis=1)   # N x 2 x 3
-    cov = packed[..., 2:]
-    _sum(pixel[:, :, :, None, :] * pixel[:, :, None, :, :], axis=(1, 4), out=cov)
-    cov *= np.float64(pixel_sigma_px) ** 2
-    cov += (table[:, _ATTITUDE_SIGMA:, None] ** 2
-            * _sum(attitude[:, :, None, :] * attitude[:, None, :, :], axis=-1))
+    # four, so its columns add up over the corners. The covariance sums the outer products
+    # of the eleven columns, each times its sigma: the eight of the corners' coordinates and
+    # the three of the attitude.
+    columns = np.empty((11, 2, n))
+    np.multiply(per_corner[:2].transpose(0, 2, 1, 3), np.float64(pixel_sigma_px),
+                out=columns[:8].reshape(2, 4, 2, n))
+    _sum(per_corner[2:], axis=2, out=columns[8:])
+    columns[8:] *= table[:, _ATTITUDE_SIGMA]
+    _sum(columns[:, :, None] * columns[:, None], axis=0, out=packed[4:].reshape(2, 2, n))
     return packed, _finish(packed, ok, usable)
 
 
@@ -435,7 +495,7 @@ def aruco_points(corners_px: npt.ArrayLike, pose: VehicleAttitude | npt.ArrayLik
 
     The covariance propagates ``pixel_sigma_px`` on each of the eight corner coordinates and
     ``pose.attitude_sigma_rad`` on each of roll, pitch and yaw (analytic derivatives of the
-    centre in the ``g_i``, chained with their numeric Jacobians).
+    centre in the ``g_i``, chained with theirs, :func:`_rays`).
 
     Args:
         corners_px: ``N x 4 x 2`` marker corners in order around the marker (OpenCV's);
@@ -466,6 +526,8 @@ def aruco_points(corners_px: npt.ArrayLike, pose: VehicleAttitude | npt.ArrayLik
 
 
 _NO_CORNERS = ((math.nan, math.nan),) * 4
+_FLOATS = {float}
+_uv = operator.attrgetter("u_px", "v_px")
 
 
 def _corners(detection: Detection) -> Sequence[Sequence[float]]:
@@ -478,6 +540,32 @@ def _corners(detection: Detection) -> Sequence[Sequence[float]]:
     except TypeError:
         return _NO_CORNERS
     return pairs if len(pairs) == 4 and len(corners) == 4 else _NO_CORNERS
+
+
+def _corner_array(detections: Sequence[Detection]) -> FloatArray:
+    """``N x 4 x 2``: each detection's :func:`_corners`.
+
+    In bulk when every detection has four pairs of floats, as the detectors make them.
+    """
+    found: list[Any] = [d.corners_px for d in detections]
+    try:
+        pairs = list(chain.from_iterable(found))
+        flat = list(chain.from_iterable(pairs))
+        in_bulk = (set(map(len, found)) == {4} and set(map(len, pairs)) == {2}
+                   and set(map(type, flat)) == _FLOATS)
+    except TypeError:  # a detection without corners, or with something else
+        in_bulk = False
+    if in_bulk:
+        return np.array(flat).reshape(-1, 4, 2)
+    return np.array([_corners(d) for d in detections], dtype=np.float64)
+
+
+def _pixels(detections: Sequence[Detection]) -> FloatArray:
+    """``N x 2``: each detection's centroid, NaN where a coordinate is not a real number."""
+    flat = list(chain.from_iterable(map(_uv, detections)))
+    if set(map(type, flat)) == _FLOATS:  # the usual case, in bulk
+        return np.array(flat).reshape(-1, 2)
+    return np.array([_number(value) for value in flat]).reshape(-1, 2)
 
 
 Frames = Sequence[tuple[Sequence[Detection], VehicleAttitude]]
@@ -506,11 +594,14 @@ class _Batch:
             if not _row_is_usable(row, needs_altitude):
                 continue
             self.detections.extend(detections)
-            self.owner.extend([k] * len(detections))
+            count = len(detections)
+            self.owner.extend([k] * count)
             rows.append(row)
-            counts.append(len(detections))
-        self.table = (np.array(rows) if len(rows) == 1
-                      else np.repeat(np.array(rows).reshape(-1, 8), counts, axis=0))
+            counts.append(count)
+        table = np.fromiter(chain.from_iterable(rows), np.float64, 8 * len(rows)).reshape(-1, 8)
+        # One row per detection: repeated for frames of several, not when there is one frame.
+        self.table = (table if len(rows) in (1, len(self.detections))
+                      else np.repeat(table, counts, axis=0))
 
     def empty(self) -> list[list[Observation]]:
         return [[] for _ in range(self.size)]
@@ -519,18 +610,12 @@ class _Batch:
                      source: str) -> list[list[Observation]]:
         """The placed rows as observations, frame by frame, in the detections' order."""
         out = self.empty()
-        if _all(ok, axis=None):
-            index: Sequence[int] = range(len(ok))
-            rows = packed.tolist()  # Python floats in bulk: much faster than item by item
-        else:
-            placed = ok.nonzero()[0]
-            index = placed.tolist()
-            rows = packed[placed].tolist()
-        detections, owner = self.detections, self.owner
-        for i, ((x, sx, cxx, cxy), (y, sy, cyx, cyy)) in zip(index, rows, strict=True):
-            det = detections[i]
-            out[owner[i]].append(Observation(x, y, ((cxx, cxy), (cyx, cyy)), det.time_s,
-                                             det.sensor, det.marker_id, source, (sx, sy)))
+        # Python floats in bulk: much faster than item by item.
+        for det, k, placed, (x, y, sx, sy, cxx, cxy, cyx, cyy) in zip(
+                self.detections, self.owner, ok.tolist(), packed.T.tolist(), strict=True):
+            if placed:
+                out[k].append(Observation(x, y, ((cxx, cxy), (cyx, cyy)), det.time_s,
+                                          det.sensor, det.marker_id, source, (sx, sy)))
         return out
 
 
@@ -551,7 +636,7 @@ def locate_pinhole_frames(frames: Frames, camera: Any, pixel_sigma_px: float,
     batch = _Batch(frames, needs_altitude=True)
     if not batch.detections or not _sigma_ok(pixel_sigma_px):
         return batch.empty()
-    pixels = np.array([(_number(d.u_px), _number(d.v_px)) for d in batch.detections])
+    pixels = _pixels(batch.detections)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         packed, ok = _pinhole(pixels, batch.table, None, model, pixel_sigma_px)
     return batch.observations(packed, ok, source)
@@ -580,7 +665,7 @@ def locate_aruco_frames(frames: Frames, camera: Any, marker_size_m: float,
     if (not batch.detections or not (math.isfinite(marker_size_m) and marker_size_m > 0.0)
             or not _sigma_ok(pixel_sigma_px)):
         return batch.empty()
-    corners = np.array([_corners(d) for d in batch.detections], dtype=np.float64)
+    corners = _corner_array(batch.detections)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         packed, ok = _aruco(corners, batch.table, None, model, marker_size_m, pixel_sigma_px)
     return batch.observations(packed, ok, source)

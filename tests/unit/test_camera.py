@@ -18,6 +18,7 @@ from alligatr.camera import (
     CameraModel,
     as_camera,
     body_to_enu,
+    body_to_enu_columns,
     calibrate,
     preset,
 )
@@ -181,6 +182,49 @@ def test_undistort_of_no_pixels_is_an_empty_array():
     assert SMALL.undistort(np.zeros((0, 2))).shape == (0, 2)
 
 
+def test_normalize_is_the_undistortion_of_an_ideal_pinhole_whichever_axis_holds_u_and_v():
+    skewed = CameraModel(800, 600, ((700.0, 3.5, 400.0), (0.0, 690.0, 300.0), (0.0, 0.0, 1.0)))
+    pixels = np.random.default_rng(4).uniform([0.0, 0.0], [800.0, 600.0], size=(3, 4, 2))
+
+    for cam in (SMALL, skewed):
+        want = cam.undistort(pixels.reshape(-1, 2)).reshape(pixels.shape)
+        assert np.array_equal(cam.normalize(pixels), want)
+        assert np.array_equal(cam.normalize(np.moveaxis(pixels, -1, 0), axis=0),
+                              np.moveaxis(want, -1, 0))
+
+
+LENSES = [DISTORTED,
+          dataclasses.replace(SMALL, distortion=(*BARREL, 0.01, -0.002, 0.001)),  # rational
+          dataclasses.replace(SMALL, distortion=(*BARREL, 0.01, -0.002, 0.001, 1e-3, -1e-3,
+                                                 2e-3, 1e-4, 0.01, -0.02))]  # prism, tilt
+
+
+@pytest.mark.parametrize("cam", [SMALL, *LENSES], ids=["pinhole", "barrel", "rational", "tilt"])
+def test_the_undistortion_jacobian_is_the_derivative_of_undistort(cam):
+    pixels = np.random.default_rng(5).uniform([0.0, 0.0], [800.0, 600.0], size=(200, 2))
+    step = 0.05
+
+    jac = cam.undistortion_jacobian(cam.undistort(pixels))
+    # Central differences are good to about 1e-9 here: the undistortion converges to 1e-10 px.
+    du, dv = np.array([step, 0.0]), np.array([0.0, step])
+    numeric = np.stack([cam.undistort(pixels + du) - cam.undistort(pixels - du),
+                        cam.undistort(pixels + dv) - cam.undistort(pixels - dv)],
+                       axis=-1) / (2 * step)
+
+    assert jac.shape == (200, 2, 2)
+    assert np.abs(jac - numeric).max() < 1e-7 * np.abs(jac).max()
+
+
+def test_the_undistortion_jacobian_of_an_ideal_pinhole_is_k_inverse_and_nan_where_not_finite():
+    jac = SMALL.undistortion_jacobian([[0.1, 0.2], [math.nan, 0.0], [math.inf, 1.0]])
+    lens = DISTORTED.undistortion_jacobian([[0.1, 0.2], [math.nan, 0.0]])
+
+    assert jac[0] == pytest.approx(np.linalg.inv(SMALL.camera_matrix)[:2, :2])
+    assert np.isnan(jac[1:]).all()
+    assert np.isfinite(lens[0]).all()
+    assert np.isnan(lens[1]).all()
+
+
 @pytest.mark.parametrize("cam", [SMALL, DISTORTED], ids=["pinhole", "distorted"])
 def test_project_gives_nan_for_points_behind_the_lens(cam):
     px = cam.project([[0.0, 0.0, -1.0], [0.0, 0.0, 0.0], [0.1, 0.0, 1.0]])
@@ -337,6 +381,17 @@ def test_body_to_enu_broadcasts_over_arrays_of_angles():
 
     assert stacked.shape == (3, 3, 3)
     assert stacked[1] == pytest.approx(body_to_enu(0.1, 0.3, 0.4))
+
+
+def test_body_to_enu_columns_are_body_to_enu_column_by_column_to_the_bit():
+    angles = np.random.default_rng(6).uniform(-3.0, 3.0, size=(3, 2, 5))
+
+    columns, trig = body_to_enu_columns(angles)
+    heading = np.stack([angles[0], angles[1], np.pi / 2 - angles[2]])
+
+    assert np.array_equal(columns, np.moveaxis(body_to_enu(*angles), (-1, -2), (0, 1)))
+    assert np.array_equal(trig, np.stack([np.sin(heading), np.cos(heading), -np.sin(heading),
+                                          -np.cos(heading)]))
 
 
 # --- calibrate ----------------------------------------------------------------------------------

@@ -440,6 +440,36 @@ def test_ground_offsets_take_one_attitude_per_pixel():
         ground_offsets(pixels, roll[None], pitch, yaw, WIDE_BARREL)
 
 
+SKEWED = CameraModel(2304, 1296, ((1000.0, 4.0, 1150.0), (0.0, 990.0, 650.0), (0.0, 0.0, 1.0)),
+                     name="skewed", mount_rad=(0.02, -0.1, 0.05))
+
+
+@pytest.mark.parametrize("cam", [WIDE, WIDE_BARREL, WIDE.with_mount((0.03, -0.08, 0.05)),
+                                 SKEWED], ids=["wide", "barrel", "mounted", "skewed"])
+def test_the_jacobians_are_the_derivatives_of_the_ground_offsets(cam):
+    # The Jacobians are analytic; central differences of the offsets check them (good to
+    # about 1e-9 here, from rounding and, with the lens, the undistortion's convergence).
+    rng = np.random.default_rng(23)
+    pixels = rng.uniform([0, 0], [cam.width_px, cam.height_px], (40, 2))
+    attitude = rng.uniform(-0.4, 0.4, (3, 40))
+    here = ground_offsets(pixels, *attitude, cam)
+    px_step, rad_step = 0.01, 1e-6
+
+    def offset(pixel_step=(0.0, 0.0), angle_step=(0.0, 0.0, 0.0)):
+        return ground_offsets(pixels + pixel_step, *(attitude + np.array(angle_step)[:, None]),
+                              cam).offset
+
+    pixel = np.stack([offset((px_step, 0.0)) - offset((-px_step, 0.0)),
+                      offset((0.0, px_step)) - offset((0.0, -px_step))], axis=-1) / (2 * px_step)
+    angles = np.stack([offset(angle_step=step) - offset(angle_step=-np.array(step))
+                       for step in np.eye(3) * rad_step], axis=-1) / (2 * rad_step)
+
+    assert here.ok.sum() > 30
+    ok = here.ok
+    assert np.abs(here.jac_pixel[ok] - pixel[ok]).max() < 1e-6 * np.abs(pixel[ok]).max()
+    assert np.abs(here.jac_attitude[ok] - angles[ok]).max() < 1e-6 * np.abs(angles[ok]).max()
+
+
 def test_a_pose_table_places_each_row_with_its_own_pose():
     rng = np.random.default_rng(22)
     poses = [VehicleAttitude(*rng.uniform(-9, 9, 2), rng.uniform(5, 30),
