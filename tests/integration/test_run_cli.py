@@ -80,3 +80,21 @@ def test_ctrl_c_stops_the_run_with_its_summary() -> None:
     assert "FAILED: interrupted in" in out
     assert "faults:" in out
     assert "Traceback" not in err
+
+
+def test_a_seed_flies_the_same_mission_in_any_process() -> None:
+    # Bit for bit: every phase change, estimate and error line, whatever the interpreter's
+    # hash seed (only the wall-clock figures of the summary's first line may differ).
+    import os
+
+    outputs = []
+    for hash_seed in ("1", "2"):
+        done = subprocess.run(
+            [sys.executable, "-m", "alligatr.cli", "run", MISSION, "--seed", "4",
+             "--detection-failure", "0.3", "--false-positive", "0.05"], cwd=ROOT,
+            capture_output=True, text=True, timeout=120, check=False,
+            env={**os.environ, "PYTHONHASHSEED": hash_seed})
+        lines = done.stdout.splitlines()
+        outputs.append([line for line in lines if "simulated in" not in line])
+    assert outputs[0] == outputs[1]
+    assert len(outputs[0]) > 10
