@@ -133,7 +133,6 @@ class Engine:
         self._tick_faults: list[str] = []
         self._tick_changes: list[Change] = []
         self._started_motion = False
-        self._drone: DroneState | None = None
         self.machine = PhaseMachine(mission, self._exit, self._enter)
         self._arm_phase(mission.initial)
 
@@ -175,7 +174,6 @@ class Engine:
         if why:
             return Decision(now, self.phase, None, suspended=why)
         assert state is not None
-        self._drone = state.drone()
         self.decide(self.snapshot(now, state), fresh=True)
         setpoint = self._setpoint(now, state)
         return Decision(now, self.phase, setpoint, tuple(self._tick_changes),
@@ -339,14 +337,3 @@ class Engine:
         values["phase.elapsed"] = now - self._phase_since
         values["mission.elapsed"] = self.mission_elapsed_s
         return Snapshot(now, values, stamps)
-
-    def drone(self) -> DroneState | None:
-        """The drone's state at the last tick that ran."""
-        return self._drone
-
-
-def describe_setpoint(sp: Setpoint) -> str:
-    """A setpoint in one short line."""
-    yaw = "" if sp.yaw_rad is None else f" yaw {math.degrees(sp.yaw_rad):.0f} deg"
-    return f"({sp.x_m:.1f}, {sp.y_m:.1f}, {sp.z_m:.1f}) m{yaw}"
-
