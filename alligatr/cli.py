@@ -79,7 +79,8 @@ def _parser() -> argparse.ArgumentParser:
         "nothing flies by accident) the drone, the ground vehicles and the cameras are "
         "simulated, reproducibly for a seed. Prints each phase change as it happens and a "
         "summary at the end. Exit 0 when the mission completes within its time limit with all "
-        "its data, 1 when it does not (or the mission is invalid), 2 for a usage error.")
+        "its data, 1 when it does not (or the mission is invalid), 2 for a usage error, 130 when "
+        "interrupted with Ctrl-C (after the summary).")
     r.add_argument("file", metavar="MISSION", help="a mission file (.yaml)")
     r.add_argument("--vehicle", default="mock", metavar="NAME",
                    help="the vehicle plugin (default: mock)")
