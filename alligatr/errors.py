@@ -157,3 +157,17 @@ class PluginError(AlligatrError):
 
 class VehicleError(AlligatrError):
     """A vehicle refused or failed a request; the message says what was asked and the answer."""
+
+
+#: How long a fault's one-line description may be in a run's log.
+FAULT_TEXT_LIMIT = 160
+
+
+def describe_exception(exc: BaseException, limit: int = 200) -> str:
+    """``Type: message`` on one line, cut to ``limit`` characters (for a plugin's failure)."""
+    text = " ".join(str(exc).split())
+    name = type(exc).__name__
+    # jsonschema wraps referencing's errors in a private class whose text names the real one.
+    described = text if name.startswith("_") and text else f"{name}: {text}"
+    described = described.rstrip(": ")
+    return described if len(described) <= limit else described[:limit - 3] + "..."

@@ -23,7 +23,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from alligatr.errors import Diagnostic, PluginError, Span
+from alligatr.errors import Diagnostic, PluginError, Span, describe_exception
 from alligatr.mission import schema as mschema
 from alligatr.mission.yamlsrc import Path_, SourceMap
 from alligatr.units import DIMENSIONS_BY_NAME
@@ -168,7 +168,7 @@ class Registry:
         except BaseException as exc:  # SystemExit too: a plugin must not end the command
             raise PluginError(
                 f"{_singular(info.kind)} {info.name!r} from {info.distribution} "
-                f"{info.version} failed to import: {_describe_exception(exc)}",
+                f"{info.version} failed to import: {describe_exception(exc)}",
                 kind=info.kind, name=info.name, distribution=info.distribution,
                 details=traceback.format_exc()) from exc
         try:
@@ -176,7 +176,7 @@ class Registry:
         except Exception as exc:  # an object whose attributes raise when read
             raise PluginError(
                 f"{_singular(info.kind)} {info.name!r} from {info.distribution} "
-                f"({info.value}) cannot be inspected: {_describe_exception(exc)}",
+                f"({info.value}) cannot be inspected: {describe_exception(exc)}",
                 kind=info.kind, name=info.name, distribution=info.distribution,
                 details=traceback.format_exc()) from exc
         if problem:
@@ -204,7 +204,7 @@ class Registry:
         except BaseException as exc:  # SystemExit too: a plugin must not end the command
             raise PluginError(
                 f"{_singular(info.kind)} {info.name!r} from {info.distribution} could not be "
-                f"built: {_describe_exception(exc)}", kind=info.kind, name=info.name,
+                f"built: {describe_exception(exc)}", kind=info.kind, name=info.name,
                 distribution=info.distribution, details=traceback.format_exc()) from exc
 
     def follows_focus(self, kind: str, name: str, distribution: str | None) -> bool:
@@ -304,17 +304,7 @@ def _declaration_problem(obj: object) -> str | None:
 
 
 def _unusable(exc: Exception) -> str:
-    return f"declares a params_schema that cannot be used: {_describe_exception(exc)}"
-
-
-def _describe_exception(exc: BaseException, limit: int = 200) -> str:
-    """``Type: message`` on one line, cut to ``limit`` characters."""
-    text = " ".join(str(exc).split())
-    name = type(exc).__name__
-    # jsonschema wraps referencing's errors in a private class whose text names the real one.
-    described = text if name.startswith("_") and text else f"{name}: {text}"
-    described = described.rstrip(": ")
-    return described if len(described) <= limit else described[:limit - 3] + "..."
+    return f"declares a params_schema that cannot be used: {describe_exception(exc)}"
 
 
 def _singular(kind: str) -> str:

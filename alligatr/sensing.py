@@ -29,6 +29,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from alligatr.api import Detection, Frame, Observation, VehicleAttitude
+from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception
 
 __all__ = ["Fault", "SensorPipeline", "SensorResult", "merge_detections"]
 
@@ -63,11 +64,6 @@ class SensorResult:
     detections: tuple[Detection, ...]
     observations: tuple[Observation, ...]
     faults: tuple[Fault, ...]
-
-
-def _describe(exc: BaseException, limit: int = 160) -> str:
-    text = f"{type(exc).__name__}: {exc}".replace("\n", " ")
-    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def _finite(*values: float) -> bool:
@@ -167,7 +163,8 @@ class SensorPipeline:
                 found = (plugin.detect(frame) if windows is None
                          else plugin.detect(frame, windows))
             except (Exception, SystemExit) as exc:  # a plugin's sys.exit too
-                faults.append(Fault(name, "detect", _describe(exc), frame.time_s))
+                faults.append(Fault(name, "detect", describe_exception(exc, FAULT_TEXT_LIMIT),
+                                    frame.time_s))
                 continue
             if not isinstance(found, list):
                 faults.append(Fault(name, "detect", f"returned {type(found).__name__}, not a "
@@ -234,7 +231,8 @@ class SensorPipeline:
             try:
                 results = many([(dets, frames[j][1]) for j, dets in batch], self.camera)
             except (Exception, SystemExit) as exc:
-                faults.append(Fault(name, "locate", _describe(exc), time_s))
+                faults.append(Fault(name, "locate", describe_exception(exc, FAULT_TEXT_LIMIT),
+                                    time_s))
                 continue
             if not isinstance(results, list) or len(results) != len(batch):
                 faults.append(Fault(name, "locate", "locate_frames returned "
@@ -251,7 +249,7 @@ class SensorPipeline:
         try:
             placed = plugin.locate(detections, pose, self.camera)
         except (Exception, SystemExit) as exc:  # a plugin's sys.exit too
-            return [], [Fault(name, "locate", _describe(exc), time_s)]
+            return [], [Fault(name, "locate", describe_exception(exc, FAULT_TEXT_LIMIT), time_s)]
         return self._checked(name, placed, time_s)
 
     @staticmethod

@@ -34,6 +34,7 @@ from typing import Any
 from alligatr.api import DroneState, MotionContext, Setpoint, TargetView, VehicleState
 from alligatr.engine.machine import PhaseMachine
 from alligatr.engine.vote import PhaseVote
+from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception
 from alligatr.mission.guards import Decision as _Decide
 from alligatr.mission.guards import GuardState, Snapshot, compile_decision
 from alligatr.mission.model import Mission, Transition
@@ -99,11 +100,6 @@ def _finite_setpoint(sp: Any) -> bool:
         return False
 
 
-def _describe(exc: BaseException) -> str:
-    text = f"{type(exc).__name__}: {exc}".replace("\n", " ")
-    return text if len(text) <= 160 else text[:157] + "..."
-
-
 class Engine:
     """Flies a mission: guards, vote, machine, motion primitives, clamp.
 
@@ -122,8 +118,8 @@ class Engine:
         self.faults: Counter[str] = Counter()
         self.changes: list[Change] = []
         self._guard_states: list[GuardState] = []
-        self._decision: _Decide = compile_decision(())
-        self._fresh_decision: _Decide = self._decision
+        self._decision: _Decide
+        self._fresh_decision: _Decide
         self._transitions: tuple[Transition, ...] = ()
         self._phase_since = 0.0
         self._start: float | None = None
@@ -290,7 +286,7 @@ class Engine:
 
     def _fault(self, plugin: str, stage: str, exc: BaseException) -> None:
         self.faults[plugin] += 1
-        self._tick_faults.append(f"{plugin}.{stage}: {_describe(exc)}")
+        self._tick_faults.append(f"{plugin}.{stage}: {describe_exception(exc, FAULT_TEXT_LIMIT)}")
 
     # -- the snapshot
 

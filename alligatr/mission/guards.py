@@ -323,7 +323,7 @@ class _Code:
 
 
 def _stamp_is_fresh(stamp: object, now: float, bound: float) -> bool:
-    """The slow path of a staleness check: a stamp that is not a float."""
+    """Whether ``stamp`` is at most ``bound`` before ``now`` (false for NaN, text, None)."""
     if isinstance(stamp, bool) or not isinstance(stamp, numbers.Real):
         return False
     return now - float(stamp) <= bound
@@ -337,12 +337,12 @@ def _as_number(v: object) -> Value:
     return f if math.isfinite(f) else None
 
 
-def _safe_divide(a: float, b: float) -> float:
+def _divide(a: float, b: float) -> float:
     return a / b if b != 0 else math.nan
 
 
 _GENERATED_GLOBALS: dict[str, object] = {
-    "__builtins__": {}, "_fresh": _stamp_is_fresh, "_num": _as_number, "_div": _safe_divide,
+    "__builtins__": {}, "_fresh": _stamp_is_fresh, "_num": _as_number, "_div": _divide,
     "abs": abs, "min": min, "max": max, "type": type, "float": float}
 
 Decision = Callable[[Snapshot, Sequence[GuardState]], "int | None"]
@@ -1114,13 +1114,7 @@ def _reader(name: str, gtype: GType, stale_after_s: float | None) -> Evaluator:
     """
     boolean = isinstance(gtype, BoolType)
     isfinite = math.isfinite
-    Real = numbers.Real
-
-    def number(v: object) -> Value:
-        if isinstance(v, bool) or not isinstance(v, Real):
-            return None
-        f = float(v)
-        return f if isfinite(f) else None
+    number = _as_number
 
     # Four specialised closures (boolean or number, staleness or not), each with the common
     # case inline: this runs for every read of every guard on every tick.
@@ -1138,19 +1132,13 @@ def _reader(name: str, gtype: GType, stale_after_s: float | None) -> Evaluator:
             return number(v)
         return read_number
     bound = stale_after_s
-
-    def fresh(s: Snapshot) -> bool:
-        stamp: object = s.stamps.get(name)
-        if type(stamp) is float:
-            return s.time_s - stamp <= bound  # false for NaN too
-        if isinstance(stamp, bool) or not isinstance(stamp, Real):
-            return False
-        return s.time_s - float(stamp) <= bound
+    fresh = _stamp_is_fresh  # the slow path, for a stamp that is not a float
 
     if boolean:
         def read_fresh_bool(s: Snapshot) -> Value:
             stamp = s.stamps.get(name)
-            if not (s.time_s - stamp <= bound if type(stamp) is float else fresh(s)):
+            if not (s.time_s - stamp <= bound if type(stamp) is float
+                    else fresh(stamp, s.time_s, bound)):
                 return None
             v = s.values.get(name)
             return v if v is True or v is False else None
@@ -1158,7 +1146,8 @@ def _reader(name: str, gtype: GType, stale_after_s: float | None) -> Evaluator:
 
     def read_fresh_number(s: Snapshot) -> Value:
         stamp = s.stamps.get(name)
-        if not (s.time_s - stamp <= bound if type(stamp) is float else fresh(s)):
+        if not (s.time_s - stamp <= bound if type(stamp) is float
+                else fresh(stamp, s.time_s, bound)):
             return None
         v = s.values.get(name)
         if type(v) is float:
@@ -1170,10 +1159,6 @@ def _reader(name: str, gtype: GType, stale_after_s: float | None) -> Evaluator:
 def _a(gtype: GType) -> str:
     text = str(gtype)
     return ("an " if text[0] in "aeiou" else "a ") + text
-
-
-def _divide(a: float, b: float) -> float:
-    return a / b if b != 0 else math.nan
 
 
 def _const(gtype: GType, value: Value, offset: int, logic: Logic | None = None) -> _Node:
