@@ -19,9 +19,11 @@ The tracker sits between the localizers and the engine (``docs/architecture.md``
   the gate of the first mean: the linear-loss solution of :mod:`alligatr.estimation`'s
   stationary model, in plain Python, because it runs for every target on every planner tick.
 - **Motion.** Speed is the slope of a weighted straight-line fit to the last ``speed_window_s``
-  of observations (of markers only, when there are enough of them); ``stopped`` (speed under
-  ``stopped_below_mps`` for ``hysteresis_s``) and ``moving`` (over ``moving_above_mps`` for
-  ``hysteresis_s``) switch with hysteresis, and neither holds while the target is lost
+  of observations (of markers only, when there are enough of them), made only on at least six
+  spanning half that window (the speed is unknown otherwise, and the states hold); ``stopped``
+  (speed under ``stopped_below_mps`` for ``hysteresis_s``) and ``moving`` (over
+  ``moving_above_mps`` for ``hysteresis_s``) switch with hysteresis, and neither holds while
+  the target is lost
   (``lost_after_s`` without an observation).
 - **Data.** While the current phase collects data of a kind for some targets with a sensor,
   each planner tick in which a target was observed by that sensor adds the tick's length to
@@ -46,7 +48,7 @@ __all__ = ["Track", "Tracker", "TrackerSettings"]
 
 KINDS = ("coarse", "fine", "joint")
 #: With at least this many marker observations in the speed window, the fit uses only them.
-_MIN_MARKED_FOR_SPEED = 6
+_MIN_FIT_OBSERVATIONS = 6
 
 
 @dataclass(frozen=True)
@@ -87,7 +89,7 @@ class TrackerSettings:
     confirm_hits: int = 6
     confirm_window_s: float = 1.0
     ignore_radius_m: float = 2.0
-    speed_window_s: float = 2.0
+    speed_window_s: float = 4.0
     stopped_below_mps: float = 0.2
     moving_above_mps: float = 0.5
     hysteresis_s: float = 1.0
@@ -156,7 +158,8 @@ class Track:
         last_seen_s: When it was last observed.
         x_m, y_m: The smoothed position (None before the first observation).
         covariance_m2: Its covariance (xx, xy, yy).
-        vx_mps, vy_mps: The fitted velocity.
+        vx_mps, vy_mps: The fitted velocity (the last reliable fit's).
+        speed_known: The last fit was reliable: enough observations over enough time.
         stopped, moving: With hysteresis; both false while lost.
         data_s: Seconds of data gathered, by kind.
         collected: The observations gathered, by kind: the data package.
@@ -173,6 +176,7 @@ class Track:
     covariance_m2: tuple[float, float, float] = (math.inf, 0.0, math.inf)
     vx_mps: float = 0.0
     vy_mps: float = 0.0
+    speed_known: bool = False
     stopped: bool = False
     moving: bool = False
     data_s: dict[str, float] = field(default_factory=lambda: dict.fromkeys(KINDS, 0.0))
@@ -296,6 +300,7 @@ class Tracker:
 
     def _swap(self, into: Track, other: Track) -> None:
         for attr in ("seen", "last_seen_s", "x_m", "y_m", "covariance_m2", "vx_mps", "vy_mps",
+                     "speed_known",
                      "stopped", "moving", "_obs", "_slow_since", "_fast_since",
                      "_estimate_time", "last_by_sensor", "last_marker_by_sensor"):
             mine, theirs = getattr(into, attr), getattr(other, attr)
@@ -434,9 +439,17 @@ class Tracker:
         # One kind of observation for the fit: a marker's point is scaled by the marker, a
         # blob's by the altimeter, whose bias moves it as the drone moves round the target,
         # which a mix of the two would read as the target's own motion.
-        fit = _velocity(marked if len(marked) >= _MIN_MARKED_FOR_SPEED else recent)
-        if fit is not None:
-            track.vx_mps, track.vy_mps = fit
+        fit = _velocity(marked if len(marked) >= _MIN_FIT_OBSERVATIONS else recent,
+                        0.5 * s.speed_window_s)
+        if fit is None:
+            # Too few observations, or too short a span, to tell a speed from the noise (three
+            # points a frame apart differ by metres per second): the speed is unknown, and
+            # stopped and moving keep their values until a fit can change them.
+            track.speed_known = False
+            track._slow_since = track._fast_since = None
+            return
+        track.vx_mps, track.vy_mps = fit
+        track.speed_known = True
         speed = track.speed_mps
         if speed < s.stopped_below_mps:
             track._fast_since = None
@@ -530,7 +543,7 @@ class Tracker:
             accuracy = track.accuracy_m
             if accuracy is not None:
                 out["accuracy"] = accuracy
-        if track.seen and not lost:
+        if track.seen and not lost and track.speed_known:
             out["speed"] = track.speed_mps
         return out
 
@@ -552,9 +565,13 @@ def _weighted_mean(obs: Sequence[_Obs]) -> tuple[float, float, tuple[float, floa
     return x, y, (c / det, -b / det, a / det)
 
 
-def _velocity(obs: Sequence[_Obs]) -> tuple[float, float] | None:
-    """The slope of a weighted straight-line fit of position on time, or None."""
-    if len(obs) < 3:
+def _velocity(obs: Sequence[_Obs], min_span_s: float) -> tuple[float, float] | None:
+    """The slope of a weighted straight-line fit of position on time.
+
+    None with fewer than :data:`_MIN_FIT_OBSERVATIONS` observations or a span under
+    ``min_span_s``: too little to fit a speed on.
+    """
+    if len(obs) < _MIN_FIT_OBSERVATIONS or obs[-1].t - obs[0].t < min_span_s:
         return None
     sw = st = stt = sx = sy = stx = sty = 0.0
     t0 = obs[0].t

@@ -35,6 +35,15 @@ JointStage = Literal["rise", "spin", "descend"]
 # Joint's rise counts as done within this height of the top of the band: the band is metres
 # deep and the autopilot's altitude hold wanders by decimetres, so 1 m is reached but tight.
 _VERTICAL_TOLERANCE_M = 1.0
+
+# Joint's yaw: the yaws tried over the half turn (3 degrees apart) before a golden-section
+# search, and how close to the best altitude (or ground left) counts as equally good.
+_YAW_STEPS = 60
+_YAW_TOLERANCE_M = 0.5
+# Joint's descent: the share of climb_step it comes down by on a tick with every target in view.
+_SETTLE_SHARE = 0.2
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+_GOLDEN_ITERATIONS = 12
 # A lawnmower with more legs than this comes from a broken sensor (a near-zero field of view),
 # not from a real field; refusing it keeps a bad camera from building millions of waypoints.
 _MAX_LEGS = 10_000
@@ -176,6 +185,26 @@ def _leg_count(field: Field, spacing_m: float) -> float:
 
 def _legs(count: float) -> str:
     return "infinitely many" if math.isinf(count) else str(int(count))
+
+
+def _image_spread(points: Sequence[XY], yaw_rad: float) -> tuple[float, float]:
+    """The half-sizes along image x and y of the points' bounding box at ``yaw_rad``."""
+    cos_y, sin_y = math.cos(yaw_rad), math.sin(yaw_rad)
+    x0, y0 = points[0]
+    lo_a = hi_a = x0 * cos_y + y0 * sin_y
+    lo_b = hi_b = -x0 * sin_y + y0 * cos_y
+    for x, y in points[1:]:
+        a = x * cos_y + y * sin_y
+        b = -x * sin_y + y * cos_y
+        if a < lo_a:
+            lo_a = a
+        elif a > hi_a:
+            hi_a = a
+        if b < lo_b:
+            lo_b = b
+        elif b > hi_b:
+            hi_b = b
+    return (hi_a - lo_a) / 2.0, (hi_b - lo_b) / 2.0
 
 
 def _image_extents(points: Sequence[XY], yaw_rad: float) -> tuple[XY, float, float]:
@@ -560,6 +589,11 @@ class Orbit(_Motion):
     Without an estimate the drone holds its position and ``theta`` is forgotten, to be taken
     again from the drone's bearing when the estimate returns.
 
+    With ``facing: target`` (the default) the nose points at the target, which puts it on the
+    cameras' wide image axis (image x is body x): from 40 ft on a 15 ft circle the target is
+    20 degrees off nadir, inside a 67 degree short side only with little room for the bank
+    and an altimeter that reads high (one that reads 6 m high puts it 36 degrees off nadir).
+
     Attributes:
         theta_rad: The angle on the circle, from east, counter-clockwise, in [-pi, pi); None
             while there is no estimate to circle.
@@ -574,6 +608,9 @@ class Orbit(_Motion):
         "altitude": _quantity("length", "Altitude of the circle.", above=0.0),
         "direction": {"enum": ["ccw", "cw"], "default": "ccw",
                       "description": "ccw: counter-clockwise seen from above; cw: clockwise."},
+        "facing": {"enum": ["target", "fixed"], "default": "target",
+                   "description": "target: the nose points at the target; fixed: the heading "
+                                  "is left as it is."},
     }, "radius", "speed", "altitude")
     _entry_point = "orbit"
 
@@ -584,6 +621,7 @@ class Orbit(_Motion):
         self._altitude_m = float(params["altitude"])
         sign = 1.0 if params.get("direction", "ccw") == "ccw" else -1.0
         self._rate_radps = sign * self._speed_mps / self._radius_m
+        self._facing = params.get("facing", "target") == "target"
         self._theta_rad: float | None = None
 
     @property
@@ -621,9 +659,11 @@ class Orbit(_Motion):
             self._theta_rad = self._bearing(ctx, centre)
         else:
             self._theta_rad = wrap_angle(self._theta_rad + self._rate_radps * dt_s)
-        return Setpoint(centre[0] + self._radius_m * math.cos(self._theta_rad),
-                        centre[1] + self._radius_m * math.sin(self._theta_rad),
-                        self._altitude_m, speed_mps=self._speed_mps)
+        x = centre[0] + self._radius_m * math.cos(self._theta_rad)
+        y = centre[1] + self._radius_m * math.sin(self._theta_rad)
+        yaw = (math.atan2(centre[1] - ctx.drone.y_m, centre[0] - ctx.drone.x_m)
+               if self._facing else None)
+        return Setpoint(x, y, self._altitude_m, yaw_rad=yaw, speed_mps=self._speed_mps)
 
 
 class Joint(_Motion):
@@ -631,18 +671,21 @@ class Joint(_Motion):
 
     Stages (report 2.3.4), in ``stage``:
 
-    - ``rise``: to the top of the band over the centre of the estimates, yawed so the
-      footprint's long axis lies along the line between the two estimates farthest apart.
+    - ``rise``: to the top of the band over the centre of the estimates, at the yaw from
+      which the footprint holds them all lowest (not always the long axis along the line
+      between them: towards the diagonal is lower, see :meth:`_fitted_yaw`).
       Once there (within ``tolerance`` horizontally and 1 m vertically), ``descend`` if every
       estimated target is in view, else ``spin``.
     - ``spin``: turn at ``yaw_rate``, counter-clockwise, until every estimated target is in
       view, then ``descend``.
     - ``descend``: to the lowest altitude, within the band, at which every estimate with
-      ``margin`` of ground around it lies inside the footprint at the aligned yaw; stays. A
+      ``margin`` of ground around it lies inside the footprint at that yaw; stays. A
       tick on which some target is out of view raises that altitude by ``climb_step`` (an
       altimeter that reads high puts the camera lower than the drone believes, and a target
-      may have driven off), down again by the same once all are back in view; at the top of
-      the band with a target still out of view for ``patience``, ``spin`` again.
+      may have driven off), and a tick with all in view lowers it by a fifth of that (a
+      footprint that lost a target once will again, so it comes back down slowly); at the
+      top of the band with some target unseen for ``patience`` (seen now and then is enough:
+      near the edge of the footprint a target flickers), ``spin`` again.
 
     The centre is that of the estimates' bounding box in the image frame, which for two
     targets is their midpoint. With fewer than two estimates, hover at the top of the band
@@ -680,7 +723,7 @@ class Joint(_Motion):
         self._stage: JointStage = "rise"
         self._spin_yaw_rad = 0.0
         self._extra_m = 0.0
-        self._missing_s = 0.0
+        self._unseen_s: dict[str, float] = {}
 
     @property
     def stage(self) -> JointStage:
@@ -690,7 +733,7 @@ class Joint(_Motion):
     def _reset(self, ctx: MotionContext) -> None:
         self._stage = "rise"
         self._extra_m = 0.0
-        self._missing_s = 0.0
+        self._unseen_s = {}
 
     def _setpoint(self, ctx: MotionContext, dt_s: float) -> Setpoint:
         field = ctx.field
@@ -701,7 +744,7 @@ class Joint(_Motion):
             x, y = points[0] if points else field.center_m
             return Setpoint(x, y, top_m)
         sensor = self._sensor(ctx)
-        yaw_rad = self._aligned_yaw(points, sensor, ctx.drone.yaw_rad)
+        yaw_rad = self._fitted_yaw(points, sensor, top_m, ctx.drone.yaw_rad)
         centre, half_x_m, half_y_m = _image_extents(points, yaw_rad)
         all_in_view = all(in_view for _, in_view in seen)
         if self._stage == "rise":
@@ -712,7 +755,7 @@ class Joint(_Motion):
         elif self._stage == "spin":
             if all_in_view:
                 self._stage = "descend"
-                self._missing_s = 0.0
+                self._unseen_s = {}
             else:
                 self._spin_yaw_rad = wrap_angle(self._spin_yaw_rad + self._yaw_rate_radps * dt_s)
         if self._stage == "spin":
@@ -723,36 +766,74 @@ class Joint(_Motion):
         # axis needs the estimates' half-spread plus the margin, so the higher need wins.
         tan_x, tan_y = (math.tan(f / 2.0) for f in sensor.fov_rad)
         need_m = max((half_x_m + self._margin_m) / tan_x, (half_y_m + self._margin_m) / tan_y)
+        unseen = self._unseen_s
+        for name, view in ctx.targets.items():
+            if view.has_estimate:
+                unseen[name] = 0.0 if view.in_view else unseen.get(name, 0.0) + dt_s
         if all_in_view:
-            self._extra_m = max(0.0, self._extra_m - self._climb_step_m)
-            self._missing_s = 0.0
+            self._extra_m = max(0.0, self._extra_m - _SETTLE_SHARE * self._climb_step_m)
         else:
             self._extra_m += self._climb_step_m
-            if need_m + self._extra_m >= top_m:
-                self._missing_s += dt_s
-                if self._missing_s >= self._patience_s:
-                    self._stage, self._spin_yaw_rad = "spin", yaw_rad
-                    self._extra_m = self._missing_s = 0.0
-                    return Setpoint(*centre, top_m, yaw_rad=yaw_rad)
+            if (need_m + self._extra_m >= top_m
+                    and max(unseen.values(), default=0.0) >= self._patience_s):
+                self._stage, self._spin_yaw_rad = "spin", yaw_rad
+                self._extra_m = 0.0
+                self._unseen_s = {}
+                return Setpoint(*centre, top_m, yaw_rad=yaw_rad)
         self._extra_m = min(self._extra_m, max(0.0, top_m - need_m))
         altitude_m = min(max(need_m + self._extra_m, field.altitude_min_m), top_m)
         return Setpoint(*centre, altitude_m, yaw_rad=yaw_rad)
 
-    @staticmethod
-    def _aligned_yaw(points: Sequence[XY], sensor: Sensor, current_rad: float) -> float:
-        """The yaw that lays the footprint's long axis along the line of the farthest pair.
+    def _fitted_yaw(self, points: Sequence[XY], sensor: Sensor, top_m: float,
+                    current_rad: float) -> float:
+        """The yaw from which the footprint holds every estimate, with margin, lowest.
 
-        Of the two opposite yaws that do, the one nearer ``current_rad``: the footprint is
-        symmetric, so turning the far way round would gain nothing.
+        The footprint's half-sizes grow with altitude by the tangents of the half fields of
+        view, so at each yaw the need is the higher of the two axes' ``(half-spread + margin)
+        / tangent``. Laying two targets along the long axis is not the best: turning the line
+        towards the diagonal uses the short axis too, and brings the drone lower (for 20 m
+        apart and a 3 m margin on the primary camera, about 21 degrees off the long axis and
+        5 % lower). When no yaw fits them below the top of the band, the one that leaves the
+        most ground around them at the top: two targets too far apart for the long axis often
+        fit along the diagonal. A grid of :data:`_YAW_STEPS` over the half turn (the footprint
+        is symmetric), then a golden-section search within a step of the chosen grid point: of the
+        grid's local optima within :data:`_YAW_TOLERANCE_M` of the best, the one nearest the
+        drone's heading, so noisy estimates never flip it between mirror-image optima.
         """
-        a, b = max(((p, q) for i, p in enumerate(points) for q in points[i + 1:]),
-                   key=lambda pq: math.dist(*pq))
-        line_rad = math.atan2(b[1] - a[1], b[0] - a[0])
-        along_x_m, along_y_m = sensor.footprint_m(1.0)
-        yaw_rad = line_rad if along_x_m >= along_y_m else line_rad + math.pi / 2.0
+        tan_x, tan_y = (math.tan(f / 2.0) for f in sensor.fov_rad)
+        margin_m = self._margin_m
+
+        def need(yaw_rad: float) -> float:
+            half_x, half_y = _image_spread(points, yaw_rad)
+            return max((half_x + margin_m) / tan_x, (half_y + margin_m) / tan_y)
+
+        def crowding(yaw_rad: float) -> float:  # minus the ground left at the top
+            half_x, half_y = _image_spread(points, yaw_rad)
+            return -min(top_m * tan_x - half_x, top_m * tan_y - half_y)
+
+        step = math.pi / _YAW_STEPS
+        grid = [k * step for k in range(_YAW_STEPS)]
+        values = [need(y) for y in grid]
+        cost = need
+        if min(values) > top_m:
+            cost = crowding
+            values = [crowding(y) for y in grid]
+        best = min(values)
+        n = len(values)
+        k = min((k for k, v in enumerate(values) if v <= best + _YAW_TOLERANCE_M
+                 and v <= values[k - 1] and v <= values[(k + 1) % n]),
+                key=lambda k: abs(wrap_angle(2.0 * (grid[k] - current_rad))))
+        lo, hi = grid[k] - step, grid[k] + step
+        for _ in range(_GOLDEN_ITERATIONS):
+            a, b = hi - _GOLDEN * (hi - lo), lo + _GOLDEN * (hi - lo)
+            if cost(a) <= cost(b):
+                hi = b
+            else:
+                lo = a
+        yaw_rad = wrap_angle((lo + hi) / 2.0)
         if abs(wrap_angle(yaw_rad - current_rad)) > math.pi / 2.0:
-            yaw_rad += math.pi
-        return wrap_angle(yaw_rad)
+            yaw_rad = wrap_angle(yaw_rad + math.pi)
+        return yaw_rad
 
 
 class ReturnHome(_Motion):

@@ -29,6 +29,7 @@ from alligatr.motions.builtin import (
     Trail,
 )
 from alligatr.safety import FENCE_MARGIN_M, clamp, reachable_xy
+from alligatr.sim.drone import SimDrone
 from alligatr.validation import validate_text
 
 FT = 0.3048
@@ -354,14 +355,14 @@ def test_hold_hovers_directly_over_the_estimate_ignoring_velocity() -> None:
 # --- orbit ---------------------------------------------------------------------------------
 
 
-def orbit(direction: str = "ccw") -> Orbit:
+def orbit(direction: str = "ccw", **params: str) -> Orbit:
     built: Orbit = build(Orbit, radius="5 m", speed="2 m/s", altitude="40 ft",
-                         direction=direction)
+                         direction=direction, **params)
     return built
 
 
 def test_orbit_starts_at_the_drones_bearing_from_the_estimate() -> None:
-    motion = orbit()
+    motion = orbit(facing="fixed")
     motion.start(focused((20.0, 20.0), at=(20.0, 30.0, TOP)))
 
     sp = motion.step(focused((20.0, 20.0), at=(20.0, 30.0, TOP)))
@@ -370,6 +371,46 @@ def test_orbit_starts_at_the_drones_bearing_from_the_estimate() -> None:
     assert (sp.x_m, sp.y_m, sp.z_m) == pytest.approx((20.0, 25.0, 40 * FT))
     assert sp.speed_mps == pytest.approx(2.0)
     assert sp.yaw_rad is None
+
+
+def test_orbit_points_the_nose_at_the_target() -> None:
+    # Drone north-east of the target: the nose points south-west, at it.
+    motion = orbit()
+
+    sp = motion.step(focused((20.0, 20.0), at=(23.0, 24.0, TOP)))
+
+    assert sp.yaw_rad == pytest.approx(math.atan2(-4.0, -3.0))
+
+
+def test_orbit_keeps_the_target_on_the_wide_image_axis_with_a_biased_altimeter() -> None:
+    # An altimeter 6 m high: the camera is 6.2 m up, not 12.2 m. Nose on the target, the
+    # target stays in the primary camera's view all the way round the circle; with the
+    # heading fixed, it leaves the 67 degree side for part of it.
+    def share_in_view(facing: str) -> float:
+        motion = build(Orbit, radius="15 ft", speed="2 m/s", altitude="40 ft", facing=facing)
+        drone = SimDrone((20.0, 24.6))
+        drone.arm()
+        drone.command(Setpoint(20.0, 24.6, 40 * FT))
+        drone.step(20.0)
+        half_x, half_y = (f / 2 for f in PRIMARY.fov_rad)
+        inside = total = 0
+        for k in range(60):
+            x, y, z = drone.position
+            drone.command(motion.step(focused((20.0, 20.0), 0.5 * k, at=(x, y, z))))
+            drone.step(0.5)
+            x, y, _ = drone.position
+            yaw = drone.yaw_rad
+            dx, dy = 20.0 - x, 20.0 - y
+            along, across = dx * math.cos(yaw) + dy * math.sin(yaw), \
+                -dx * math.sin(yaw) + dy * math.cos(yaw)
+            height = 40 * FT - 6.0
+            total += 1
+            inside += (abs(math.atan2(along, height)) < half_x
+                       and abs(math.atan2(across, height)) < half_y)
+        return inside / total
+
+    assert share_in_view("target") == 1.0
+    assert share_in_view("fixed") < 0.8
 
 
 @pytest.mark.parametrize(("direction", "sign"), [("ccw", 1.0), ("cw", -1.0)])
@@ -436,23 +477,56 @@ def pair(*, in_view: bool, points: Sequence[tuple[float, float]] = PAIR) -> list
     return [target(f"rgv_{i}", xy, in_view=in_view) for i, xy in enumerate(points)]
 
 
-def test_joint_rises_to_the_top_over_the_midpoint_with_the_long_axis_along_the_line() -> None:
+def need_m(points: Sequence[tuple[float, float]], yaw_rad: float, sensor: Sensor = PRIMARY,
+           margin_m: float = 3.0) -> float:
+    """The lowest altitude from which a camera yawed ``yaw_rad`` holds ``points`` with margin."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    a = [x * c + y * s for x, y in points]
+    b = [-x * s + y * c for x, y in points]
+    tan_x, tan_y = (math.tan(f / 2) for f in sensor.fov_rad)
+    return max(((max(a) - min(a)) / 2 + margin_m) / tan_x,
+               ((max(b) - min(b)) / 2 + margin_m) / tan_y)
+
+
+def test_joint_rises_to_the_top_over_the_midpoint_at_the_yaw_that_fits_them_lowest() -> None:
+    # 20 m apart along x: the long axis along the line needs 10.5 m; turned about 21 degrees
+    # towards the diagonal, the short axis takes some of the spread and 9.98 m will do.
     joint = build(Joint, sensor="primary")
 
     sp = joint.step(context(at=(0.0, 0.0, BOTTOM), targets=pair(in_view=False)))
 
     assert joint.stage == "rise"
     assert (sp.x_m, sp.y_m, sp.z_m) == pytest.approx((20.0, 20.0, TOP))
-    assert sp.yaw_rad == pytest.approx(0.0)
+    assert sp.yaw_rad is not None
+    best = min(need_m(PAIR, math.radians(k / 10)) for k in range(1800))
+    assert need_m(PAIR, sp.yaw_rad) <= best + 1e-3
+    assert need_m(PAIR, sp.yaw_rad) < need_m(PAIR, 0.0) - 0.4
+    assert 15.0 < abs(math.degrees(wrap_angle(2 * sp.yaw_rad))) / 2 < 25.0
 
 
-def test_joint_keeps_the_aligned_yaw_nearest_the_drones_heading() -> None:
+def test_joint_of_the_two_mirror_image_yaws_takes_the_one_nearer_the_heading() -> None:
+    for heading in (0.3, -0.3, 3.0, -3.0):
+        sp = build(Joint, sensor="primary").step(
+            context(at=(0.0, 0.0, BOTTOM), yaw=heading, targets=pair(in_view=False)))
+
+        assert sp.yaw_rad is not None
+        assert abs(wrap_angle(sp.yaw_rad - heading)) < math.radians(30)
+
+
+def test_joint_lays_targets_too_far_apart_for_the_long_axis_along_the_diagonal() -> None:
+    # 41 m apart: more than the footprint's 45.2 m long side less two margins at the top,
+    # less than its 51.2 m diagonal. The yaw leaves ground on both axes.
+    points = [(2.0, 22.0), (43.0, 22.0)]
     joint = build(Joint, sensor="primary")
 
-    sp = joint.step(context(at=(0.0, 0.0, BOTTOM), yaw=3.0, targets=pair(in_view=False)))
+    sp = joint.step(context(at=(0.0, 0.0, BOTTOM), targets=pair(in_view=False, points=points)))
 
     assert sp.yaw_rad is not None
-    assert abs(wrap_angle(sp.yaw_rad - math.pi)) == pytest.approx(0.0, abs=1e-9)
+    assert need_m(points, 0.0) > TOP
+    half_x, half_y = (f / 2 for f in PRIMARY.footprint_m(TOP))
+    spare = min(min(half_x - abs(a), half_y - abs(b))
+                for a, b in (in_image(p, sp, PRIMARY) for p in points))
+    assert spare > 1.0
 
 
 def test_joint_descends_at_the_top_when_both_targets_are_in_view() -> None:
@@ -546,7 +620,7 @@ def test_joint_climbs_while_a_target_is_out_of_view_and_spins_again_at_the_top()
     heights = [joint.step(context(1.0 + 0.5 * k, at=over, targets=lost)).z_m for k in range(3)]
     assert heights == pytest.approx([low.z_m + 1.0, low.z_m + 2.0, low.z_m + 3.0])
     back = joint.step(context(2.5, at=over, targets=seen))
-    assert back.z_m == pytest.approx(low.z_m + 2.0)
+    assert back.z_m == pytest.approx(low.z_m + 3.0 - 0.2)  # down by a fifth of the step
     t = 3.0
     while joint.stage == "descend" and t < 30.0:
         sp = joint.step(context(t, at=over, targets=lost))

@@ -115,6 +115,45 @@ def test_stopped_and_moving_switch_with_hysteresis_and_lost_clears_both() -> Non
     assert "speed" not in signals
 
 
+def test_a_stopped_target_seen_for_a_moment_is_not_made_moving_by_a_short_fit() -> None:
+    # It drops out of view; three frames a tick apart come back. A line through three noisy
+    # points a frame apart reads metres per second: no fit, the speed is unknown, and it
+    # stays stopped.
+    tracker = Tracker(MISSION)
+    s = tracker.settings
+    a = tracker.tracks["rgv_a"]
+    t = _feed(tracker, 0.0, 8.0, lambda t: (11.0, 10.0), marker=1)
+    assert a.stopped
+    t += s.speed_window_s  # out of view for a while
+    tracker.add([_obs(t, 11.0, 10.0, 1), _obs(t + 1 / FPS, 11.3, 10.0, 1),
+                 _obs(t + 2 / FPS, 11.0, 10.2, 1)])
+    for k in range(5):
+        tracker.update(t + 0.1 + 0.5 * k)
+        assert a.stopped
+        assert not a.moving
+        assert "speed" not in tracker.signals("rgv_a", t + 0.1 + 0.5 * k, (0.0, 0.0))
+
+
+def test_a_stopped_target_seen_with_half_a_metre_of_noise_reads_stopped() -> None:
+    # From 45 ft with the attitude's 2 degrees of noise each point is about 0.5 m off, and half
+    # the frames are lost: the speed fit spans 4 s so that a stopped target reads under the
+    # mission's 0.2 m/s on nearly every tick, and holding that for 3 s does not take minutes.
+    tracker = Tracker(MISSION)
+    rng = random.Random(5)
+    speeds = []
+    for i in range(int(60 * FPS)):
+        t = (i + 1) / FPS
+        if rng.random() < 0.5:
+            tracker.add([_obs(t, 11.0 + rng.gauss(0, 0.5), 10.0 + rng.gauss(0, 0.5), 1,
+                              cov=((0.25, 0.0), (0.0, 0.25)))])
+        if i % 15 == 14:
+            tracker.update(t)
+            if t > 5.0:
+                speeds.append(tracker.tracks["rgv_a"].speed_mps)
+    assert sum(v < 0.2 for v in speeds) / len(speeds) > 0.97
+    assert tracker.tracks["rgv_a"].stopped
+
+
 def test_data_counts_only_the_collecting_sensor_and_joint_needs_everyone() -> None:
     tracker = Tracker(MISSION)
     coarse = MISSION.phases["coarse"].collect
