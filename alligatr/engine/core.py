@@ -107,10 +107,15 @@ class Engine:
         mission: The loaded mission.
         motions: The motion primitive of each phase, built by the registry.
         tracker: The targets.
+
+    Attributes:
+        phase: The current phase: the machine's state, copied on each entry (read on every
+            tick, so a plain attribute rather than a property chain into ``transitions``).
     """
 
     def __init__(self, mission: Mission, motions: Mapping[str, Any], tracker: Tracker) -> None:
         self.mission = mission
+        self.phase = mission.initial
         self.motions = dict(motions)
         self.tracker = tracker
         self.vote = PhaseVote(mission.planner.vote_window, mission.planner.vote_majority)
@@ -121,6 +126,7 @@ class Engine:
         self._decision: _Decide
         self._fresh_decision: _Decide
         self._transitions: tuple[Transition, ...] = ()
+        self._armed: dict[str, tuple[tuple[Transition, ...], _Decide, _Decide]] = {}
         self._phase_since = 0.0
         self._start: float | None = None
         self._now = 0.0
@@ -133,11 +139,6 @@ class Engine:
         self._arm_phase(mission.initial)
 
     # -- state
-
-    @property
-    def phase(self) -> str:
-        """The current phase."""
-        return self.machine.phase
 
     @property
     def finished(self) -> bool:
@@ -224,6 +225,7 @@ class Engine:
         self._started_motion = False
 
     def _enter(self, phase: str, t: Transition) -> None:
+        self.phase = phase
         if t.focus is not None:
             self.focus = (self.tracker.next_target(self._now) if t.focus == "next_target"
                           else t.focus)
@@ -235,11 +237,15 @@ class Engine:
         self._phase_since = self._now
 
     def _arm_phase(self, phase: str) -> None:
-        self._transitions = self.mission.transitions_from(phase)
+        armed = self._armed.get(phase)
+        if armed is None:  # each phase's transitions and decisions, looked up once
+            transitions = self.mission.transitions_from(phase)
+            guards = [t.guard for t in transitions]
+            armed = self._armed[phase] = (
+                transitions, compile_decision(guards),
+                compile_decision(guards, fresh_within_s=TELEMETRY_STALE_S))
+        self._transitions, self._decision, self._fresh_decision = armed
         self._guard_states = [t.guard.new_state() for t in self._transitions]
-        guards = [t.guard for t in self._transitions]
-        self._decision = compile_decision(guards)
-        self._fresh_decision = compile_decision(guards, fresh_within_s=TELEMETRY_STALE_S)
         self.vote.clear()
         self._started_motion = False
 

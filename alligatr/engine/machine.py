@@ -51,9 +51,14 @@ class PhaseMachine:
         self._machine = Machine(model=self.model, states=states, initial=mission.initial,
                                 auto_transitions=False, send_event=True,
                                 ignore_invalid_triggers=False, queued=False)
+        # Each transition's bound trigger, looked up once: by identity, as the engine passes
+        # the mission's own Transition objects.
+        self._triggers: dict[int, Callable[..., Any]] = {}
         for phase in mission.phases:
             for t in mission.transitions_from(phase):
-                self._machine.add_transition(trigger_name(t), t.source, t.dest)
+                name = trigger_name(t)
+                self._machine.add_transition(name, t.source, t.dest)
+                self._triggers[id(t)] = getattr(self.model, name)
 
     @property
     def phase(self) -> str:
@@ -67,7 +72,9 @@ class PhaseMachine:
             MachineError: ``transition`` does not leave the current phase (``transitions``'
                 error, re-exported here).
         """
-        trigger: Any = getattr(self.model, trigger_name(transition))
+        trigger = self._triggers.get(id(transition))
+        if trigger is None:  # an equal transition that is not the mission's own object
+            trigger = getattr(self.model, trigger_name(transition))
         trigger(transition=transition)
 
     def _left(self, event: EventData) -> None:

@@ -37,10 +37,14 @@ class PhaseVote:
 
     def propose(self, proposal: Transition | None) -> Transition | None:
         """Record this tick's proposal; the transition that now has a majority, if one does."""
-        self._history.append(proposal)
+        history = self._history
+        history.append(proposal)
         if proposal is None:
             return None
-        count = sum(1 for p in self._history if p is proposal)
+        count = 0
+        for p in history:
+            if p is proposal:
+                count += 1
         return proposal if count >= self.majority else None
 
     def clear(self) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -80,6 +81,18 @@ def test_the_machine_carries_out_declared_transitions_with_callbacks_in_order() 
         machine.fire(trail_to_coarse)
     assert machine.phase == "search"
     assert len(calls) == 2
+
+
+def test_the_machine_fires_a_copy_of_a_transition_as_the_transition_itself() -> None:
+    # Triggers are looked up by the mission's own objects; an equal copy takes the slow path.
+    machine = PhaseMachine(MISSION, lambda p, t: None, lambda p, t: None)
+    [to_search] = MISSION.phases["takeoff"].transitions
+    copy = dataclasses.replace(to_search)
+    assert copy is not to_search
+
+    machine.fire(copy)
+
+    assert machine.phase == "search"
 
 
 def test_every_transition_has_its_own_trigger() -> None:
