@@ -92,9 +92,13 @@ def _good_observation(o: object) -> bool:
         return False
     try:
         (cxx, cxy), (cyx, cyy) = o.covariance_m2
-    except (TypeError, ValueError):
+        # One test for six numbers: a sum of finite floats is finite unless it overflows
+        # (then the values are no position anyway), and any NaN or infinity makes it NaN or
+        # infinite. None, or text mixed with numbers, raises TypeError; text alone adds up
+        # to text, which math.isfinite refuses with TypeError too.
+        return math.isfinite(o.x_m + o.y_m + cxx + cxy + cyx + cyy)
+    except (TypeError, ValueError, OverflowError):
         return False
-    return _finite(o.x_m, o.y_m, cxx, cxy, cyx, cyy)
 
 
 def _reach_px(d: Detection) -> float:

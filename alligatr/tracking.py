@@ -104,23 +104,18 @@ class TrackerSettings:
         return cls(window_s=window, in_view_s=max(window, 0.5))
 
 
-@dataclass
 class _Obs:
-    """An observation reduced to what the hot path needs (plain floats)."""
+    """An observation reduced to what the hot path needs (plain floats, slots)."""
 
-    t: float
-    x: float
-    y: float
-    w11: float  # the inverse covariance
-    w12: float
-    w22: float
-    sensor: str
-    source: Observation
+    __slots__ = ("sensor", "source", "t", "w11", "w12", "w22", "weight", "x", "y")
 
-    @property
-    def weight(self) -> float:
-        """A scalar weight for the speed fit: the inverse of the mean variance."""
-        return 0.5 * (self.w11 + self.w22)
+    def __init__(self, t: float, x: float, y: float, w11: float, w12: float, w22: float,
+                 sensor: str, source: Observation) -> None:
+        self.t, self.x, self.y = t, x, y
+        self.w11, self.w12, self.w22 = w11, w12, w22  # the inverse covariance
+        self.weight = 0.5 * (w11 + w22)  # the speed fit's: the inverse of the mean variance
+        self.sensor = sensor
+        self.source = source
 
 
 #: Positions and variances no real observation has (as the estimator bounds them): beyond
