@@ -1,11 +1,11 @@
 """Whole runs of the reference mission in the simulated world: few, and slow (seconds each).
 
-Each run is made once per session (``_run`` caches it) and read by several tests. Seeds 1 and
-2 do not succeed: the time limit ends them in joint with 12 s and 1 s of the 20 s of joint data.
-Their targets end up 30 m or more apart, and the joint primitive plans on the reported
-altitude, which the mock's altimeter bias puts metres above the true one, so the footprint it
-counts on is larger than the camera's: both targets are rarely in the frame at once (seed 2
-spins at the top of the band for 80 s). The seeds here are ones that succeed.
+Each run is made once per session (``_run`` caches it) and read by several tests. Seed 2 does
+not succeed: the time limit ends it in joint with 12.5 of the 20 s of joint data. Its targets
+end up 32 m apart and the mock's altimeter reads 5.9 m high (2.4 sigma), so the camera is at
+12 m when the drone believes it is at the top of the band, 18 m: the targets fit only along
+the footprint's diagonal, at its corners, and are rarely both in the frame. The seeds here are
+ones that succeed.
 """
 
 from __future__ import annotations
@@ -118,6 +118,17 @@ def test_a_seeded_run_completes_with_all_the_data(seed: int) -> None:
     # Both targets were trailed, in some order, each as the focus of its own trail.
     foci = {c.focus for c in rec.result.changes if c.dest == "trail"}
     assert foci == {"rgv_a", "rgv_b"}
+
+
+def test_the_mission_completes_on_19_of_20_seeds_with_half_the_detections_lost() -> None:
+    # The issue's bar for the mission and the engine together: half of all detections fail
+    # and one frame in twenty shows a false blob, and still at least 19 of seeds 0 to 19
+    # reach complete with every kind of data, inside the 8 minutes.
+    mission = _mission()
+    failed = [seed for seed in range(20)
+              if not SimulatedRun(mission, RunOptions(seed=seed, detection_failure=0.5,
+                                                      false_positive=0.05)).run().success]
+    assert len(failed) <= 1, failed
 
 
 def test_a_run_is_deterministic() -> None:
