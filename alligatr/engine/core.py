@@ -126,7 +126,14 @@ class Engine:
         self._decision: _Decide
         self._fresh_decision: _Decide
         self._transitions: tuple[Transition, ...] = ()
+        # Each phase's transitions and its two generated decisions, built once, up front (as
+        # the machine is): entering a phase on a tick only looks them up.
         self._armed: dict[str, tuple[tuple[Transition, ...], _Decide, _Decide]] = {}
+        for name in mission.phases:
+            transitions = mission.transitions_from(name)
+            guards = [t.guard for t in transitions]
+            self._armed[name] = (transitions, compile_decision(guards),
+                                 compile_decision(guards, fresh_within_s=TELEMETRY_STALE_S))
         self._phase_since = 0.0
         self._start: float | None = None
         self._now = 0.0
@@ -237,14 +244,7 @@ class Engine:
         self._phase_since = self._now
 
     def _arm_phase(self, phase: str) -> None:
-        armed = self._armed.get(phase)
-        if armed is None:  # each phase's transitions and decisions, looked up once
-            transitions = self.mission.transitions_from(phase)
-            guards = [t.guard for t in transitions]
-            armed = self._armed[phase] = (
-                transitions, compile_decision(guards),
-                compile_decision(guards, fresh_within_s=TELEMETRY_STALE_S))
-        self._transitions, self._decision, self._fresh_decision = armed
+        self._transitions, self._decision, self._fresh_decision = self._armed[phase]
         self._guard_states = [t.guard.new_state() for t in self._transitions]
         self.vote.clear()
         self._started_motion = False

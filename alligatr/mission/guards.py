@@ -311,15 +311,20 @@ class _Code:
     """A guard as statements for the generated evaluator (:func:`compile_decision`).
 
     ``lines`` assign temporaries ``T<n>``; ``result`` is the guard's value (a temporary or a
-    literal); ``reads`` maps each signal read to its local ``R<n>``, whether it is boolean, and
-    its staleness bound. Every name in the text is generated here: the only things taken from
-    the mission are signal names (written as ``repr`` string literals, and only names the
-    catalogue holds) and numbers (``repr`` of finite floats).
+    literal) and ``truth`` a test that it is True; ``reads`` maps each signal read to its local
+    ``R<n>``, whether it is boolean, and its staleness bound. Lines that start with
+    :data:`_INLINE` update ``held()`` state in place of its closure; they are used only when
+    ``inlined`` (every temporal function of the guard is a ``held``), dropped otherwise.
+    Every name in the text is generated here: the only things taken from the mission are
+    signal names (written as ``repr`` string literals, and only names the catalogue holds)
+    and numbers (``repr`` of finite floats).
     """
 
     lines: tuple[str, ...]
     result: str
     reads: Mapping[str, tuple[str, bool, float | None]]
+    truth: str = ""
+    inlined: bool = False
 
 
 def _stamp_is_fresh(stamp: object, now: float, bound: float) -> bool:
@@ -340,6 +345,8 @@ def _as_number(v: object) -> Value:
 def _divide(a: float, b: float) -> float:
     return a / b if b != 0 else math.nan
 
+
+_INLINE = "@inline "
 
 _GENERATED_GLOBALS: dict[str, object] = {
     "__builtins__": {}, "_fresh": _stamp_is_fresh, "_num": _as_number, "_div": _divide,
@@ -391,9 +398,11 @@ def _generate(guards: Sequence[Guard], fresh_within_s: float | None) -> Decision
     updaters: dict[str, object] = {}
     for i, g in enumerate(guards):
         if g._updaters:
-            updaters[f"U{i}"] = g._updaters
             body.append(f"S{i} = states[{i}].slots")
-            body.append(f"for u in U{i}: u(s, S{i})")
+            if not g._code or not g._code.inlined:
+                updaters[f"U{i}"] = g._updaters
+                body.append(f"for u in U{i}: u(s, S{i})")
+
     def read(name: str) -> list[str]:
         var, boolean, bound = reads[name]
         key = repr(name)
@@ -413,30 +422,89 @@ def _generate(guards: Sequence[Guard], fresh_within_s: float | None) -> Decision
         return lines
 
     done: set[str] = set()
-    for i, g in enumerate(guards):
+
+    def evaluate(i: int, g: Guard) -> list[str]:
+        """Guard ``i``'s reads not made yet and its statements, in the function's names."""
         code = g._code
         assert code is not None
         local = {spec[0]: reads[n][0] for n, spec in code.reads.items()}
 
-        def subst(text: str, i: int = i, local: Mapping[str, str] = local) -> str:
+        def subst(text: str) -> str:
             text = re.sub(r"\bT(\d+)\b", rf"G{i}_\1", text)
             text = re.sub(r"\bR(\d+)\b", lambda m: local[m.group(0)], text)
             return re.sub(r"\bS\[", f"S{i}[", text)
-        # Each signal is read just before the first guard that needs it: a decision made by
-        # an early guard reads nothing more.
+        out = []
         for name in code.reads:
             if name not in done:
                 done.add(name)
-                body.extend(read(name))
-        body.extend(subst(line) for line in code.lines)
-        body.append(f"if {subst(code.result)} is True: return {i}")
+                out.extend(read(name))
+        for line in code.lines:
+            if line.startswith(_INLINE):
+                if code.inlined:
+                    out.append(subst(line[len(_INLINE):]))
+            else:
+                out.append(subst(line))
+        out.append(f"if {subst(code.truth)}: return {i}")
+        return out
+
+    # A guard with held() updates its state on every tick, so it is evaluated first (its
+    # test stays in its place); any other reads each signal just before the first guard that
+    # needs it, so that a decision made by an early guard reads nothing more.
+    early = {i: evaluate(i, g) for i, g in enumerate(guards) if g._code and g._code.inlined}
+    tests = {i: lines.pop() for i, lines in early.items()}
+    for lines in early.values():
+        body.extend(lines)
+    for i, g in enumerate(guards):
+        body.extend([tests[i]] if i in early else evaluate(i, g))
     body.append("return None")
+    body = _without_dead_lines(body, reads)
     source = "def decide(s, states):\n" + "".join(f"    {line}\n" for line in body)
     namespace: dict[str, object] = dict(_GENERATED_GLOBALS, **updaters)
     exec(compile(source, "<alligatr guards>", "exec"), namespace)  # only text built here (_Code)
     decide = namespace["decide"]
     decide.__doc__ = source
     return decide  # type: ignore[return-value]
+
+
+_ASSIGNED = re.compile(r"^(R\d+|G\d+_\d+|_[shc]) = ")
+_LOCAL = re.compile(r"\b(?:R\d+|G\d+_\d+|_[shc])\b")
+
+
+def _without_dead_lines(body: list[str], reads: Mapping[str, tuple[str, bool, float | None]]
+                        ) -> list[str]:
+    """``body`` less the assignments nothing after them uses.
+
+    The tests of the guards (see :func:`_truth`) read signals and comparisons directly, so
+    most three-valued temporaries are never used, and the reads of a signal only ``held()``
+    needed once its closure is inlined may go too. Then a boolean read's normalization (to
+    True, False or None) goes when every use is ``is True`` or ``is False``, which mean the
+    same of the raw value.
+    """
+    needed: set[str] = set()
+    kept: list[str] = []
+    for line in reversed(body):
+        assigned = _ASSIGNED.match(line)
+        if assigned is not None:
+            name = assigned.group(1)
+            if name not in needed:
+                continue
+            needed.discard(name)
+            needed.update(_LOCAL.findall(line[assigned.end():]))
+        else:
+            needed.update(_LOCAL.findall(line))
+        kept.append(line)
+    kept.reverse()
+    for var, boolean, _ in reads.values():
+        if not boolean:
+            continue
+        normalize = f"{var} = {var} if {var} is True or {var} is False else None"
+        if normalize not in kept:
+            continue
+        uses = [m for line in kept if line != normalize and not line.startswith(f"{var} = ")
+                for m in re.finditer(rf"\b{var}\b(?! is True\b| is False\b)", line)]
+        if not uses:
+            kept.remove(normalize)
+    return kept
 
 
 @dataclass
@@ -450,6 +518,10 @@ class _Node:
     signal: str | None = None
     logic: Logic | None = None
     code: str = ""  # the node's value in the generated evaluator: a local's name or a literal
+    # Python tests, in the generated evaluator, that the node's (three-valued) value is True
+    # and that it is False; empty: derived from ``code`` (see _truth and _falsity).
+    truth: str = ""
+    falsity: str = ""
 
 
 _UNSIGNED_NUMBER = re.compile(r"(?<![\w.])(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
@@ -577,6 +649,7 @@ class _Compiler:
         # signal reads R<n> and temporal slots S[k].
         self.lines: list[str] = []
         self.read_specs: dict[str, tuple[str, bool, float | None]] = {}
+        self.closure_updaters = False  # a temporal function the generated code cannot inline
 
     @staticmethod
     def unknown(nodes: Sequence[_Node]) -> str:
@@ -633,7 +706,8 @@ class _Compiler:
         constant = bool(node.const) if node.is_const and node.const is not None else None
         guard = Guard(self.text, frozenset(self.reads), logic, constant, node.fn,
                       tuple(self.updaters), self.cell)
-        guard._code = _Code(tuple(self.lines), node.code, dict(self.read_specs))
+        guard._code = _Code(tuple(self.lines), node.code, dict(self.read_specs), _truth(node),
+                            bool(self.updaters) and not self.closure_updaters)
         return guard
 
     # -- dispatch ------------------------------------------------------------------------
@@ -773,7 +847,14 @@ class _Compiler:
         decisive, other = ("False", "True") if isinstance(node.op, ast.And) else ("True", "False")
         code = self.tmp(f"{decisive} if ({' or '.join(f'{c} is {decisive}' for c in codes)}) "
                         f"else (None if ({self.unknown(parts)}) else {other})")
-        return _Node(BOOL, fn, parts[0].offset, logic=logic, code=code)
+        # Kleene: `a and b` is True when both are, False when either is; `or` the dual.
+        trues, falses = [_truth(p) for p in parts], [_falsity(p) for p in parts]
+        if isinstance(node.op, ast.And):
+            truth, falsity = " and ".join(trues), " or ".join(falses)
+        else:
+            truth, falsity = " or ".join(trues), " and ".join(falses)
+        return _Node(BOOL, fn, parts[0].offset, logic=logic, code=code, truth=f"({truth})",
+                     falsity=f"({falsity})")
 
     def unary(self, node: ast.UnaryOp, depth: int) -> _Node:
         inner = self.visit(node.operand, depth + 1)
@@ -788,7 +869,8 @@ class _Compiler:
             if inner.is_const:
                 return _const(BOOL, not inner.const, node.col_offset, logic=logic)
             code = self.tmp(f"None if {inner.code} is None else (not {inner.code})")
-            return _Node(BOOL, fn, node.col_offset, logic=logic, code=code)
+            return _Node(BOOL, fn, node.col_offset, logic=logic, code=code,
+                         truth=_falsity(inner), falsity=_truth(inner))
         if isinstance(node.op, (ast.USub, ast.UAdd)):
             self.expect_number(inner, "-" if isinstance(node.op, ast.USub) else "+")
             sign = -1.0 if isinstance(node.op, ast.USub) else 1.0
@@ -852,7 +934,9 @@ class _Compiler:
         codes = [p.code for p in pairs]
         code = self.tmp(f"False if ({' or '.join(f'{c} is False' for c in codes)}) else "
                         f"(None if ({self.unknown(pairs)}) else True)")
-        return _Node(BOOL, chained, operands[0].offset, logic=logic, code=code)
+        return _Node(BOOL, chained, operands[0].offset, logic=logic, code=code,
+                     truth=f"({' and '.join(_truth(p) for p in pairs)})",
+                     falsity=f"({' or '.join(_falsity(p) for p in pairs)})")
 
     def compare_pair(self, left: _Node, op: tuple[str, Callable[[Any, Any], bool]],
                      right: _Node, key: str) -> _Node:
@@ -884,7 +968,10 @@ class _Compiler:
             "atom", atom=self.atom_for(left, symbol, right, key))
         a, b = left.code, right.code
         code = self.tmp(f"None if {self.unknown([left, right])} else ({a} {symbol} {b})")
-        return _Node(BOOL, fn, left.offset, logic=logic, code=code)
+        known = " and ".join(f"{n.code} is not None" for n in (left, right) if not n.is_const)
+        return _Node(BOOL, fn, left.offset, logic=logic, code=code,
+                     truth=f"({known} and ({a} {symbol} {b}))",
+                     falsity=f"({known} and not ({a} {symbol} {b}))")
 
     def bool_compare_logic(self, left: _Node, symbol: str, right: _Node) -> Logic | None:
         """``x == true`` is x itself, ``x == false`` and ``x != true`` are not x."""
@@ -1078,6 +1165,12 @@ class _Compiler:
                     t.since = s.time_s
                 t.value = s.time_s - t.since >= hold_s
             self.updaters.append(update_held)
+            # The same update as statements of the generated evaluator (see _Code).
+            self.lines += [f"{_INLINE}_h = S[{k}]", f"{_INLINE}_c = {_truth(cond)}",
+                           f"{_INLINE}_h.since = (now if _h.since is None else _h.since) "
+                           "if _c else None",
+                           f"{_INLINE}_h.value = (now - _h.since >= {hold_s!r}) if _c else "
+                           f"(False if {_falsity(cond)} else None)"]
             # held(c, d) is true only while c is, and only once c has lasted d: the analysis
             # sees c and a warm-up of its own.
             warm = Logic("atom", atom=Atom(f"warm-up of {text}"))
@@ -1101,6 +1194,7 @@ class _Compiler:
             else:
                 t.value = False
         self.updaters.append(update_recently)
+        self.closure_updaters = True
         return _Node(BOOL, value, node.col_offset, logic=Logic("atom", atom=Atom(text)),
                      code=self.tmp(f"S[{k}].value"))
 
@@ -1168,6 +1262,20 @@ def _const(gtype: GType, value: Value, offset: int, logic: Logic | None = None) 
         logic = Logic("const", value=bool(value))
     code = repr(value) if isinstance(value, bool) or value is None else repr(float(value))
     return _Node(gtype, fn, offset, const=value, is_const=True, logic=logic, code=code)
+
+
+def _truth(n: _Node) -> str:
+    """A test that ``n`` is True, for the generated evaluator: no three-valued temporary."""
+    if n.is_const:
+        return "True" if n.const is True else "False"
+    return n.truth or f"({n.code} is True)"
+
+
+def _falsity(n: _Node) -> str:
+    """A test that ``n`` is False (not unknown)."""
+    if n.is_const:
+        return "True" if n.const is False else "False"
+    return n.falsity or f"({n.code} is False)"
 
 
 def _fold_kleene(consts: list[_Node], *, all_true: bool) -> bool:

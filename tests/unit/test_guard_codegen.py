@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from hypothesis import assume, given, settings
@@ -123,3 +124,56 @@ def test_a_promise_of_freshness_leaves_the_decision_unchanged(texts: list[str],
     by_code = [g.new_state() for g in guards]
     for snapshot in run:
         assert decide(snapshot, by_code) == _reference(guards, snapshot, by_closures)
+
+
+DURATION = st.sampled_from(["0.5 s", "1 s", "1.5 s", "3 s"])
+held_guard = st.one_of(
+    st.tuples(expr, DURATION).map(lambda t: f"held({t[0]}, {t[1]})"),
+    st.tuples(expr, DURATION, st.sampled_from(["and", "or"]), expr).map(
+        lambda t: f"held({t[0]}, {t[1]}) {t[2]} {t[3]}"),
+    st.tuples(expr, DURATION).map(lambda t: f"not held({t[0]}, {t[1]})"),
+    st.tuples(expr, DURATION, expr, DURATION).map(
+        lambda t: f"held(held({t[0]}, {t[1]}) or {t[2]}, {t[3]})"),
+)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(st.lists(st.one_of(held_guard, expr), min_size=1, max_size=3), ticks())
+def test_held_updated_by_the_generated_code_itself_decides_as_its_closure(
+        texts: list[str], run: list[Snapshot]) -> None:
+    # held() is written into the generated function (no closure call per tick): its state
+    # must evolve exactly as the closure's, tick after tick, whatever the guards before it
+    # decide.
+    guards = _compile(texts)
+    assume(any(g._updaters for g in guards))
+    decide = compile_decision(guards)
+    by_closures = [g.new_state() for g in guards]
+    by_code = [g.new_state() for g in guards]
+    for snapshot in run:
+        assert decide(snapshot, by_code) == _reference(guards, snapshot, by_closures)
+        for a, b in zip(by_code, by_closures, strict=True):
+            assert [(t.since, t.value) for t in a.slots] == [(t.since, t.value)
+                                                              for t in b.slots]
+
+
+def test_the_reference_missions_decisions_are_straight_tests() -> None:
+    # Each guard is one test on the raw reads: no three-valued temporaries for plain guards,
+    # no boolean normalization when a read is only tested against True or False, and
+    # held() updated inline rather than through its closure.
+    mission = load(ROOT / "missions" / "alligatr.yaml")
+    for phase in ("coarse", "fine", "trail"):
+        source = compile_decision([t.guard for t in mission.transitions_from(phase)],
+                                  fresh_within_s=1.0).__doc__ or ""
+        temporaries = re.findall(r"\bG\d+_\d+ = (.*)", source)
+        assert all(re.fullmatch(r"S\d+\[\d+\]\.value", t) for t in temporaries), source
+        assert "is True or" not in source, source
+        assert "for u in" not in source, source
+
+
+def test_a_guard_with_recently_keeps_its_closures() -> None:
+    # recently() has no inline form: a guard using it (and any held() in it) updates through
+    # the closures, in their order, as Guard.__call__ does.
+    guards = _compile(["held(recently(rgv_a.in_view, 1 s), 2 s)"])
+    source = compile_decision(guards).__doc__ or ""
+    assert "for u in U0" in source
+    assert "_h.since" not in source
