@@ -216,8 +216,12 @@ def main() -> None:
     assert not disagree, f"the planners disagree first at tick {disagree[0]}"
     changes = sum(1 for a, b in itertools.pairwise(by_engine) if a != b)
     n = len(snapshots)
-    engine_s = best_replay(replay_engine, engine_for_replay, snapshots, 3 * repeats) / n
-    hand_s = best_replay(replay_hand, HandWritten, snapshots, 3 * repeats) / n
+    # Alternating rounds, the best of each kind: load on the machine hits both alike.
+    engine_s = hand_s = math.inf
+    for _ in range(3 * repeats):
+        engine_s = min(engine_s, best_replay(replay_engine, engine_for_replay, snapshots, 1))
+        hand_s = min(hand_s, best_replay(replay_hand, HandWritten, snapshots, 1))
+    engine_s, hand_s = engine_s / n, hand_s / n
     print(f"engine tick: {n} recorded ticks of seed {args.seed}, {changes} phase changes; "
           f"both planners take the same phase on every tick")
     print(f"  engine (guards, vote, machine)  {engine_s * 1e6:7.2f} us/tick")

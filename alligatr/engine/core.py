@@ -100,6 +100,9 @@ def _finite_setpoint(sp: Any) -> bool:
         return False
 
 
+_NO_HISTORY = GuardState(0)
+
+
 class Engine:
     """Flies a mission: guards, vote, machine, motion primitives, clamp.
 
@@ -196,10 +199,12 @@ class Engine:
         so no signal's staleness check can fail and they are left out.
         """
         self._now = snapshot.time_s
-        decide = self._fresh_decision if fresh else self._decision
-        first = decide(snapshot, self._guard_states)
-        proposal = None if first is None else self._transitions[first]
-        if proposal is not None and proposal.safety:
+        first = (self._fresh_decision if fresh else self._decision)(snapshot, self._guard_states)
+        if first is None:  # most ticks: the vote records an abstention, nothing more
+            self.vote.abstain()
+            return None
+        proposal = self._transitions[first]
+        if proposal.safety:
             self._take(proposal)
             return proposal
         winner = self.vote.propose(proposal)
@@ -245,7 +250,10 @@ class Engine:
 
     def _arm_phase(self, phase: str) -> None:
         self._transitions, self._decision, self._fresh_decision = self._armed[phase]
-        self._guard_states = [t.guard.new_state() for t in self._transitions]
+        # A fresh history for each guard that remembers (held, recently); the others have
+        # nothing to remember and share one empty state.
+        self._guard_states = [t.guard.new_state() if t.guard.temporal else _NO_HISTORY
+                              for t in self._transitions]
         self.vote.clear()
         self._started_motion = False
 

@@ -35,6 +35,10 @@ class PhaseVote:
         self.majority = majority
         self._history: deque[Transition | None] = deque(maxlen=window)
 
+    def abstain(self) -> None:
+        """Record a tick with no proposal: ``propose(None)``, the common case, made cheap."""
+        self._history.append(None)
+
     def propose(self, proposal: Transition | None) -> Transition | None:
         """Record this tick's proposal; the transition that now has a majority, if one does."""
         history = self._history
