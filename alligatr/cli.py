@@ -83,11 +83,19 @@ def _parser() -> argparse.ArgumentParser:
         "interrupted with Ctrl-C (after the summary).")
     r.add_argument("file", metavar="MISSION", help="a mission file (.yaml)")
     r.add_argument("--vehicle", default="mock", metavar="NAME",
-                   help="the vehicle plugin (default: mock)")
+                   help="the vehicle plugin: mock (default) or mavlink (an ArduCopter autopilot, "
+                   "real or simulated, with --connect)")
+    r.add_argument("--connect", metavar="URL",
+                   help="the autopilot's link for --vehicle mavlink, as pymavlink takes it: "
+                   "/dev/ttyTHS1:57600, udpin:0.0.0.0:14550, tcp:127.0.0.1:5760")
+    r.add_argument("--timeout", type=float, default=10.0, metavar="S",
+                   help="with --vehicle mavlink: how long to wait for the autopilot's first "
+                   "heartbeat (default 10 s)")
     r.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
-    r.add_argument("--camera", choices=("detections", "render"), default="detections",
+    r.add_argument("--camera", choices=("detections", "render", "sim"), default="detections",
                    help="detections: project the vehicles into pixels (fast, default); render: "
-                   "draw every frame and run the mission's detectors on it")
+                   "draw every frame and run the mission's detectors on it; sim: detections "
+                   "seen from the pose a live vehicle reports (the same as detections)")
     r.add_argument("--speed", default="max", metavar="X",
                    help="simulated seconds per second: 1 (real time), 10, ... or max (default)")
     r.add_argument("--detection-failure", type=float, default=0.0, metavar="P",
@@ -96,6 +104,19 @@ def _parser() -> argparse.ArgumentParser:
                    help="probability of a false detection, per frame (default 0)")
     r.add_argument("--quiet", action="store_true", help="print the summary only")
     r.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
+
+    a = sub.add_parser(
+        "autopilot", help="run the simulated ArduCopter, to fly missions against over MAVLink",
+        description="Run the simulated ArduCopter autopilot (alligatr.sim.autopilot) on a "
+        "socket until Ctrl-C: MAVLink 2, ArduCopter's mode numbers, arming, take-off, GUIDED "
+        "position targets, RTL and LAND. Fly a mission against it with: alligatr-fsm run "
+        "MISSION --vehicle mavlink --connect tcp:127.0.0.1:5760")
+    a.add_argument("--listen", default="tcpin:127.0.0.1:5760", metavar="URL",
+                   help="where to listen, as pymavlink takes it (default tcpin:127.0.0.1:5760)")
+    a.add_argument("--speed", default="1", metavar="X",
+                   help="simulated seconds per second: 1 (real time, default), 10, ... or max")
+    a.add_argument("--ekf-ready", type=float, default=5.0, metavar="S",
+                   help="seconds after boot before its position estimate is ready (default 5)")
 
     s = sub.add_parser("signals", help="list the signals and functions guards may use",
                        description="Print the signal catalogue: every name a guard may read.")
@@ -118,6 +139,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _plugins(args, sys.stdout)
         if args.command == "signals":
             return _signals(args, sys.stdout)
+        if args.command == "autopilot":
+            return _autopilot(args, sys.stdout, sys.stderr)
         if args.command == "run":
             return _run(args, sys.stdout, sys.stderr)
     except KeyboardInterrupt:
@@ -146,29 +169,91 @@ def _probability(value: float, flag: str, err: TextIO) -> bool:
     return True
 
 
+def _speed(text: str, err: TextIO, command: str) -> float | bool | None:
+    """``--speed``: a positive number, None for ``max``, False (reported) when invalid."""
+    import math
+
+    if text == "max":
+        return None
+    try:
+        speed = float(text)
+    except ValueError:
+        speed = -1.0
+    if not (speed > 0.0 and math.isfinite(speed)):
+        print(f"alligatr-fsm {command}: --speed {text!r}: expected a positive number or max",
+              file=err)
+        return False
+    return speed
+
+
+def _autopilot(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    import math
+    import time
+
+    speed = _speed(args.speed, err, "autopilot")
+    if speed is False:
+        return EXIT_USAGE
+    if not (args.ekf_ready >= 0.0 and math.isfinite(args.ekf_ready)):
+        print(f"alligatr-fsm autopilot: --ekf-ready {args.ekf_ready!r}: expected seconds, 0 or "
+              "more", file=err)
+        return EXIT_USAGE
+    from alligatr.sim.autopilot import SimAutopilot
+
+    try:
+        autopilot = SimAutopilot(args.listen, ekf_ready_s=args.ekf_ready)
+    except (OSError, OverflowError, ValueError) as exc:  # what pymavlink lets through
+        print(f"alligatr-fsm autopilot: cannot listen on {args.listen}: {exc}", file=err)
+        return EXIT_USAGE
+    pace = "as fast as possible" if speed is None else f"at {speed:g}x real time"
+    print(f"simulated ArduCopter on {args.listen} (port {autopilot.port}), {pace}; Ctrl-C "
+          "stops it", file=out, flush=True)
+    autopilot.start(speed=speed if isinstance(speed, float) else None)
+    try:
+        while autopilot.running:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        autopilot.stop()
+        autopilot.close()
+    return EXIT_OK
+
+
 def _run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     from alligatr.engine.runner import RunOptions, SimulatedRun
-    from alligatr.errors import PluginError
+    from alligatr.errors import PluginError, VehicleError
     from alligatr.registry import Registry
     from alligatr.report import RunPrinter
     from alligatr.validation import validate_path
 
-    speed: float | None = None
-    if args.speed != "max":
-        try:
-            speed = float(args.speed)
-        except ValueError:
-            speed = -1.0
-        if not speed > 0.0 or speed != speed or speed == float("inf"):
-            print(f"alligatr-fsm run: --speed {args.speed!r}: expected a positive number or max",
-                  file=err)
-            return EXIT_USAGE
+    parsed = _speed(args.speed, err, "run")
+    if parsed is False:
+        return EXIT_USAGE
+    speed = parsed if isinstance(parsed, float) else None
     if not (_probability(args.detection_failure, "--detection-failure", err)
             and _probability(args.false_positive, "--false-positive", err)):
         return EXIT_USAGE
-    if args.vehicle != "mock":
-        print(f"alligatr-fsm run: --vehicle {args.vehicle!r}: only the mock vehicle flies "
-              "missions in this version", file=err)
+    vehicle_params: dict[str, object] = {}
+    if args.vehicle == "mavlink":
+        if not args.connect:
+            print("alligatr-fsm run: --vehicle mavlink needs --connect URL (the autopilot's "
+                  "link, such as tcp:127.0.0.1:5760)", file=err)
+            return EXIT_USAGE
+        if not (args.timeout > 0.0 and args.timeout < float("inf")):
+            print(f"alligatr-fsm run: --timeout {args.timeout!r}: expected a positive number "
+                  "of seconds", file=err)
+            return EXIT_USAGE
+        vehicle_params = {"connect": args.connect, "heartbeat_timeout": f"{args.timeout} s"}
+    elif args.vehicle != "mock":
+        print(f"alligatr-fsm run: --vehicle {args.vehicle!r}: expected mock or mavlink",
+              file=err)
+        return EXIT_USAGE
+    elif args.connect:
+        print("alligatr-fsm run: --connect is for --vehicle mavlink", file=err)
+        return EXIT_USAGE
+    if args.vehicle != "mock" and args.camera == "render":
+        print("alligatr-fsm run: --camera render flies on the mock vehicle only; with a live "
+              "vehicle use --camera sim", file=err)
         return EXIT_USAGE
     registry = Registry()
     r = validate_path(args.file, registry)
@@ -179,17 +264,24 @@ def _run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         print(f"{r.file}: invalid: {e} error{'s' * (e != 1)}; nothing flown", file=err)
         return EXIT_INVALID
     printer = RunPrinter(out, live=not args.quiet, status=out.isatty() and not args.quiet)
-    options = RunOptions(seed=args.seed, camera=args.camera, speed=speed,
-                         detection_failure=args.detection_failure,
-                         false_positive=args.false_positive)
+    options = RunOptions(seed=args.seed,
+                         camera="detections" if args.camera == "sim" else args.camera,
+                         speed=speed, detection_failure=args.detection_failure,
+                         false_positive=args.false_positive, vehicle=args.vehicle,
+                         vehicle_params=vehicle_params)
     try:
         run = SimulatedRun(r.mission, options, registry, on_change=printer.change,
-                           on_fault=printer.fault, on_tick=printer.tick)
+                           on_fault=printer.fault, on_tick=printer.tick,
+                           on_event=printer.event)
     except PluginError as exc:
         print(f"{r.file}: {exc}", file=err)
         return EXIT_INVALID
     printer.start(run)
-    result = run.run()
+    try:
+        result = run.run()
+    except VehicleError as exc:
+        print(f"alligatr-fsm run: {args.vehicle}: {exc}", file=err)
+        return EXIT_INTERNAL
     printer.summary(result, run)
     if result.interrupted:
         return EXIT_INTERRUPTED

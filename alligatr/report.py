@@ -55,8 +55,11 @@ class RunPrinter:
             return
         o = run.options
         speed = "as fast as possible" if o.speed is None else f"{o.speed:g}x real time"
-        print(f"flying {run.mission.name!r} on the mock vehicle, seed {o.seed}, {o.camera} "
-              f"camera, {speed}; starting in {run.mission.initial}", file=self.out, flush=True)
+        if run.live:
+            speed = "at the autopilot's pace"
+        print(f"flying {run.mission.name!r} on the {o.vehicle} vehicle, seed {o.seed}, "
+              f"{o.camera} camera, {speed}; starting in {run.mission.initial}", file=self.out,
+              flush=True)
 
     def change(self, change: Change, run: SimulatedRun) -> None:
         """One phase change."""
@@ -76,6 +79,13 @@ class RunPrinter:
             return
         self._clear()
         print(f"  fault: {line}", file=self.out, flush=True)
+
+    def event(self, line: str) -> None:
+        """Something the vehicle reports (a mode change, a refusal, the link)."""
+        if not self.live:
+            return
+        self._clear()
+        print(f"  vehicle: {line}", file=self.out, flush=True)
 
     def tick(self, decision: Decision, run: SimulatedRun) -> None:
         """A planner tick: refreshes the status line on a terminal."""

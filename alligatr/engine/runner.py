@@ -45,6 +45,7 @@ __all__ = ["RunOptions", "RunResult", "SimulatedRun", "TargetReport"]
 
 CameraMode = Literal["detections", "render"]
 _US = 1_000_000
+_POLL_S = 0.0005  # how often a run on a live vehicle looks at the autopilot's clock
 #: How long a run may go on after the time limit, to fly home: then it stops whatever happens.
 HOME_GRACE_S = 90.0
 #: The drone is home when it is this close to the pad, horizontally.
@@ -62,7 +63,10 @@ class RunOptions:
         speed: Simulated seconds per wall second; None as fast as possible.
         detection_failure: The probability a camera misses a vehicle in view, per frame.
         false_positive: The probability of a false detection, per frame.
-        vehicle_params: Parameters of the mock vehicle (``alligatr.vehicles`` ``mock``).
+        vehicle: The vehicle plugin: ``mock`` (simulated, stepped by the run) or a live one
+            such as ``mavlink``, whose autopilot keeps its own clock: the run follows it, and
+            the simulated cameras see the world from the pose the vehicle reports.
+        vehicle_params: The vehicle's parameters (the mock's get the run's seed too).
         world: Options of the ground vehicles' model (``max_speed_mps``, ...), or a callable
             that builds the world (scenario tests script the vehicles).
     """
@@ -72,6 +76,7 @@ class RunOptions:
     speed: float | None = None
     detection_failure: float = 0.0
     false_positive: float = 0.0
+    vehicle: str = "mock"
     vehicle_params: Mapping[str, Any] = field(default_factory=dict)
     world: Mapping[str, Any] | Callable[[Mission, random.Random], Any] = field(
         default_factory=dict)
@@ -135,7 +140,14 @@ def _seeded(seed: int, what: str) -> random.Random:
 
 
 class SimulatedRun:
-    """The mission on the mock vehicle in a simulated world.
+    """The mission in a simulated world: on the mock vehicle, or on a live one.
+
+    With the mock (``RunOptions.vehicle``, the default) everything is simulated and stepped
+    by the run, as fast as the CPU allows. With a live vehicle (``mavlink``: an autopilot,
+    real or simulated) the run follows the autopilot's clock, and the simulated cameras see
+    the simulated ground vehicles from the pose the autopilot reports, so a whole mission
+    flies on ArduPilot SITL, :class:`~alligatr.sim.autopilot.SimAutopilot` or a real copter
+    over an empty field.
 
     Args:
         mission: The loaded mission.
@@ -144,6 +156,7 @@ class SimulatedRun:
         on_change: Called with every phase change as it happens.
         on_fault: Called with every plugin fault as it happens, one line.
         on_tick: Called after every planner tick with the engine's decision.
+        on_event: Called with each line the vehicle reports (mode changes, refusals, link).
 
     Raises:
         PluginError: A plugin the mission names cannot be built.
@@ -153,7 +166,8 @@ class SimulatedRun:
                  registry: Registry | None = None, *,
                  on_change: Callable[[Change, SimulatedRun], None] | None = None,
                  on_fault: Callable[[str], None] | None = None,
-                 on_tick: Callable[[Decision, SimulatedRun], None] | None = None) -> None:
+                 on_tick: Callable[[Decision, SimulatedRun], None] | None = None,
+                 on_event: Callable[[str], None] | None = None) -> None:
         from alligatr.camera import CameraModel
         from alligatr.sim.detections import DetectionsCamera
 
@@ -163,9 +177,13 @@ class SimulatedRun:
         self.on_change = on_change
         self.on_fault = on_fault
         self.on_tick = on_tick
+        self.on_event = on_event
         o = self.options
-        self.vehicle = self._build_named("vehicles", "mock", {"seed": o.seed,
-                                                               **o.vehicle_params})
+        extra = {"seed": o.seed} if o.vehicle == "mock" else {}
+        self.vehicle = self._build_named("vehicles", o.vehicle, {**extra, **o.vehicle_params})
+        # A simulated vehicle is stepped by the run; a live one (an autopilot) keeps its own
+        # clock, which the run follows.
+        self.live = not (hasattr(self.vehicle, "advance") and hasattr(self.vehicle, "truth"))
         self.world = self._world()
         motions = {name: self._build(p.motion) for name, p in mission.phases.items()}
         self.tracker = Tracker(mission)
@@ -193,7 +211,7 @@ class SimulatedRun:
         self._truth: dict[str, list[tuple[float, float, float]]] = {
             n: [] for n in mission.targets}
         self.faults: dict[str, int] = {}
-        self.time_us = 0
+        self.time_us = self._start_us = 0
 
     # -- building
 
@@ -230,17 +248,17 @@ class SimulatedRun:
     def run(self) -> RunResult:
         """Fly until the mission ends and the drone is home (or the time runs out)."""
         wall0 = time.monotonic()
-        self.vehicle.start(self.mission)
         o = self.options
         tick_us = round(_US / self.mission.planner.rate_hz)
         frame_us = {n: round(_US / s.rate_hz) for n, s in self.mission.sensors.items()}
-        next_frame = dict.fromkeys(frame_us, 0)
-        next_tick = 0
-        limit_us = round((self.mission.mission_time_s + HOME_GRACE_S) * _US)
         finished_at: float | None = None
         interrupted = False
-        last_us = 0
         try:
+            self.vehicle.start(self.mission)  # a live vehicle launches here (VehicleError)
+            start_us = round(self.vehicle.time_s * _US) if self.live else 0
+            next_frame = dict.fromkeys(frame_us, start_us)
+            next_tick = last_us = self.time_us = self._start_us = start_us
+            limit_us = start_us + round((self.mission.mission_time_s + HOME_GRACE_S) * _US)
             while True:
                 now_us = min(next_tick, *next_frame.values())
                 if now_us > last_us:
@@ -261,7 +279,7 @@ class SimulatedRun:
                         break
                     if now_us >= limit_us:
                         break
-                    if o.speed is not None:
+                    if o.speed is not None and not self.live:
                         self._pace(wall0, now_us, o.speed)
         except KeyboardInterrupt:
             interrupted = True
@@ -271,7 +289,12 @@ class SimulatedRun:
 
     def _advance(self, dt_us: int) -> None:
         dt = dt_us / _US
-        self.vehicle.advance(dt)
+        if self.live:  # the autopilot's clock runs by itself: wait for it
+            until = (self.time_us + dt_us) / _US
+            while self.vehicle.time_s < until:
+                time.sleep(_POLL_S)
+        else:
+            self.vehicle.advance(dt)
         self.world.step(dt)
 
     def _pace(self, wall0: float, now_us: int, speed: float) -> None:
@@ -297,7 +320,11 @@ class SimulatedRun:
         if state is None:
             return
         now = now_us / _US
-        truth = self.vehicle.truth()
+        # A live vehicle's cameras see the simulated world from where its autopilot says it
+        # is: the pose it reports is the only one there is.
+        truth = (self.vehicle.truth() if not self.live else
+                 (state.x_m, state.y_m, max(state.z_m, 0.0), state.roll_rad, state.pitch_rad,
+                  state.yaw_rad))
         pose = state.attitude()
         for sensor in sensors:
             if self.options.camera == "render":
@@ -353,6 +380,9 @@ class SimulatedRun:
         decision = self.engine.tick(now, self.vehicle.state())
         if decision.setpoint is not None:
             self.vehicle.command(decision.setpoint)
+        for line in self.vehicle.events():
+            if self.on_event is not None:
+                self.on_event(line)
         for line in decision.faults:
             self._fault_line(line)
         for change in decision.changes:
@@ -376,8 +406,9 @@ class SimulatedRun:
                 interrupted: bool) -> RunResult:
         engine, mission = self.engine, self.mission
         end = self.time_us / _US
+        start = self._start_us / _US  # 0, or the autopilot's clock when a live run began
         phases: list[tuple[str, float, float]] = []
-        entered, current = 0.0, mission.initial
+        entered, current = start, mission.initial
         for c in engine.changes:
             phases.append((c.source, entered, c.time_s))
             entered, current = c.time_s, c.dest
@@ -398,8 +429,10 @@ class SimulatedRun:
         elif not gathered:
             success, reason = False, f"reached {engine.phase} without all the data"
         else:
-            success, reason = True, f"complete in {finished_at:.1f} s, all data gathered"
-        return RunResult(success, reason, engine.phase, end, finished_at, tuple(phases),
+            success, reason = True, f"complete in {finished_at - start:.1f} s, all data gathered"
+        if finished_at is not None:
+            finished_at -= start
+        return RunResult(success, reason, engine.phase, end - start, finished_at, tuple(phases),
                          tuple(engine.changes), reports, faults, wall_s, interrupted)
 
     def _target_report(self, name: str) -> TargetReport:

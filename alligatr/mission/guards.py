@@ -400,7 +400,11 @@ def _generate(guards: Sequence[Guard], fresh_within_s: float | None) -> Decision
         if g._updaters:
             body.append(f"S{i} = states[{i}].slots")
             if not g._code or not g._code.inlined:
+                # The closures find a nested temporal function's state through the guard's
+                # cell, as Guard.__call__ sets it: so here too.
                 updaters[f"U{i}"] = g._updaters
+                updaters[f"C{i}"] = g._cell
+                body.append(f"C{i}.slots = S{i}")
                 body.append(f"for u in U{i}: u(s, S{i})")
 
     def read(name: str) -> list[str]:

@@ -3,6 +3,8 @@
 - ``mock`` (:class:`~alligatr.vehicles.mock.MockVehicle`): a simulated quadcopter
   (:class:`~alligatr.sim.drone.SimDrone`) in guided mode, reporting an autopilot's estimate
   with an altimeter bias and attitude noise; pure Python, no hardware.
+- ``mavlink`` (:mod:`alligatr.vehicles.mavlink`): an ArduCopter autopilot over MAVLink, flown
+  in GUIDED; imported only when a run names it (it loads pymavlink).
 
 A vehicle implements :class:`alligatr.api.Vehicle`.
 """

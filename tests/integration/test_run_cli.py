@@ -39,7 +39,13 @@ def test_the_reference_mission_flies_to_completion_and_says_so() -> None:
     (["--speed", "fast"], "--speed 'fast'"),
     (["--detection-failure", "1.5"], "--detection-failure 1.5: expected a probability"),
     (["--false-positive", "nan"], "--false-positive nan"),
-    (["--vehicle", "mavlink"], "only the mock vehicle"),
+    (["--vehicle", "mavlink"], "--vehicle mavlink needs --connect URL"),
+    (["--vehicle", "px4"], "--vehicle 'px4': expected mock or mavlink"),
+    (["--connect", "tcp:127.0.0.1:5760"], "--connect is for --vehicle mavlink"),
+    (["--vehicle", "mavlink", "--connect", "tcp:127.0.0.1:5760", "--camera", "render"],
+     "--camera render flies on the mock vehicle only"),
+    (["--vehicle", "mavlink", "--connect", "tcp:127.0.0.1:5760", "--timeout", "0"],
+     "--timeout 0.0: expected a positive number"),
 ])
 def test_bad_options_are_usage_errors_with_a_reason(args: list[str], message: str) -> None:
     done = _run(MISSION, *args)

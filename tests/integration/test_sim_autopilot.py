@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
 import socket
 import textwrap
 import time
@@ -41,20 +40,6 @@ ACCEPTED, DENIED, UNSUPPORTED, FAILED = 0, 2, 3, 4
 FLAG_CUSTOM_MODE, FLAG_SAFETY_ARMED = 1, 128
 STATE_STANDBY, STATE_ACTIVE = 3, 4
 EKF_POS_HORIZ_ABS = 16
-
-
-@pytest.fixture(autouse=True)
-def _restore_pymavlink_globals() -> Iterator[None]:
-    # A pymavlink client that hears MAVLink 2 switches the whole process to it (it sets
-    # MAVLINK20 and the dialect module); undo that so each test starts from the same client.
-    env = os.environ.get("MAVLINK20")
-    module, dialect = mavutil.mavlink, mavutil.current_dialect
-    yield
-    if env is None:
-        os.environ.pop("MAVLINK20", None)
-    else:
-        os.environ["MAVLINK20"] = env
-    mavutil.mavlink, mavutil.current_dialect = module, dialect
 
 
 @dataclass

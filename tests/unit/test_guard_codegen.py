@@ -177,3 +177,13 @@ def test_a_guard_with_recently_keeps_its_closures() -> None:
     source = compile_decision(guards).__doc__ or ""
     assert "for u in U0" in source
     assert "_h.since" not in source
+
+
+def test_a_temporal_function_inside_another_decides_without_the_closures_run_first() -> None:
+    # The engine never calls a guard's closure: the generated decision alone must bring
+    # recently() inside held() up to date (its state is found through the guard's cell).
+    guards = _compile(["held(recently(rgv_a.in_view, 1 s), 0.5 s)"])
+    decide = compile_decision(guards)
+    states = [g.new_state() for g in guards]
+    results = [decide(Snapshot.at(0.5 * k, {"rgv_a.in_view": True}), states) for k in range(6)]
+    assert results == [None, 0, 0, 0, 0, 0]  # held for 0.5 s from the first tick

@@ -1,0 +1,523 @@
+"""The MAVLink vehicle: an ArduCopter autopilot flown in GUIDED from a companion computer.
+
+:class:`MavlinkVehicle` (the ``mavlink`` plugin of ``alligatr.vehicles``) talks to the autopilot
+over any link pymavlink opens (``/dev/ttyTHS1:57600``, ``udpin:0.0.0.0:14550``,
+``tcp:127.0.0.1:5760``). It is the one module of the package, with the simulated autopilot it
+is tested against (:mod:`alligatr.sim.autopilot`), that imports pymavlink.
+
+What it does:
+
+- **Handshake.** It sends its own HEARTBEAT at 1 Hz as an onboard controller
+  (``MAV_TYPE_ONBOARD_CONTROLLER``, component 191 by default), waits for the autopilot's
+  (``heartbeat_timeout``; nothing heard is a :class:`~alligatr.errors.VehicleError` that says
+  so, never a hang), and asks for the messages it reads with MAV_CMD_SET_MESSAGE_INTERVAL
+  (ArduCopter streams almost nothing until asked): LOCAL_POSITION_NED, ATTITUDE and
+  SYS_STATUS at ``rate``, and HEARTBEAT (the mode) at 5 Hz where the autopilot allows it.
+- **State.** A reader thread keeps the latest of each message with the autopilot's
+  ``time_boot_ms``; :meth:`MavlinkVehicle.state` builds the :class:`~alligatr.api.VehicleState`
+  from them. The run's clock (:attr:`MavlinkVehicle.time_s`) is the autopilot's own time, not
+  the companion's: phase timers stay right when a simulator runs faster than real time.
+- **Frames.** The autopilot's LOCAL_NED frame (north, east, down from its EKF origin) and the
+  mission's field frame (x east, y north, z up from the pad's ground) differ by the EKF
+  origin's place in the field, ``origin`` (the pad by default): converted here, in
+  :func:`ned_to_field` and :func:`field_to_ned`, and nowhere else.
+- **Launch.** :meth:`MavlinkVehicle.start` waits for the autopilot's position estimate (no
+  LOCAL_POSITION_NED before its EKF origin is set), then switches to GUIDED (and waits for a
+  heartbeat that shows it), arms, and takes off (MAV_CMD_NAV_TAKEOFF) to the bottom of the
+  mission's altitude band. Every command waits for its COMMAND_ACK (``command_timeout``, up to
+  ``retries`` more tries); a refusal raises :class:`~alligatr.errors.VehicleError` with the
+  autopilot's result and the STATUSTEXT it sent with it ("Arm: System not initialised"). A
+  vehicle already flying in GUIDED is taken as it is.
+- **Never fight the pilot.** Once launched, a heartbeat in any other mode is a takeover: the
+  state reports ``guided=False`` (the engine suspends itself and sends nothing), and no
+  setpoint goes out, until the pilot has put the vehicle back in GUIDED *and*
+  :meth:`MavlinkVehicle.resume` is called. The vehicle never requests GUIDED again itself.
+  Its own mode request is confirmed by a heartbeat in that mode, so a heartbeat sent before
+  the request took effect is not read as a takeover.
+- **Link loss.** No heartbeat for ``link_timeout`` is a lost link: commands stop, the state
+  goes stale (so the engine suspends) and the autopilot's own failsafe acts. When heartbeats
+  return, commanding waits for a position message newer than the return.
+- **Setpoints** are SET_POSITION_TARGET_LOCAL_NED in MAV_FRAME_LOCAL_NED, position only
+  (type mask ``0b110111111000``) or position and yaw (``0b100111111000``). A setpoint's speed
+  limit is not sent (ArduCopter flies GUIDED targets at WPNAV_SPEED).
+
+Not yet here: the pre-arm check of the failsafe and fence parameters, ground-station
+telemetry and operator commands, the on-crash command and camera sources.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import threading
+import time
+from collections.abc import Callable, Mapping
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from pymavlink import mavutil
+
+from alligatr.api import Setpoint, VehicleState
+from alligatr.errors import VehicleError
+from alligatr.vehicles.mock import _positive
+
+if TYPE_CHECKING:
+    from alligatr.mission.model import Mission
+
+__all__ = ["POSITION_AND_YAW", "POSITION_ONLY", "MavlinkVehicle", "field_to_ned",
+           "ned_to_field"]
+
+_FT = 0.3048
+_MAV = mavutil.mavlink
+
+POSITION_ONLY = 0b110111111000
+"""SET_POSITION_TARGET_LOCAL_NED's type mask for a position: velocity, acceleration, yaw and
+yaw rate ignored."""
+
+POSITION_AND_YAW = 0b100111111000
+"""The type mask for a position and a yaw."""
+
+GUIDED = "GUIDED"
+
+#: ArduCopter's flight modes by number (pymavlink's table), and numbers by name.
+MODE_NAMES: Mapping[int, str] = dict(mavutil.mode_mapping_acm)
+MODE_NUMBERS: Mapping[str, int] = {name: number for number, name in MODE_NAMES.items()}
+
+_STREAMS = ("LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS")
+_HEARTBEAT_RATE_HZ = 5.0
+
+
+def _result_name(result: int) -> str:
+    entry = _MAV.enums["MAV_RESULT"].get(result)
+    return entry.name.removeprefix("MAV_RESULT_") if entry is not None else f"result {result}"
+
+
+def ned_to_field(origin: tuple[float, float], north_m: float, east_m: float, down_m: float
+                 ) -> tuple[float, float, float]:
+    """A LOCAL_NED point as field coordinates ``(x east, y north, z up)``."""
+    return origin[0] + east_m, origin[1] + north_m, -down_m
+
+
+def field_to_ned(origin: tuple[float, float], x_m: float, y_m: float, z_m: float
+                 ) -> tuple[float, float, float]:
+    """A field point as LOCAL_NED ``(north, east, down)`` from the EKF origin."""
+    return y_m - origin[1], x_m - origin[0], -z_m
+
+
+def _yaw_ned(yaw_enu_rad: float) -> float:
+    return math.remainder(math.pi / 2.0 - yaw_enu_rad, 2.0 * math.pi)
+
+
+class MavlinkVehicle:
+    """An ArduCopter autopilot over MAVLink, flown in GUIDED (see the module).
+
+    Args:
+        params: SI units, as the schema below resolves them.
+    """
+
+    description: ClassVar[str] = (
+        "An ArduCopter autopilot over MAVLink (serial, UDP or TCP), flown in GUIDED; the "
+        "pilot's mode switch always wins.")
+    params_schema: ClassVar[Mapping[str, Any]] = {
+        "type": "object",
+        "additionalProperties": False,
+        "required": ["connect"],
+        "properties": {
+            "connect": {"type": "string", "minLength": 1,
+                        "description": "The link, as pymavlink takes it: /dev/ttyTHS1:57600, "
+                                       "udpin:0.0.0.0:14550, tcp:127.0.0.1:5760."},
+            "baud": {"type": "integer", "minimum": 1, "default": 57600,
+                     "description": "A serial link's baud rate (when connect names none)."},
+            "system_id": {"type": "integer", "minimum": 1, "maximum": 255, "default": 1,
+                          "description": "This computer's MAVLink system id: the vehicle's."},
+            "component_id": {"type": "integer", "minimum": 1, "maximum": 255, "default": 191,
+                             "description": "This computer's component id (191: onboard "
+                                            "computer)."},
+            "heartbeat_timeout": _positive("time", "10 s", "How long to wait for the "
+                                           "autopilot's first heartbeat."),
+            "ready_timeout": _positive("time", "60 s",
+                                       "How long to wait for its position estimate."),
+            "link_timeout": _positive("time", "3 s",
+                                      "No heartbeat for this long: the link is lost."),
+            "command_timeout": _positive("time", "1.5 s",
+                                         "How long to wait for each acknowledgement."),
+            "retries": {"type": "integer", "minimum": 0, "default": 2,
+                        "description": "Tries after the first for a command not acknowledged."},
+            "rate": _positive("frequency", "10 Hz", "The telemetry rate asked of the autopilot."),
+            "takeoff": {"type": "boolean", "default": True,
+                        "description": "On start, switch to GUIDED, arm and take off to the "
+                                       "bottom of the band (false: the vehicle must already "
+                                       "fly in GUIDED)."},
+            "origin": {"type": "array", "items": {"x-quantity": "length"}, "minItems": 2,
+                       "maxItems": 2,
+                       "description": "Where the autopilot's EKF origin is in the field frame "
+                                      "(default: the mission's home, the pad)."},
+            "altitude_sigma": {"x-quantity": "length", "default": "8.2 ft", "x-min": 0.0,
+                               "description": "One-sigma error of the reported height, for "
+                                              "the localizers."},
+            "attitude_sigma": {"x-quantity": "angle", "default": "2 deg", "x-min": 0.0,
+                               "description": "One-sigma error of each attitude angle."},
+        },
+    }
+
+    def __init__(self, params: Mapping[str, Any]) -> None:
+        self.url = str(params["connect"])
+        self.baud = int(params.get("baud", 57600))
+        self.system_id = int(params.get("system_id", 1))
+        self.component_id = int(params.get("component_id", 191))
+        self.heartbeat_timeout_s = float(params.get("heartbeat_timeout", 10.0))
+        self.ready_timeout_s = float(params.get("ready_timeout", 60.0))
+        self.link_timeout_s = float(params.get("link_timeout", 3.0))
+        self.command_timeout_s = float(params.get("command_timeout", 1.5))
+        self.retries = int(params.get("retries", 2))
+        self.rate_hz = float(params.get("rate", 10.0))
+        self.takeoff = bool(params.get("takeoff", True))
+        origin = params.get("origin")
+        self._origin: tuple[float, float] | None = (
+            None if origin is None else (float(origin[0]), float(origin[1])))
+        self.altitude_sigma_m = float(params.get("altitude_sigma", 8.2 * _FT))
+        self.attitude_sigma_rad = float(params.get("attitude_sigma", math.radians(2.0)))
+        self._conn: Any = None
+        self._send_lock = threading.Lock()
+        self._lock = threading.Condition()
+        self._stop = threading.Event()
+        self._threads: list[threading.Thread] = []
+        self._target = (1, 1)
+        # What the reader thread keeps (under _lock): the latest of each message, the wall
+        # time it came, the autopilot's clock, acknowledgements and status texts.
+        self._latest: dict[str, Any] = {}
+        self._boot_s: float | None = None
+        self._boot_wall = 0.0
+        self._heartbeat_wall = -math.inf
+        self._mode = ""
+        self._armed = False
+        self._acks: dict[int, tuple[int, float]] = {}
+        self._texts: list[tuple[float, str]] = []
+        self._events: list[str] = []
+        self._launched = False
+        self._taken_over = False
+        self._link_lost_wall: float | None = None
+        self._fresh_after_wall = -math.inf
+        self._refused = False
+        self._closed = False
+
+    # -- the link ---------------------------------------------------------------------------
+
+    def start(self, mission: Mission) -> None:
+        """Connect, wait for the autopilot and its estimate, then launch (see the module).
+
+        Raises:
+            VehicleError: The link cannot be opened, nothing answers within
+                ``heartbeat_timeout``, the estimate is not ready within ``ready_timeout``, or
+                the autopilot refuses the mode, the arming or the take-off (its reason
+                quoted).
+        """
+        if self._origin is None:
+            self._origin = mission.field.home_m
+        try:
+            # pymavlink prints its retries ("Connection refused sleeping") to stdout: kept out
+            # of the run's output, which says it once, in the error.
+            with contextlib.redirect_stdout(io.StringIO()):
+                self._conn = mavutil.mavlink_connection(
+                    self.url, baud=self.baud, source_system=self.system_id,
+                    source_component=self.component_id, autoreconnect=True)
+        except Exception as exc:  # pymavlink raises what the OS says (OSError, SerialException)
+            raise VehicleError(f"cannot open {self.url}: {' '.join(str(exc).split())}") from exc
+        self._spawn(self._read_loop, "mavlink-reader")
+        self._spawn(self._heartbeat_loop, "mavlink-heartbeat")
+        self._wait(lambda: self._heartbeat_wall > -math.inf, self.heartbeat_timeout_s,
+                   f"no heartbeat from an autopilot on {self.url} within "
+                   f"{self.heartbeat_timeout_s:g} s: is it powered, and is this the right "
+                   "port and baud rate?")
+        for name in _STREAMS:
+            message_id = getattr(_MAV, f"MAVLINK_MSG_ID_{name}")
+            self._command(_MAV.MAV_CMD_SET_MESSAGE_INTERVAL, f"stream {name}",
+                          message_id, 1e6 / self.rate_hz)
+        # Heartbeats carry the mode: at 1 Hz a pilot's takeover would be seen up to a second
+        # late. Faster if the autopilot agrees; at its own rate if it does not.
+        with contextlib.suppress(VehicleError):
+            self._command(_MAV.MAV_CMD_SET_MESSAGE_INTERVAL, "stream HEARTBEAT",
+                          _MAV.MAVLINK_MSG_ID_HEARTBEAT, 1e6 / _HEARTBEAT_RATE_HZ)
+        self._wait(lambda: "LOCAL_POSITION_NED" in self._latest and "ATTITUDE" in self._latest,
+                   self.ready_timeout_s,
+                   f"the autopilot on {self.url} sent no position estimate within "
+                   f"{self.ready_timeout_s:g} s: its EKF has no origin yet (no GPS fix?)")
+        if self.takeoff and not (self._mode == GUIDED and self._armed
+                                 and self._height_m() > 0.5):
+            self._launch(mission.field.altitude_min_m)
+        with self._lock:
+            self._launched = True
+            self._taken_over = self._mode != GUIDED
+
+    def _launch(self, altitude_m: float) -> None:
+        self._set_mode(GUIDED)
+        if not self._armed:
+            self._command(_MAV.MAV_CMD_COMPONENT_ARM_DISARM, "arming", 1.0)
+            self._wait(lambda: self._armed, self.command_timeout_s * (self.retries + 1),
+                       "the autopilot acknowledged arming but reports itself disarmed")
+        try:
+            self._command(_MAV.MAV_CMD_NAV_TAKEOFF, f"take-off to {altitude_m:.1f} m",
+                          0, 0, 0, 0, 0, 0, altitude_m)
+        except VehicleError:
+            # A retry whose first try was accepted (its acknowledgement lost) is refused:
+            # the copter is already climbing. Only a copter still on the ground failed.
+            time.sleep(0.2)
+            if not self._climbing():
+                raise
+
+    def _set_mode(self, name: str) -> None:
+        number = MODE_NUMBERS[name]
+        self._command(_MAV.MAV_CMD_DO_SET_MODE, f"mode {name}",
+                      _MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, number)
+        # The acknowledgement may come before the first heartbeat in the new mode: only a
+        # heartbeat that shows it confirms the change.
+        self._wait(lambda: self._mode == name, self.command_timeout_s * (self.retries + 1),
+                   f"the autopilot acknowledged mode {name} but its heartbeats still show "
+                   f"{self._mode}")
+
+    def _spawn(self, target: Callable[[], None], name: str) -> None:
+        thread = threading.Thread(target=target, name=name, daemon=True)
+        thread.start()
+        self._threads.append(thread)
+
+    def _wait(self, done: Callable[[], bool], timeout_s: float, failure: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        with self._lock:
+            while not done():
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    raise VehicleError(failure)
+                self._lock.wait(min(left, 0.1))
+
+    def _command(self, command: int, what: str, *params: float) -> None:
+        """Send COMMAND_LONG and wait for its acknowledgement, retrying; raise on refusal."""
+        values = [float(p) for p in params] + [0.0] * (7 - len(params))
+        for attempt in range(self.retries + 1):
+            sent = time.monotonic()
+            with self._send_lock:
+                self._conn.mav.command_long_send(*self._target, command, attempt, *values)
+            deadline = sent + self.command_timeout_s
+            with self._lock:
+                while True:
+                    ack = self._acks.get(command)
+                    if ack is not None and ack[1] >= sent:
+                        break
+                    left = deadline - time.monotonic()
+                    if left <= 0.0:
+                        ack = None
+                        break
+                    self._lock.wait(min(left, 0.05))
+                if ack is None:
+                    continue
+                result = ack[0]
+                if result in (_MAV.MAV_RESULT_ACCEPTED, _MAV.MAV_RESULT_IN_PROGRESS):
+                    return
+                # The autopilot says why in a STATUSTEXT sent with the refusal.
+                self._lock.wait(0.1)
+                reasons = [text for at, text in self._texts if at >= sent - 0.5]
+            why = f" ({'; '.join(reasons)})" if reasons else ""
+            raise VehicleError(f"{what} refused by the autopilot: {_result_name(result)}{why}")
+        raise VehicleError(f"{what}: no acknowledgement from the autopilot after "
+                           f"{self.retries + 1} tries of {self.command_timeout_s:g} s")
+
+    def _heartbeat_loop(self) -> None:
+        while True:
+            try:
+                with self._send_lock:
+                    self._conn.mav.heartbeat_send(_MAV.MAV_TYPE_ONBOARD_CONTROLLER,
+                                                  _MAV.MAV_AUTOPILOT_INVALID, 0, 0,
+                                                  _MAV.MAV_STATE_ACTIVE)
+            except OSError:
+                pass  # the link is down; the reader notices the silence
+            if self._stop.wait(1.0):
+                return
+
+    def _read_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                msg = self._conn.recv_match(blocking=True, timeout=0.1)
+            except (OSError, ValueError):
+                time.sleep(0.05)
+                continue
+            if msg is None:
+                continue
+            kind = msg.get_type()
+            if kind == "BAD_DATA":
+                continue
+            if (self._heartbeat_wall > -math.inf
+                    and msg.get_srcSystem() != self._target[0]):
+                continue  # another system on the link (a ground station): not ours to read
+            with self._lock:
+                self._take(kind, msg)
+                self._lock.notify_all()
+
+    def _take(self, kind: str, msg: Any) -> None:
+        now = time.monotonic()
+        if kind == "HEARTBEAT":
+            if msg.type in (_MAV.MAV_TYPE_GCS, _MAV.MAV_TYPE_ONBOARD_CONTROLLER):
+                return  # a ground station or another companion, not the autopilot
+            if self._heartbeat_wall == -math.inf:
+                self._target = (msg.get_srcSystem(), msg.get_srcComponent())
+            if self._link_lost_wall is not None:
+                self._events.append(f"link back after {now - self._link_lost_wall:.1f} s")
+                self._link_lost_wall = None
+                self._fresh_after_wall = now
+            self._heartbeat_wall = now
+            mode = MODE_NAMES.get(msg.custom_mode, f"mode {msg.custom_mode}")
+            if mode != self._mode:
+                if self._mode:
+                    self._events.append(f"mode {self._mode} -> {mode}")
+                self._mode = mode
+                if self._launched and mode != GUIDED and not self._taken_over:
+                    self._taken_over = True
+                    self._events.append(f"the pilot has the vehicle ({mode}): no setpoints "
+                                        "until it is back in GUIDED and resumed")
+            self._armed = bool(msg.base_mode & _MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+            return
+        if kind == "COMMAND_ACK":
+            self._acks[msg.command] = (msg.result, now)
+            return
+        if kind == "STATUSTEXT":
+            text = msg.text.rstrip("\x00").strip()
+            self._texts = [*self._texts[-19:], (now, text)]
+            return
+        time_boot_ms = getattr(msg, "time_boot_ms", None)
+        if time_boot_ms is not None:
+            before = self._latest.get(kind)
+            if before is not None and time_boot_ms < before[0].time_boot_ms:
+                return  # an older message, overtaken on the link: the newer one stands
+            boot_s = time_boot_ms / 1000.0
+            if self._boot_s is None or boot_s >= self._boot_s:
+                self._boot_s, self._boot_wall = boot_s, now
+        self._latest[kind] = (msg, now)
+
+    def _climbing(self) -> bool:
+        with self._lock:
+            got = self._latest.get("LOCAL_POSITION_NED")
+            return got is not None and (-float(got[0].z) > 0.2 or float(got[0].vz) < -0.1)
+
+    def _height_m(self) -> float:
+        got = self._latest.get("LOCAL_POSITION_NED")
+        return -float(got[0].z) if got is not None else 0.0
+
+    # -- the Vehicle protocol ---------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        """The autopilot's clock: its latest ``time_boot_ms``, run on by the wall clock since."""
+        with self._lock:
+            if self._boot_s is None:
+                return 0.0
+            return self._boot_s + (time.monotonic() - self._boot_wall)
+
+    def state(self) -> VehicleState | None:
+        """The autopilot's estimate, or None before it has sent a position and an attitude.
+
+        ``time_s`` is the position message's ``time_boot_ms``: stale when the link is lost.
+        ``guided`` is false from a takeover until :meth:`resume`.
+        """
+        with self._lock:
+            self._check_link()
+            position = self._latest.get("LOCAL_POSITION_NED")
+            attitude = self._latest.get("ATTITUDE")
+            if position is None or attitude is None or self._origin is None:
+                return None
+            p, a = position[0], attitude[0]
+            x, y, z = ned_to_field(self._origin, p.x, p.y, p.z)
+            battery = None
+            status = self._latest.get("SYS_STATUS")
+            if status is not None and status[0].battery_remaining >= 0:
+                battery = status[0].battery_remaining / 100.0
+            return VehicleState(
+                time_s=p.time_boot_ms / 1000.0, x_m=x, y_m=y, z_m=z,
+                vx_mps=float(p.vy), vy_mps=float(p.vx), vz_mps=-float(p.vz),
+                roll_rad=float(a.roll), pitch_rad=float(a.pitch),
+                yaw_rad=math.remainder(math.pi / 2.0 - float(a.yaw), 2.0 * math.pi),
+                armed=self._armed, mode=self._mode,
+                guided=self._mode == GUIDED and not self._taken_over, battery=battery,
+                altitude_sigma_m=self.altitude_sigma_m, attitude_sigma_rad=self.attitude_sigma_rad)
+
+    def _check_link(self) -> None:
+        now = time.monotonic()
+        if (self._link_lost_wall is None and self._heartbeat_wall > -math.inf
+                and now - self._heartbeat_wall > self.link_timeout_s):
+            self._link_lost_wall = self._heartbeat_wall
+            self._events.append(f"link lost: no heartbeat for {self.link_timeout_s:g} s; not "
+                                "commanding, the autopilot's failsafe has it")
+
+    def _may_command(self) -> str:
+        """Why no setpoint may go out now, or "" (call under the lock)."""
+        self._check_link()
+        if self._conn is None or self._closed:
+            return "the vehicle is closed"
+        if self._link_lost_wall is not None:
+            return "the link is lost"
+        position = self._latest.get("LOCAL_POSITION_NED")
+        if position is None or position[1] < self._fresh_after_wall:
+            return "waiting for a fresh position"
+        if self._mode != GUIDED or self._taken_over:
+            return f"the pilot has the vehicle ({self._mode})"
+        return ""
+
+    def command(self, setpoint: Setpoint) -> None:
+        """Send ``setpoint`` as a LOCAL_NED position target, unless commanding is not allowed.
+
+        Nothing goes out while the pilot has the vehicle, the link is lost, or no position
+        has come since it returned; the first refusal of a run of them is an event.
+        """
+        with self._lock:
+            why = self._may_command()
+            if why:
+                if not self._refused:
+                    self._refused = True
+                    self._events.append(f"setpoint not sent: {why}")
+                return
+            self._refused = False
+            assert self._origin is not None
+            north, east, down = field_to_ned(self._origin, setpoint.x_m, setpoint.y_m,
+                                             setpoint.z_m)
+            boot_ms = 0 if self._boot_s is None else int(self._boot_s * 1000.0)
+        yaw = setpoint.yaw_rad
+        with_yaw = yaw is not None and math.isfinite(yaw)
+        with self._send_lock:
+            self._conn.mav.set_position_target_local_ned_send(
+                boot_ms & 0xFFFFFFFF, *self._target, _MAV.MAV_FRAME_LOCAL_NED,
+                POSITION_AND_YAW if with_yaw else POSITION_ONLY, north, east, down,
+                0, 0, 0, 0, 0, 0, _yaw_ned(yaw) if with_yaw and yaw is not None else 0.0, 0)
+
+    def hold(self) -> None:
+        """Hold where the drone is: a position target at its current estimate (if allowed)."""
+        state = self.state()
+        if state is not None:
+            self.command(Setpoint(state.x_m, state.y_m, state.z_m))
+
+    def resume(self) -> bool:
+        """After a takeover: take the vehicle back, if the pilot has put it in GUIDED.
+
+        Returns:
+            Whether commanding resumed (False while the mode is anything but GUIDED).
+        """
+        with self._lock:
+            if self._mode != GUIDED:
+                return False
+            if self._taken_over:
+                self._taken_over = False
+                self._events.append("resumed in GUIDED")
+            return True
+
+    def events(self) -> list[str]:
+        """Mode changes, takeovers, link losses and returns, refusals, since the last call."""
+        with self._lock:
+            self._check_link()
+            out, self._events = self._events, []
+            return out
+
+    def close(self) -> None:
+        """Stop the threads and close the link (the autopilot keeps flying its last target)."""
+        self._closed = True
+        self._stop.set()
+        for thread in self._threads:
+            thread.join(timeout=2.0)
+        if self._conn is not None:
+            with contextlib.suppress(OSError):
+                self._conn.close()

@@ -1,0 +1,369 @@
+"""The ``mavlink`` vehicle against the simulated ArduCopter, over real loopback sockets.
+
+The autopilot (:class:`alligatr.sim.autopilot.SimAutopilot`) runs in its own thread, faster
+than real time; the run follows its clock. Whole missions take about 10 s of wall time.
+"""
+
+from __future__ import annotations
+
+import re
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from alligatr.api import Setpoint
+from alligatr.engine.core import Decision
+from alligatr.engine.runner import RunOptions, RunResult, SimulatedRun
+from alligatr.errors import VehicleError
+from alligatr.mission.schema import resolve_params
+from alligatr.sim.autopilot import SimAutopilot
+from alligatr.sim.link import LossyLink
+from alligatr.validation import load
+from alligatr.vehicles.mavlink import MavlinkVehicle, field_to_ned, ned_to_field
+
+ROOT = Path(__file__).resolve().parents[2]
+MISSION = load(ROOT / "missions" / "alligatr.yaml")
+SPEED = 30.0  # simulated seconds per wall second
+
+
+class Recording:
+    """An autopilot that notes every position target it receives, with its mode then."""
+
+    def __init__(self, **options: Any) -> None:
+        self.ap = SimAutopilot("tcpin:127.0.0.1:0", ekf_ready_s=1.0,
+                               params={"FS_GCS_ENABLE": 0}, **options)
+        self.targets: list[tuple[float, str]] = []
+        handle = self.ap._handle_position_target
+
+        def noting(msg: Any) -> None:
+            self.targets.append((self.ap.time_s, self.ap.mode))
+            handle(msg)
+        self.ap._handle_position_target = noting  # type: ignore[method-assign]
+
+    @property
+    def url(self) -> str:
+        return f"tcp:127.0.0.1:{self.ap.port}"
+
+
+@pytest.fixture
+def autopilot() -> Iterator[Recording]:
+    rec = Recording()
+    rec.ap.start(speed=SPEED)
+    yield rec
+    rec.ap.stop()
+    rec.ap.close()
+
+
+def _run(url: str, **callbacks: Any) -> tuple[SimulatedRun, RunResult]:
+    run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink",
+                                           vehicle_params={"connect": url}), **callbacks)
+    return run, run.run()
+
+
+def test_the_frames_convert_both_ways_about_the_ekf_origin() -> None:
+    origin = (-9.144, -9.144)  # the reference mission's pad
+    north, east, down = field_to_ned(origin, 10.0, 20.0, 12.0)
+    assert (north, east, down) == pytest.approx((29.144, 19.144, -12.0))
+    assert ned_to_field(origin, north, east, down) == pytest.approx((10.0, 20.0, 12.0))
+
+
+def test_a_whole_mission_flies_against_the_simulated_autopilot_over_tcp(
+        autopilot: Recording) -> None:
+    events: list[str] = []
+    run, result = _run(autopilot.url, on_event=events.append)
+
+    assert result.success, (result.reason, events)
+    assert result.final_phase == "complete"
+    assert run.live
+    # It took off by itself (GUIDED, armed, NAV_TAKEOFF), then flew on position targets,
+    # every one received in GUIDED.
+    assert "mode STABILIZE -> GUIDED" in events
+    assert len(autopilot.targets) > 400  # 2 Hz for about five minutes
+    assert {mode for _, mode in autopilot.targets} == {"GUIDED"}
+    # The run's clock is the autopilot's: it began after the autopilot had booted.
+    assert run.engine.changes[0].time_s > 1.0
+    # The autopilot flew where the engine sent it: home, at the end.
+    x, y, _ = ned_to_field(MISSION.field.home_m, *_ned(autopilot.ap))
+    assert abs(x - MISSION.field.home_m[0]) < 1.5
+    assert abs(y - MISSION.field.home_m[1]) < 1.5
+
+
+def _ned(ap: SimAutopilot) -> tuple[float, float, float]:
+    x, y, z = ap.drone.position  # the autopilot's ENU frame about its EKF origin
+    return y, x, -z
+
+
+def test_a_pilot_takeover_stops_the_setpoints_until_guided_and_resumed(
+        autopilot: Recording) -> None:
+    ap = autopilot.ap
+    marks: dict[str, float] = {}
+    decisions: list[tuple[float, Decision]] = []
+    events: list[str] = []
+
+    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+        now = decision.time_s
+        decisions.append((now, decision))
+        if "takeover" not in marks and run.engine.phase == "coarse":
+            ap.operator_mode("LOITER")  # the pilot flips the switch during coarse
+            marks["takeover"] = ap.time_s
+        elif "guided" not in marks and "takeover" in marks and \
+                ap.time_s > marks["takeover"] + 5.0:
+            ap.operator_mode("GUIDED")  # ... and back, but has not resumed yet
+            marks["guided"] = ap.time_s
+        elif "resume" not in marks and "guided" in marks and ap.time_s > marks["guided"] + 3.0:
+            assert isinstance(run.vehicle, MavlinkVehicle)
+            assert run.vehicle.resume()
+            marks["resume"] = ap.time_s
+        elif "resume" in marks and ap.time_s > marks["resume"] + 5.0:
+            raise KeyboardInterrupt  # enough: end the run as Ctrl-C does
+
+    _, result = _run(autopilot.url, on_tick=on_tick, on_event=events.append)
+
+    assert result.interrupted
+    assert set(marks) == {"takeover", "guided", "resume"}
+    # No target reached the autopilot while it was not in GUIDED (beyond one heartbeat of
+    # the switch, the time it takes to hear of it), nor after GUIDED came back until resumed.
+    late = [t for t, mode in autopilot.targets if mode != "GUIDED"
+            and t > marks["takeover"] + 0.5]
+    assert late == []
+    quiet = [t for t, _ in autopilot.targets if marks["guided"] < t < marks["resume"]]
+    assert quiet == []
+    assert any(t > marks["resume"] for t, _ in autopilot.targets)  # and then it flew on
+    # The engine suspended itself meanwhile, and said why.
+    held = [d for t, d in decisions if marks["takeover"] + 0.5 < t < marks["resume"]]
+    assert held
+    assert all(d.suspended and d.setpoint is None for d in held)
+    assert any("the pilot has the vehicle (LOITER)" in e for e in events)
+    assert "resumed in GUIDED" in events
+    assert ap.mode == "GUIDED"  # the vehicle never set GUIDED again itself: the pilot did
+
+
+def _free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _free_tcp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.mark.parametrize(("url", "says"), [
+    (f"udpin:127.0.0.1:{_free_udp_port()}", "no heartbeat from an autopilot"),
+    (f"tcp:127.0.0.1:{_free_tcp_port()}", "cannot open"),
+])
+def test_run_against_a_port_where_nothing_answers_fails_in_time_with_one_line(
+        url: str, says: str) -> None:
+    start = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, "-m", "alligatr.cli", "run", str(ROOT / "missions" / "alligatr.yaml"),
+         "--vehicle", "mavlink", "--connect", url, "--timeout", "1"],
+        capture_output=True, text=True, timeout=60)
+    elapsed = time.monotonic() - start
+
+    assert done.returncode == 3, done
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1, done.stderr
+    assert lines[0].startswith("alligatr-fsm run: mavlink: ")
+    assert says in lines[0]
+    assert "Traceback" not in done.stderr + done.stdout
+    assert elapsed < 15.0  # the 1 s timeout, pymavlink's connection retries, Python's start
+
+
+def test_start_without_a_position_estimate_says_so_within_its_timeout() -> None:
+    # The EKF never sets its origin: no LOCAL_POSITION_NED, so nothing may fly.
+    ap = SimAutopilot("tcpin:127.0.0.1:0", ekf_ready_s=1e9, params={"FS_GCS_ENABLE": 0})
+    ap.start(speed=SPEED)
+    vehicle = MavlinkVehicle(resolve_params(MavlinkVehicle.params_schema, {
+        "connect": f"tcp:127.0.0.1:{ap.port}", "ready_timeout": "1 s"}))
+    try:
+        with pytest.raises(VehicleError, match="no position estimate within 1 s"):
+            vehicle.start(MISSION)
+        assert not ap.armed
+    finally:
+        vehicle.close()
+        ap.stop()
+        ap.close()
+
+
+def _wait_for(condition: Any, timeout_s: float = 5.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.01)
+
+
+def test_the_vehicle_itself_sends_nothing_while_the_pilot_has_it(autopilot: Recording) -> None:
+    # Below the engine (which suspends itself too): a command() during a takeover is dropped
+    # by the vehicle, also once the mode is GUIDED again, until resume().
+    ap = autopilot.ap
+    vehicle = MavlinkVehicle(resolve_params(MavlinkVehicle.params_schema,
+                                            {"connect": autopilot.url}))
+    try:
+        vehicle.start(MISSION)
+        _wait_for(lambda: ap.drone.position[2] > 5.0)
+        home_x, home_y = MISSION.field.home_m
+        target = Setpoint(home_x + 3.0, home_y + 3.0, 10.0)
+        vehicle.command(target)
+        _wait_for(lambda: len(autopilot.targets) == 1)
+        ap.operator_mode("LOITER")
+        _wait_for(lambda: any("pilot has the vehicle" in e for e in vehicle.events()))
+        assert vehicle.state() is not None
+        assert not vehicle.state().guided
+        vehicle.command(target)
+        ap.operator_mode("GUIDED")
+        _wait_for(lambda: vehicle.state().mode == "GUIDED")  # type: ignore[union-attr]
+        vehicle.command(target)
+        time.sleep(0.3)
+        assert len(autopilot.targets) == 1
+        assert any("setpoint not sent: the pilot has the vehicle" in e
+                   for e in vehicle.events())
+        assert vehicle.resume()
+        vehicle.command(target)
+        _wait_for(lambda: len(autopilot.targets) == 2)
+        assert autopilot.targets[-1][1] == "GUIDED"
+    finally:
+        vehicle.close()
+
+
+def test_a_mission_flies_from_the_command_line_against_the_autopilot_command() -> None:
+    # Two processes, as a user runs them: `alligatr-fsm autopilot` in one terminal, `run
+    # --vehicle mavlink` in the other, over TCP on loopback.
+    port = _free_tcp_port()
+    with subprocess.Popen(
+            [sys.executable, "-m", "alligatr.cli", "autopilot", "--listen",
+             f"tcpin:127.0.0.1:{port}", "--speed", str(SPEED), "--ekf-ready", "1"],
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True) as server:
+        try:
+            assert server.stdout is not None
+            banner = server.stdout.readline()
+            assert f"simulated ArduCopter on tcpin:127.0.0.1:{port}" in banner
+            done = subprocess.run(
+                [sys.executable, "-m", "alligatr.cli", "run",
+                 str(ROOT / "missions" / "alligatr.yaml"), "--vehicle", "mavlink", "--connect",
+                 f"tcp:127.0.0.1:{port}"], capture_output=True, text=True, timeout=120)
+        finally:
+            server.send_signal(signal.SIGINT)  # Ctrl-C
+            server.wait(timeout=10)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr
+    assert "on the mavlink vehicle" in done.stdout
+    assert "SUCCESS: complete in" in done.stdout
+    assert "vehicle: mode STABILIZE -> GUIDED" in done.stdout
+    assert server.returncode == 0
+
+
+@pytest.mark.parametrize(("args", "says"), [
+    (["--speed", "fast"], "--speed 'fast': expected a positive number or max"),
+    (["--ekf-ready", "-1"], "--ekf-ready -1.0: expected seconds"),
+    (["--listen", "tcpin:127.0.0.1:99999"], "cannot listen on tcpin:127.0.0.1:99999"),
+])
+def test_the_autopilot_command_refuses_bad_arguments_in_one_line(args: list[str],
+                                                                 says: str) -> None:
+    done = subprocess.run([sys.executable, "-m", "alligatr.cli", "autopilot", *args],
+                          capture_output=True, text=True, timeout=30)
+    assert done.returncode in (2, 3), done
+    assert says in done.stderr
+    assert "Traceback" not in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1, done.stderr
+
+
+# --- a bad link: the autopilot on UDP behind alligatr.sim.link.LossyLink ----------------------
+
+SET_POSITION_TARGET_LOCAL_NED, COMMAND_ACK = 84, 77
+
+
+@pytest.fixture
+def lossy() -> Iterator[tuple[SimAutopilot, LossyLink]]:
+    ap = SimAutopilot("udpin:127.0.0.1:0", ekf_ready_s=1.0, params={"FS_GCS_ENABLE": 0})
+    link = LossyLink(("127.0.0.1", ap.port), seed=3)
+    yield ap, link
+    link.close()
+    ap.stop()
+    ap.close()
+
+
+def test_a_mission_completes_through_a_link_that_loses_repeats_reorders_and_corrupts(
+        lossy: tuple[SimAutopilot, LossyLink]) -> None:
+    ap, link = lossy
+    for faults in (link.up, link.down):
+        faults.drop, faults.duplicate, faults.reorder, faults.corrupt = 0.02, 0.05, 0.05, 0.02
+    ap.start(speed=SPEED)
+
+    _, result = _run(f"udpout:127.0.0.1:{link.port}")
+
+    assert result.success, result.reason
+    for direction in ("up", "down"):
+        for what in ("dropped", "duplicated", "reordered", "corrupted"):
+            assert link.counts[(direction, what)] > 0, (direction, what)
+
+
+def test_lost_acknowledgements_are_retried_then_reported(
+        lossy: tuple[SimAutopilot, LossyLink]) -> None:
+    ap, link = lossy
+    ap.start(speed=SPEED)
+    params = {"connect": f"udpout:127.0.0.1:{link.port}", "command_timeout": "0.3 s"}
+    # Half of them lost: the retries get every command through, and the copter flies.
+    link.down.drop, link.down.only = 0.5, {COMMAND_ACK}
+    vehicle = MavlinkVehicle(resolve_params(MavlinkVehicle.params_schema, params))
+    try:
+        vehicle.start(MISSION)
+        assert ap.armed
+        assert ap.mode == "GUIDED"
+        assert link.counts[("down", "dropped")] > 0
+    finally:
+        vehicle.close()
+    # All of them lost: three tries, then a clear error, in about a second.
+    link.down.drop = 1.0
+    vehicle = MavlinkVehicle(resolve_params(MavlinkVehicle.params_schema, params))
+    start = time.monotonic()
+    try:
+        with pytest.raises(VehicleError, match=re.escape(
+                "no acknowledgement from the autopilot after 3 tries of 0.3 s")):
+            vehicle.start(MISSION)
+    finally:
+        vehicle.close()
+    assert time.monotonic() - start < 5.0
+
+
+def test_the_link_dropped_mid_trail_stops_the_setpoints_until_it_is_back(
+        lossy: tuple[SimAutopilot, LossyLink]) -> None:
+    ap, link = lossy
+    ap.start(speed=10.0)
+    marks: dict[str, float] = {}
+    decisions: list[tuple[float, Decision]] = []
+    events: list[str] = []
+
+    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+        wall = time.monotonic()
+        decisions.append((wall, decision))
+        if "dropped" not in marks and run.engine.phase == "trail":
+            link.silence(3.0)  # the radio dies for 3 s of wall time, 30 s of the autopilot's
+            marks["dropped"] = wall
+        elif "dropped" in marks and wall > marks["dropped"] + 6.0:
+            raise KeyboardInterrupt
+
+    run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
+        "connect": f"udpout:127.0.0.1:{link.port}", "link_timeout": "1 s"}),
+        on_tick=on_tick, on_event=events.append)
+    result = run.run()
+
+    assert result.interrupted
+    assert any(e.startswith("link lost") for e in events), events
+    assert any(e.startswith("link back after") for e in events), events
+    # What the vehicle tried to send into the dead link: the setpoints of the moment before
+    # it noticed (a second), then nothing.
+    assert link.silenced[("up", SET_POSITION_TARGET_LOCAL_NED)] <= 3
+    # The engine held off while the telemetry was stale, and flew on once it was back.
+    dropped = marks["dropped"]
+    assert all(d.suspended for t, d in decisions if dropped + 1.5 < t < dropped + 3.0)
+    assert any(not d.suspended and d.setpoint is not None
+               for t, d in decisions if t > dropped + 4.0)
