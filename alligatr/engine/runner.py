@@ -283,9 +283,22 @@ class SimulatedRun:
                         self._pace(wall0, now_us, o.speed)
         except KeyboardInterrupt:
             interrupted = True
+            self._emergency("interrupted")
+        except BaseException as exc:
+            self._emergency(f"the run failed ({type(exc).__name__})")
+            raise
         finally:
             self.vehicle.close()
         return self._result(time.monotonic() - wall0, finished_at, interrupted)
+
+    def _emergency(self, why: str) -> None:
+        """A live vehicle's last act when the run ends badly (see MavlinkVehicle.emergency)."""
+        emergency = getattr(self.vehicle, "emergency", None) if self.live else None
+        if emergency is not None:
+            emergency(why)
+            for line in self.vehicle.events():
+                if self.on_event is not None:
+                    self.on_event(line)
 
     def _advance(self, dt_us: int) -> None:
         dt = dt_us / _US

@@ -41,8 +41,13 @@ What it does:
   (type mask ``0b110111111000``) or position and yaw (``0b100111111000``). A setpoint's speed
   limit is not sent (ArduCopter flies GUIDED targets at WPNAV_SPEED).
 
+- **On a crash.** A run that ends on an error or Ctrl-C while the copter is still in GUIDED
+  leaves it in ``on_crash`` (LOITER by default; RTL or LAND): ArduCopter never times out a
+  GUIDED target, so a companion computer that stops would leave it hovering until its battery
+  failsafe (:meth:`MavlinkVehicle.emergency`).
+
 Not yet here: the pre-arm check of the failsafe and fence parameters, ground-station
-telemetry and operator commands, the on-crash command and camera sources.
+telemetry and operator commands, and camera sources.
 """
 
 from __future__ import annotations
@@ -144,6 +149,12 @@ class MavlinkVehicle:
             "retries": {"type": "integer", "minimum": 0, "default": 2,
                         "description": "Tries after the first for a command not acknowledged."},
             "rate": _positive("frequency", "10 Hz", "The telemetry rate asked of the autopilot."),
+            "on_crash": {"enum": ["LOITER", "RTL", "LAND"], "default": "LOITER",
+                         "description": "The mode to leave the copter in when the run ends on "
+                                        "an error or Ctrl-C while it is still in GUIDED: "
+                                        "ArduCopter never times out a GUIDED target, so "
+                                        "without it the copter would hover until its battery "
+                                        "failsafe."},
             "takeoff": {"type": "boolean", "default": True,
                         "description": "On start, switch to GUIDED, arm and take off to the "
                                        "bottom of the band (false: the vehicle must already "
@@ -172,6 +183,7 @@ class MavlinkVehicle:
         self.retries = int(params.get("retries", 2))
         self.rate_hz = float(params.get("rate", 10.0))
         self.takeoff = bool(params.get("takeoff", True))
+        self.on_crash = str(params.get("on_crash", "LOITER"))
         origin = params.get("origin")
         self._origin: tuple[float, float] | None = (
             None if origin is None else (float(origin[0]), float(origin[1])))
@@ -504,6 +516,34 @@ class MavlinkVehicle:
                 self._taken_over = False
                 self._events.append("resumed in GUIDED")
             return True
+
+    def emergency(self, why: str) -> bool:
+        """The run is ending on an error or a signal: leave the copter in ``on_crash``.
+
+        Only while this computer still has it (launched, in GUIDED, not taken over, link up):
+        a pilot who has taken over keeps the mode they chose. One try, its acknowledgement
+        awaited; never raises.
+
+        Returns:
+            Whether the autopilot accepted the mode.
+        """
+        with self._lock:
+            ours = (self._launched and self._mode == GUIDED and not self._taken_over
+                    and self._link_lost_wall is None and not self._closed)
+        if not ours:
+            return False
+        retries, self.retries = self.retries, 0
+        try:
+            self._command(_MAV.MAV_CMD_DO_SET_MODE, f"mode {self.on_crash}",
+                          _MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_NUMBERS[self.on_crash])
+        except (VehicleError, OSError):
+            return False
+        finally:
+            self.retries = retries
+        with self._lock:
+            self._taken_over = True  # nothing more goes out: the copter is in on_crash's hands
+            self._events.append(f"{why}: left in {self.on_crash}")
+        return True
 
     def events(self) -> list[str]:
         """Mode changes, takeovers, link losses and returns, refusals, since the last call."""

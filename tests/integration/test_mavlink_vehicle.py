@@ -367,3 +367,41 @@ def test_the_link_dropped_mid_trail_stops_the_setpoints_until_it_is_back(
     assert all(d.suspended for t, d in decisions if dropped + 1.5 < t < dropped + 3.0)
     assert any(not d.suspended and d.setpoint is not None
                for t, d in decisions if t > dropped + 4.0)
+
+
+@pytest.mark.parametrize("ending", [KeyboardInterrupt, RuntimeError])
+def test_a_run_that_ends_badly_leaves_the_copter_in_its_on_crash_mode(
+        autopilot: Recording, ending: type[BaseException]) -> None:
+    # Ctrl-C or an error in the middle of search: the copter is not left hovering in GUIDED
+    # (ArduCopter never times a GUIDED target out) but handed to LOITER.
+    events: list[str] = []
+
+    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+        if run.engine.phase == "search":
+            raise ending("stop")
+
+    run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink",
+                                           vehicle_params={"connect": autopilot.url}),
+                       on_tick=on_tick, on_event=events.append)
+    if ending is KeyboardInterrupt:
+        assert run.run().interrupted
+    else:
+        with pytest.raises(RuntimeError):
+            run.run()
+    _wait_for(lambda: autopilot.ap.mode == "LOITER")
+    assert any(e.endswith(": left in LOITER") for e in events), events
+
+
+def test_on_a_crash_a_pilot_who_has_taken_over_keeps_their_mode(autopilot: Recording) -> None:
+    ap = autopilot.ap
+    vehicle = MavlinkVehicle(resolve_params(MavlinkVehicle.params_schema,
+                                            {"connect": autopilot.url, "on_crash": "RTL"}))
+    try:
+        vehicle.start(MISSION)
+        ap.operator_mode("ALT_HOLD")
+        _wait_for(lambda: vehicle.state().mode == "ALT_HOLD")  # type: ignore[union-attr]
+        assert not vehicle.emergency("the run failed")
+        time.sleep(0.3)
+        assert ap.mode == "ALT_HOLD"
+    finally:
+        vehicle.close()
