@@ -122,12 +122,13 @@ def test_a_pilot_takeover_stops_the_setpoints_until_guided_and_resumed(
             assert run.vehicle.resume()
             marks["resume"] = ap.time_s
         elif "resume" in marks and ap.time_s > marks["resume"] + 5.0:
+            marks["end_mode_is_guided"] = float(ap.mode == "GUIDED")
             raise KeyboardInterrupt  # enough: end the run as Ctrl-C does
 
     _, result = _run(autopilot.url, on_tick=on_tick, on_event=events.append)
 
     assert result.interrupted
-    assert set(marks) == {"takeover", "guided", "resume"}
+    assert set(marks) == {"takeover", "guided", "resume", "end_mode_is_guided"}
     # No target reached the autopilot while it was not in GUIDED (beyond one heartbeat of
     # the switch, the time it takes to hear of it), nor after GUIDED came back until resumed.
     late = [t for t, mode in autopilot.targets if mode != "GUIDED"
@@ -142,7 +143,10 @@ def test_a_pilot_takeover_stops_the_setpoints_until_guided_and_resumed(
     assert all(d.suspended and d.setpoint is None for d in held)
     assert any("the pilot has the vehicle (LOITER)" in e for e in events)
     assert "resumed in GUIDED" in events
-    assert ap.mode == "GUIDED"  # the vehicle never set GUIDED again itself: the pilot did
+    assert marks["end_mode_is_guided"]  # the pilot's GUIDED, flown on after the resume
+    # Ctrl-C with the copter still ours: handed to LOITER, not left hovering in GUIDED.
+    assert ap.mode == "LOITER"
+    assert any(e.endswith(": left in LOITER") for e in events)
 
 
 def _free_udp_port() -> int:
