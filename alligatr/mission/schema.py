@@ -386,3 +386,25 @@ def resolve_params(schema: Schema, raw: Mapping[str, Any]) -> dict[str, Any]:
     converted = convert(schema, dict(raw))
     assert isinstance(converted, dict)
     return converted
+
+
+def quantity_property(
+    dimension: str,
+    description: str,
+    *,
+    default: str | float | None = None,
+    minimum: float | None = None,
+    maximum: float | None = None,
+    above: float | None = None,
+) -> dict[str, Any]:
+    """A plugin schema's property for a quantity; bounds in SI, ``default`` as a mission writes it.
+
+    ``above`` is an exclusive lower bound (``x-exclusive-min``), ``minimum`` and ``maximum``
+    inclusive ones.
+    """
+    prop: dict[str, Any] = {"x-quantity": dimension, "description": description}
+    for key, value in (("default", default), ("x-min", minimum), ("x-max", maximum),
+                       ("x-exclusive-min", above)):
+        if value is not None:
+            prop[key] = value
+    return prop

@@ -26,6 +26,7 @@ from alligatr.api import MotionContext, ParamProblem, Setpoint, TargetView
 from alligatr.errors import PluginError
 from alligatr.geometry import nearest, rect_corners, wrap_angle
 from alligatr.mission.model import Field, Sensor
+from alligatr.mission.schema import quantity_property as _quantity
 from alligatr.safety import reachable_xy
 from alligatr.units import LENGTH, format_quantity
 
@@ -67,24 +68,6 @@ class _MissionView(Protocol):
 
 
 # --- parameter schemas ---------------------------------------------------------------------
-
-
-def _quantity(
-    dimension: str,
-    description: str,
-    *,
-    default: str | float | None = None,
-    minimum: float | None = None,
-    maximum: float | None = None,
-    above: float | None = None,
-) -> dict[str, Any]:
-    """A schema property for a quantity; bounds in SI, ``default`` as a mission writes it."""
-    prop: dict[str, Any] = {"x-quantity": dimension, "description": description}
-    for key, value in (("default", default), ("x-min", minimum), ("x-max", maximum),
-                       ("x-exclusive-min", above)):
-        if value is not None:
-            prop[key] = value
-    return prop
 
 
 def _object(properties: dict[str, dict[str, Any]], *required: str) -> Mapping[str, Any]:

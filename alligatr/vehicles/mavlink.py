@@ -64,7 +64,7 @@ from pymavlink import mavutil
 
 from alligatr.api import Setpoint, VehicleState
 from alligatr.errors import VehicleError
-from alligatr.vehicles.mock import _positive
+from alligatr.mission.schema import quantity_property
 
 if TYPE_CHECKING:
     from alligatr.mission.model import Mission
@@ -90,6 +90,10 @@ MODE_NUMBERS: Mapping[str, int] = {name: number for number, name in MODE_NAMES.i
 
 _STREAMS = ("LOCAL_POSITION_NED", "ATTITUDE", "SYS_STATUS")
 _HEARTBEAT_RATE_HZ = 5.0
+
+
+def _seconds(default: str, description: str) -> dict[str, Any]:
+    return quantity_property("time", description, default=default, above=0.0)
 
 
 def _result_name(result: int) -> str:
@@ -138,17 +142,15 @@ class MavlinkVehicle:
             "component_id": {"type": "integer", "minimum": 1, "maximum": 255, "default": 191,
                              "description": "This computer's component id (191: onboard "
                                             "computer)."},
-            "heartbeat_timeout": _positive("time", "10 s", "How long to wait for the "
-                                           "autopilot's first heartbeat."),
-            "ready_timeout": _positive("time", "60 s",
-                                       "How long to wait for its position estimate."),
-            "link_timeout": _positive("time", "3 s",
-                                      "No heartbeat for this long: the link is lost."),
-            "command_timeout": _positive("time", "1.5 s",
-                                         "How long to wait for each acknowledgement."),
+            "heartbeat_timeout": _seconds("10 s", "How long to wait for the autopilot's first "
+                                          "heartbeat."),
+            "ready_timeout": _seconds("60 s", "How long to wait for its position estimate."),
+            "link_timeout": _seconds("3 s", "No heartbeat for this long: the link is lost."),
+            "command_timeout": _seconds("1.5 s", "How long to wait for each acknowledgement."),
             "retries": {"type": "integer", "minimum": 0, "default": 2,
                         "description": "Tries after the first for a command not acknowledged."},
-            "rate": _positive("frequency", "10 Hz", "The telemetry rate asked of the autopilot."),
+            "rate": quantity_property("frequency", "The telemetry rate asked of the autopilot.",
+                                      default="10 Hz", above=0.0),
             "on_crash": {"enum": ["LOITER", "RTL", "LAND"], "default": "LOITER",
                          "description": "The mode to leave the copter in when the run ends on "
                                         "an error or Ctrl-C while it is still in GUIDED: "

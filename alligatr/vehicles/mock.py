@@ -19,6 +19,7 @@ from typing import Any, ClassVar
 from alligatr.api import Setpoint, VehicleState
 from alligatr.geometry import wrap_angle
 from alligatr.mission.model import Mission
+from alligatr.mission.schema import quantity_property
 from alligatr.sim.drone import GUIDED, DroneLimits, SimDrone
 
 _FT = 0.3048
@@ -39,8 +40,7 @@ _STEP_SLACK_S = 1e-9  # a step due within this of the clock is taken (1/30 s sum
 
 
 def _positive(dimension: str, default: str, description: str) -> dict[str, Any]:
-    return {"x-quantity": dimension, "default": default, "x-exclusive-min": 0.0,
-            "description": description}
+    return quantity_property(dimension, description, default=default, above=0.0)
 
 
 class MockVehicle:

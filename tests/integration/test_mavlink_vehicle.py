@@ -149,21 +149,15 @@ def test_a_pilot_takeover_stops_the_setpoints_until_guided_and_resumed(
     assert any(e.endswith(": left in LOITER") for e in events)
 
 
-def _free_udp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _free_tcp_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+def _free_port(kind: socket.SocketKind = socket.SOCK_STREAM) -> int:
+    with socket.socket(socket.AF_INET, kind) as s:
         s.bind(("127.0.0.1", 0))
         return int(s.getsockname()[1])
 
 
 @pytest.mark.parametrize(("url", "says"), [
-    (f"udpin:127.0.0.1:{_free_udp_port()}", "no heartbeat from an autopilot"),
-    (f"tcp:127.0.0.1:{_free_tcp_port()}", "cannot open"),
+    (f"udpin:127.0.0.1:{_free_port(socket.SOCK_DGRAM)}", "no heartbeat from an autopilot"),
+    (f"tcp:127.0.0.1:{_free_port()}", "cannot open"),
 ])
 def test_run_against_a_port_where_nothing_answers_fails_in_time_with_one_line(
         url: str, says: str) -> None:
@@ -242,7 +236,7 @@ def test_the_vehicle_itself_sends_nothing_while_the_pilot_has_it(autopilot: Reco
 def test_a_mission_flies_from_the_command_line_against_the_autopilot_command() -> None:
     # Two processes, as a user runs them: `alligatr-fsm autopilot` in one terminal, `run
     # --vehicle mavlink` in the other, over TCP on loopback.
-    port = _free_tcp_port()
+    port = _free_port()
     with subprocess.Popen(
             [sys.executable, "-m", "alligatr.cli", "autopilot", "--listen",
              f"tcpin:127.0.0.1:{port}", "--speed", str(SPEED), "--ekf-ready", "1"],
