@@ -138,7 +138,18 @@ def _parser() -> argparse.ArgumentParser:
     a.add_argument("--speed", default="1", metavar="X",
                    help="simulated seconds per second: 1 (real time, default), 10, ... or max")
     a.add_argument("--ekf-ready", type=float, default=5.0, metavar="S",
-                   help="seconds after boot before its position estimate is ready (default 5)")
+                   help="seconds after boot before its position estimate is ready (default 5; "
+                   "ArduPilot's SITL takes about 41)")
+    a.add_argument("--imu-settle", type=float, default=4.0, metavar="S",
+                   help="seconds after boot before its two IMUs agree and arming may pass "
+                   "(default 4; SITL about 20)")
+    a.add_argument("--start-up", type=float, default=0.0, metavar="S",
+                   help="seconds after boot before its start-up ends (default 0: already "
+                   "running; SITL about 2): until then its heartbeat says BOOT, it refuses to "
+                   "arm, and forgets the streams asked for")
+    a.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set one of its parameters before it boots (repeatable), e.g. "
+                   "FS_GCS_ENABLE=0 or DISARM_DELAY=5; docs/arducopter.md lists them")
     a.add_argument("--gcs", metavar="URL",
                    help="a second link for a ground station, routed to and from the companion "
                    "as ArduPilot does: udpout:127.0.0.1:14550 reaches QGroundControl or "
@@ -219,14 +230,42 @@ def _autopilot(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     speed = _speed(args.speed, err, "autopilot")
     if speed is False:
         return EXIT_USAGE
-    if not (args.ekf_ready >= 0.0 and math.isfinite(args.ekf_ready)):
-        print(f"alligatr-fsm autopilot: --ekf-ready {args.ekf_ready!r}: expected seconds, 0 or "
-              "more", file=err)
-        return EXIT_USAGE
-    from alligatr.sim.autopilot import SimAutopilot
+    for option, value in (("--ekf-ready", args.ekf_ready), ("--imu-settle", args.imu_settle),
+                          ("--start-up", args.start_up)):
+        if not (value >= 0.0 and math.isfinite(value)):
+            print(f"alligatr-fsm autopilot: {option} {value!r}: expected seconds, 0 or more",
+                  file=err)
+            return EXIT_USAGE
+    import difflib
 
+    from alligatr.sim.autopilot import ARDUCOPTER_DEFAULTS, SimAutopilot
+
+    params: dict[str, float] = {}
+    for item in args.param:
+        pair = _pair(item, "--param", "NAME=VALUE, such as FS_GCS_ENABLE=0", err, "autopilot")
+        if pair is None:
+            return EXIT_USAGE
+        name, text = pair
+        try:
+            number = float(text)
+        except ValueError:
+            number = math.nan
+        if not math.isfinite(number):
+            print(f"alligatr-fsm autopilot: --param {item!r}: {name}'s value must be a "
+                  "finite number", file=err)
+            return EXIT_USAGE
+        name = name.upper()
+        if name not in ARDUCOPTER_DEFAULTS:
+            close = difflib.get_close_matches(name, ARDUCOPTER_DEFAULTS, n=1)
+            hint = f"did you mean {close[0]}? " if close else ""
+            print(f"alligatr-fsm autopilot: --param {item!r}: the simulated autopilot has no "
+                  f"parameter {name}: {hint}docs/arducopter.md lists its parameters", file=err)
+            return EXIT_USAGE
+        params[name] = number
     try:
-        autopilot = SimAutopilot(args.listen, ekf_ready_s=args.ekf_ready, gcs=args.gcs)
+        autopilot = SimAutopilot(args.listen, ekf_ready_s=args.ekf_ready,
+                                 imu_settle_s=args.imu_settle, start_up_s=args.start_up,
+                                 gcs=args.gcs, params=params)
     except (OSError, OverflowError, ValueError) as exc:  # what pymavlink lets through
         where = args.listen if args.gcs is None else f"{args.listen} and {args.gcs}"
         print(f"alligatr-fsm autopilot: cannot open {where}: {exc}", file=err)
@@ -251,11 +290,12 @@ def _autopilot(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     return EXIT_OK
 
 
-def _pair(item: str, option: str, expected: str, err: TextIO) -> tuple[str, str] | None:
+def _pair(item: str, option: str, expected: str, err: TextIO,
+          command: str = "run") -> tuple[str, str] | None:
     """``NAME=VALUE`` of a repeated option, stripped; None (said why) when it is not one."""
     name, sep, value = item.partition("=")
     if not sep or not name.strip() or not value.strip():
-        print(f"alligatr-fsm run: {option} {item!r}: expected {expected}", file=err)
+        print(f"alligatr-fsm {command}: {option} {item!r}: expected {expected}", file=err)
         return None
     return name.strip(), value.strip()
 

@@ -102,7 +102,37 @@ def diagrams_markdown() -> str:
     return "\n".join(lines)
 
 
+def arducopter_markdown() -> str:
+    """``docs/arducopter.md``: what the simulated autopilot does as ArduCopter's source does."""
+    from alligatr.sim import arducopter
+
+    def cell(text: str) -> str:
+        return text.replace("|", "\\|")
+    lines = [reference.GENERATED.rstrip(), "", "# The simulated autopilot and ArduCopter", "",
+             "`alligatr-fsm autopilot` (and every MAVLink test) flies against "
+             "`alligatr/sim/autopilot.py`, whose flight logic (`alligatr/sim/arducopter.py`) "
+             "follows ArduCopter's source: ArduPilot's master at commit 90700977c5, "
+             "ArduCopter 4.7.0-dev. Each row is one behaviour, where ArduCopter's source has it "
+             "(files under the ArduPilot repository), and the test that holds the simulation "
+             "to it (under `tests/`). Where the simulation and ArduPilot's SITL disagree, SITL "
+             "is right: `tests/sitl` flies the same probes against both.", "",
+             "| behaviour | ArduCopter file: function | test |", "|---|---|---|"]
+    for b in arducopter.BEHAVIOURS:
+        path, _, name = b.test.partition("::")
+        lines.append(f"| {cell(b.what)} | `{cell(b.source)}` | `{path}`: `{name}` |")
+    doc = arducopter.__doc__ or ""
+    missing = doc[doc.index("Not reproduced:"):].split("\n\n")[0] if "Not reproduced:" in doc \
+        else ""
+    if missing:
+        lines += ["", " ".join(missing.split())]
+    lines += ["", "The parameters it has, with ArduCopter's defaults (`alligatr-fsm autopilot "
+              "--param NAME=VALUE` sets one):", "", "| parameter | default |", "|---|---|"]
+    lines += [f"| `{name}` | {value:g} |" for name, value in sorted(arducopter.DEFAULTS.items())]
+    return "\n".join(lines) + "\n"
+
+
 PAGES: dict[str, Callable[[], str]] = {
+    "arducopter.md": arducopter_markdown,
     "guards.md": reference.guards_markdown,
     "mission-file.md": reference.mission_markdown,
     "diagnostics.md": reference.diagnostics_markdown,

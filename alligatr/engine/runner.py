@@ -233,6 +233,10 @@ class SimulatedRun:
         # The vehicle's optional hooks the tick calls every time, looked up once.
         self._vehicle_requests = getattr(self.vehicle, "operator_requests", None)
         self._vehicle_telemetry = getattr(self.vehicle, "telemetry", None)
+        self._vehicle_failure = getattr(self.vehicle, "failure", None)
+        self._vehicle_cause = getattr(self.vehicle, "cause", None)
+        self._failure = ""  # the vehicle's word that the flight cannot go on
+        self._stopped = ""  # why the loop stopped: home, landed, limit, aborted, failure
         self.world = self._world()
         motions = {name: self._build(p.motion) for name, p in mission.phases.items()}
         self.tracker = Tracker(mission)
@@ -356,16 +360,20 @@ class SimulatedRun:
                     for name in due:
                         next_frame[name] += frame_us[name]
                 if next_tick == now_us:
-                    landed = self._tick(now_us)
+                    over = self._tick(now_us)
                     next_tick += tick_us
                     if self.engine.finished and finished_at is None:
                         finished_at = now_us / _US
                     if finished_at is not None and self._home():
-                        break
-                    if landed or now_us >= limit_us:
-                        break
-                    if (self._aborted_at is not None
+                        self._stopped = "home"
+                    elif over:
+                        self._stopped = "failure" if self._failure else "landed"
+                    elif now_us >= limit_us:
+                        self._stopped = "limit"
+                    elif (self._aborted_at is not None
                             and now_us / _US - self._aborted_at > HOME_GRACE_S):
+                        self._stopped = "aborted"
+                    if self._stopped:
                         break
                     if o.speed is not None and not self.live:
                         self._pace(wall0, now_us, o.speed)
@@ -666,7 +674,7 @@ class SimulatedRun:
         return detections
 
     def _tick(self, now_us: int) -> bool:
-        """One planner tick; whether the copter has landed and disarmed (the run is over)."""
+        """One planner tick; whether the run is over (landed and disarmed, or failed)."""
         now = now_us / _US
         frames, self._frames = self._frames, []
         by_sensor = self._captured() if self._captures else {}
@@ -690,6 +698,10 @@ class SimulatedRun:
         if decision.setpoint is not None and self._aborted_at is None:
             self.vehicle.command(decision.setpoint)
         self._drain_events()
+        if self._vehicle_failure is not None and not self._failure:
+            self._failure = self._vehicle_failure()
+            if self._failure:
+                self._drain_events()
         for line in decision.faults:
             self._fault_line(line)
         for change in decision.changes:
@@ -700,6 +712,8 @@ class SimulatedRun:
         self._telemetry(now)
         if self.on_tick is not None:
             self.on_tick(decision, self)
+        if self._failure:
+            return True
         if state is None:
             return False
         if state.armed:
@@ -758,14 +772,26 @@ class SimulatedRun:
         timed_out = any(c.safety and c.reason == "time_limit" for c in engine.changes)
         gathered = self.tracker.all_localized() and (
             self.tracker.joint_s >= mission.collection.joint_s)
+        cause = self._vehicle_cause() if self._vehicle_cause is not None else ""
+        besides = f"; {cause}" if cause else ""
         if interrupted:
             success, reason = False, f"interrupted in {engine.phase}"
+        elif self._failure:
+            success, reason = False, f"{self._failure}, in {engine.phase}"
         elif self._aborted_at is not None:
             success, reason = False, f"aborted by the operator in {engine.phase}"
+        elif finished_at is None and self._stopped == "landed":
+            success, reason = False, (f"landed in {engine.phase}, before the mission was done: "
+                                      + (cause or "the copter was disarmed"))
+        elif finished_at is None and self._stopped == "limit":
+            success, reason = False, (
+                f"out of time in {engine.phase}: the run's limit passed (the mission's "
+                f"{mission.mission_time_s:g} s and {HOME_GRACE_S:g} s to fly home){besides}")
         elif finished_at is None:
-            success, reason = False, f"never reached a final phase (last: {engine.phase})"
+            success, reason = False, f"never reached a final phase (last: {engine.phase}){besides}"
         elif timed_out:
-            success, reason = False, "the time limit ended the mission before it was done"
+            success, reason = False, ("the time limit ended the mission before it was done"
+                                      + besides)
         elif not gathered:
             success, reason = False, f"reached {engine.phase} without all the data"
         else:

@@ -29,12 +29,26 @@ What it does:
   parameters and refuses to arm when they contradict the mission
   (:mod:`alligatr.vehicles.preflight`; ``preflight: warn`` only warns).
 - **Launch.** :meth:`MavlinkVehicle.launch` switches to GUIDED (and waits for a heartbeat
-  that shows it), arms, and takes off (MAV_CMD_NAV_TAKEOFF) to the bottom of the mission's
-  altitude band. Every command waits for its COMMAND_ACK (``command_timeout``, up to
-  ``retries`` more tries); a refusal raises :class:`~alligatr.errors.VehicleError` with the
-  autopilot's result and the STATUSTEXT it sent with it ("Arm: System not initialised"). A
-  refused take-off disarms the copter again. A vehicle already flying in GUIDED is taken as
-  it is.
+  that shows it), waits until the autopilot is ready to arm (SYS_STATUS's
+  ``MAV_SYS_STATUS_PREARM_CHECK`` healthy in GUIDED, the EKF with a position: ArduCopter's
+  own pre-arm checks, whose reasons MAV_CMD_RUN_PREARM_CHECKS asks for), arms, and takes off
+  (MAV_CMD_NAV_TAKEOFF) to the bottom of the mission's altitude band. Every command waits for
+  its COMMAND_ACK (``command_timeout``, up to ``retries`` more tries); a refusal raises
+  :class:`~alligatr.errors.VehicleError` with the autopilot's result and the STATUSTEXT it
+  sent after it ("Arm: Need Position Estimate"). An arming refused for a passing reason
+  ("Arm: Gyros inconsistent" in the first seconds after boot) is tried again until
+  ``arm_timeout``. A refused take-off disarms the copter again. A vehicle already flying in
+  GUIDED is taken as it is.
+- **The take-off climbs before anything else is sent.** ArduCopter's GUIDED take-off is
+  cancelled by the first position target, and while the copter is still on the ground that
+  target only idles the motors (``ModeGuided::set_destination``, ``pos_control_run``): the
+  copter would stay on the pad and auto-disarm. So :meth:`launch` returns once the take-off
+  is accepted, the run's take-off phase and its guards watch the climb, and no setpoint goes
+  out until the copter is in the air at the take-off's height (EXTENDED_SYS_STATE's
+  ``landed_state`` IN_AIR, the take-off's own completion, and the height within
+  ``takeoff_tolerance``). One that has not climbed within ``takeoff_timeout`` is a failure
+  (:meth:`MavlinkVehicle.failure`): the copter is disarmed if it is still on the pad, else
+  left in ``operator.on_crash``. The pilot can take over during the climb as at any time.
 - **Never fight the pilot.** Once launched, a heartbeat in any other mode is a takeover: the
   state reports ``guided=False`` (the engine suspends itself and sends nothing), and no
   setpoint goes out, until the pilot has put the vehicle back in GUIDED *and*
@@ -58,6 +72,13 @@ What it does:
   GUIDED leaves it in ``operator.on_crash`` (LOITER by default; RTL or LAND): ArduCopter never
   times out a GUIDED target, so a companion computer that stops would leave it hovering until
   its battery failsafe (:meth:`MavlinkVehicle.emergency`).
+- **Why a flight ended.** The autopilot disarming the copter, a failsafe or the fence
+  taking it, the pilot taking it, the link lost: each is noted with the autopilot's own
+  words (the STATUSTEXTs around it), and :meth:`MavlinkVehicle.cause` says it in a sentence
+  for the run's summary.
+- **Time.** Every timeout and rate is measured on a :class:`~alligatr.clock.Clock` the vehicle
+  is handed (the machine's monotonic clock by default; tests hand in a
+  :class:`~alligatr.clock.ManualClock`); only the pacing of socket reads is real time.
 - **The operator.** Commands a ground station sends to this component
   (:data:`alligatr.operator.MAVLINK_COMMANDS`) are queued for the run
   (:meth:`MavlinkVehicle.operator_requests`) and acknowledged once carried out;
@@ -70,6 +91,7 @@ What it does:
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import math
 import select
@@ -82,6 +104,7 @@ from typing import TYPE_CHECKING, Any, ClassVar
 from pymavlink import mavutil
 
 from alligatr.api import Setpoint, VehicleState
+from alligatr.clock import SYSTEM, Clock
 from alligatr.errors import VehicleError
 from alligatr.mission.schema import quantity_property
 from alligatr.operator import Request, from_mavlink
@@ -112,8 +135,53 @@ MODE_NUMBERS: Mapping[str, int] = {name: number for number, name in MODE_NAMES.i
 #: about 5 kB/s for everything.
 _STREAMS: Mapping[str, float | None] = {"LOCAL_POSITION_NED": None, "ATTITUDE": None,
                                         "GLOBAL_POSITION_INT": 2.0, "SYS_STATUS": 2.0}
+#: Streams the run reads when the autopilot has them (older firmware may refuse them):
+#: EXTENDED_SYS_STATE's landed_state (the take-off's progress; ArduCopter streams it only when
+#: asked) and EKF_STATUS_REPORT (readiness to arm).
+_OPTIONAL_STREAMS: Mapping[str, float] = {"EXTENDED_SYS_STATE": 2.0, "EKF_STATUS_REPORT": 1.0}
 _HEARTBEAT_RATE_HZ = 5.0
+_STREAM_CHECK_S = 2.0  # a stream asked for that sends nothing this long is asked for again
 _SEQ_FRESH_S = 0.5  # the autopilot's messages come far more often than this while it talks
+_REASON_WAIT_S = 1.0  # ArduCopter queues a refusal's texts behind its acknowledgement
+_PREARM_ASK_S = 5.0  # how often MAV_CMD_RUN_PREARM_CHECKS asks for the reasons while waiting
+_ARM_RETRY_S = 1.0  # a passing refusal is tried again after this
+#: Texts this close to an incident, in the autopilot's time, are its words: from this long
+#: before it (a failsafe speaks, then its mode change comes with the next heartbeat) ...
+_NEAR_BEFORE_S = 2.5
+_NEAR_AFTER_S = 1.0  # ... to this long after (texts queued behind the heartbeat)
+#: Texts that are never an incident's words: pre-arm and EKF chatter, and the arming itself.
+_NOT_WORDS = ("PreArm:", "EKF3", "AHRS", "Arming motors")
+_ON_PAD_M = 0.3  # below this the copter has not left the pad
+#: The EKF_STATUS_REPORT flags a copter needs before it arms to fly on positions.
+_EKF_NEEDED = (_MAV.EKF_ATTITUDE | _MAV.EKF_VELOCITY_HORIZ | _MAV.EKF_POS_HORIZ_ABS
+               | _MAV.EKF_POS_VERT_ABS)
+#: Words of ArduCopter's arming refusals that pass by themselves (sensors settling, the EKF
+#: converging, the GPS fix): such a refusal is tried again. Any other (a mode that cannot arm,
+#: the safety switch, a failsafe, a fence breach, a parameter) is final.
+_PASSING = ("inconsistent", "not healthy", "ekf", "ahrs", "waiting", "position estimate", "gps",
+            "initialis", "still", "variance", "glitch", "hdop")
+#: Texts that name a failsafe or the fence: a mode change they come with was not the pilot's.
+_FAILSAFE_WORDS = ("failsafe", "breach", "fence")
+#: ... but not these, which follow a failsafe's end or a pilot's switch.
+_NOT_FAILSAFE_WORDS = ("cleared", "enabled", "disabled", "resolved")
+
+
+@dataclass
+class _Takeoff:
+    """A take-off under way: the height it climbs to, from where, and since when."""
+
+    altitude_m: float  # above home (where it armed)
+    base_m: float  # the height at home, LOCAL_NED's
+    since: float  # the clock's time of the command
+    deadline: float
+
+
+class _Refused(VehicleError):
+    """A command the autopilot refused, with the reasons it gave (its STATUSTEXTs)."""
+
+    def __init__(self, message: str, reasons: list[str]) -> None:
+        super().__init__(message)
+        self.reasons = reasons
 
 
 def _seconds(default: str, description: str) -> dict[str, Any]:
@@ -145,6 +213,17 @@ def serial_device(url: str, baud: int) -> tuple[str, int]:
     if sep and serial and rate.isdigit():
         return device, int(rate)
     return url, baud
+
+
+def _quoted(texts: list[str]) -> str:
+    """`` ('a'; 'b')`` for a sentence, or ""."""
+    return f" ({'; '.join(repr(t) for t in texts)})" if texts else ""
+
+
+def _passes(reason: str) -> bool:
+    """Whether an arming refusal's reason passes by itself (see ``_PASSING``)."""
+    words = reason.lower()
+    return any(word in words for word in _PASSING)
 
 
 def _result_name(result: int) -> str:
@@ -224,6 +303,16 @@ class MavlinkVehicle:
             "heartbeat_timeout": _seconds("10 s", "How long to wait for the autopilot's first "
                                           "heartbeat."),
             "ready_timeout": _seconds("60 s", "How long to wait for its position estimate."),
+            "arm_timeout": _seconds("60 s", "How long to wait for the autopilot to be ready to "
+                                    "arm (its pre-arm checks pass in GUIDED), retrying an "
+                                    "arming refused for a passing reason."),
+            "takeoff_timeout": _seconds("30 s", "How long the take-off may take to climb to the "
+                                        "bottom of the band; then it has failed (the copter "
+                                        "is disarmed if it is still on the pad)."),
+            "takeoff_tolerance": {"x-quantity": "length", "default": "0.5 m", "x-min": 0.0,
+                                  "description": "How far below the take-off's height the "
+                                                 "climb counts as done (with the autopilot's "
+                                                 "IN_AIR)."},
             "link_timeout": _seconds("3 s", "No heartbeat for this long: the link is lost."),
             "command_timeout": _seconds("1.5 s", "How long to wait for each acknowledgement."),
             "retries": {"type": "integer", "minimum": 0, "default": 2,
@@ -263,13 +352,17 @@ class MavlinkVehicle:
         },
     }
 
-    def __init__(self, params: Mapping[str, Any]) -> None:
+    def __init__(self, params: Mapping[str, Any], *, clock: Clock = SYSTEM) -> None:
+        self._clock = clock
         self.url = str(params["connect"])
         self.baud = int(params.get("baud", 57600))
         self.system_id = int(params.get("system_id", 1))
         self.component_id = int(params.get("component_id", 191))
         self.heartbeat_timeout_s = float(params.get("heartbeat_timeout", 10.0))
         self.ready_timeout_s = float(params.get("ready_timeout", 60.0))
+        self.arm_timeout_s = float(params.get("arm_timeout", 60.0))
+        self.takeoff_timeout_s = float(params.get("takeoff_timeout", 30.0))
+        self.takeoff_tolerance_m = float(params.get("takeoff_tolerance", 0.5))
         self.link_timeout_s = float(params.get("link_timeout", 3.0))
         self.command_timeout_s = float(params.get("command_timeout", 1.5))
         self.retries = int(params.get("retries", 2))
@@ -334,6 +427,21 @@ class MavlinkVehicle:
         self._text_id = 0
         self._newest_heartbeat: int | None = None  # the latest heartbeat's number
         self._newest_seq: tuple[int, float] | None = None  # the newest message's, and when
+        # Every STATUSTEXT (the clock's time, severity, text): the words around an incident.
+        self._all_texts: list[tuple[float, int, str]] = []
+        self._optional_streams: set[str] = set()  # the optional streams the autopilot took
+        self._asked: dict[str, tuple[int, float]] = {}  # stream: message id, interval (us)
+        self._asked_again: dict[str, float] = {}  # stream: when it was last asked for (again)
+        self._streams_set = False  # connect() has asked for every stream
+        self._takeoff: _Takeoff | None = None  # a take-off climbing: no setpoint until done
+        self._failure = ""  # why the flight cannot go on (a take-off that did not climb)
+        self._handing_to = ""  # a hand-over of the mode under way: its heartbeat is ours ...
+        self._handing_until = math.inf  # ... until this long after it gave up on its ack
+        self._own_disarm = False  # this computer disarmed the copter (a failed take-off)
+        # What took the copter from the mission (the clock's time and the mode then).
+        # A disarm seen after the launch: when, the mode, during the take-off, the height.
+        self._disarmed: tuple[float, str, bool, float] | None = None
+        self._left_guided: tuple[float, str] | None = None  # a mode change not ours
 
     # -- the link ---------------------------------------------------------------------------
 
@@ -379,14 +487,20 @@ class MavlinkVehicle:
                    f"{self.heartbeat_timeout_s:g} s: is it powered, and is this the right "
                    "port and baud rate?")
         for name, hz in _STREAMS.items():
-            message_id = getattr(_MAV, f"MAVLINK_MSG_ID_{name}")
-            self._command(_MAV.MAV_CMD_SET_MESSAGE_INTERVAL, f"stream {name}",
-                          message_id, 1e6 / min(hz or self.rate_hz, self.rate_hz))
+            self._ask_stream(name, hz or self.rate_hz)
         # Heartbeats carry the mode: at 1 Hz a pilot's takeover would be seen up to a second
         # late. Faster if the autopilot agrees; at its own rate if it does not.
         with contextlib.suppress(VehicleError):
             self._command(_MAV.MAV_CMD_SET_MESSAGE_INTERVAL, "stream HEARTBEAT",
                           _MAV.MAVLINK_MSG_ID_HEARTBEAT, 1e6 / _HEARTBEAT_RATE_HZ)
+        for name, hz in _OPTIONAL_STREAMS.items():
+            with contextlib.suppress(VehicleError):
+                self._ask_stream(name, hz)
+                self._optional_streams.add(name)
+        with self._lock:
+            # From now on the heartbeat thread may ask again: not before, since an
+            # acknowledgement tells only its command, and connect() waits for its own.
+            self._streams_set = True
         self._wait(lambda: "LOCAL_POSITION_NED" in self._latest and "ATTITUDE" in self._latest,
                    self.ready_timeout_s,
                    f"the autopilot on {self.url} sent no position estimate within "
@@ -412,19 +526,27 @@ class MavlinkVehicle:
                                 f"(north {p.x:.1f} m, east {p.y:.1f} m)")
 
     def launch(self) -> None:
-        """Switch to GUIDED, arm and take off to the band's bottom (unless flying already).
+        """GUIDED, ready, armed, and the take-off under way (unless flying already).
+
+        Returns once the take-off is accepted: the climb is watched from then on (no
+        setpoint goes out until it is done; :meth:`failure` says when it fails).
 
         Raises:
-            VehicleError: The autopilot refuses the mode, the arming or the take-off (its
-                reason quoted).
+            VehicleError: The autopilot refuses the mode, is not ready to arm within
+                ``arm_timeout``, or refuses the arming or the take-off (its reason quoted).
         """
         assert self._mission is not None, "connect() first"
-        if self.takeoff and not (self._mode == GUIDED and self._armed
-                                 and self._height_m() > 0.5):
-            self._launch(self._mission.field.altitude_min_m)
+        if self.takeoff:
+            with self._lock:
+                flying = self._armed and self._in_the_air()
+            if flying:  # taken as it is: into GUIDED, no arming and no take-off
+                if self._mode != GUIDED:
+                    self._set_mode(GUIDED)
+            else:
+                self._launch(self._mission.field.altitude_min_m)
         with self._lock:
             self._launched = True
-            self._taken_over = self._mode != GUIDED
+            self._taken_over = self._taken_over or self._mode != GUIDED
         self._spawn(self._setpoint_loop, "mavlink-setpoints")
 
     def _preflight(self, mission: Mission) -> None:
@@ -435,13 +557,13 @@ class MavlinkVehicle:
             self._send("param_request_read_send", *self._target, name.encode(), -1)
 
         def wait_value(name: str, timeout_s: float) -> float | None:
-            deadline = time.monotonic() + timeout_s
+            deadline = self._clock.now() + timeout_s
             with self._lock:
                 while name not in self._params:
-                    left = deadline - time.monotonic()
+                    left = deadline - self._clock.now()
                     if left <= 0.0:
                         return None
-                    self._lock.wait(min(left, 0.05))
+                    self._clock.wait(self._lock, min(left, 0.05))
                 return self._params[name]
 
         values = preflight.read_parameters(send, wait_value, preflight.PARAMETERS,
@@ -463,27 +585,165 @@ class MavlinkVehicle:
                 + preflight.describe(refusals)
                 + "\n(fix them in the ground station; --preflight warn only warns)")
 
+    def _in_the_air(self) -> bool:
+        """Whether the autopilot says the copter flies (call under the lock).
+
+        IN_AIR, taking off or landing; with no EXTENDED_SYS_STATE, above 0.5 m.
+        """
+        state = self._latest.get("EXTENDED_SYS_STATE")
+        if state is not None:
+            return state[0].landed_state in (_MAV.MAV_LANDED_STATE_IN_AIR,
+                                             _MAV.MAV_LANDED_STATE_TAKEOFF,
+                                             _MAV.MAV_LANDED_STATE_LANDING)
+        return self._height_m() > 0.5
+
+    def _still_ours(self) -> bool:
+        """Whether the launch may go on: no mode change since its GUIDED (under the lock)."""
+        return not self._taken_over and self._mode == GUIDED
+
     def _launch(self, altitude_m: float) -> None:
         self._set_mode(GUIDED)
+        with self._lock:
+            # From the launch's GUIDED on, a mode change is the pilot's (or a failsafe's).
+            self._launched = True
+            self._taken_over = False
         if not self._armed:
-            self._command(_MAV.MAV_CMD_COMPONENT_ARM_DISARM, "arming", 1.0)
-            self._wait(lambda: self._armed, self.command_timeout_s * (self.retries + 1),
-                       "the autopilot acknowledged arming but reports itself disarmed")
+            self._arm()
+        with self._lock:
+            if not self._still_ours():  # armed, then taken: the pilot's, on the pad
+                self._events.append(f"not taking off: the copter is in {self._mode}")
+                return
+            base = self._height_m()
         try:
             self._command(_MAV.MAV_CMD_NAV_TAKEOFF, f"take-off to {altitude_m:.1f} m",
                           0, 0, 0, 0, 0, 0, altitude_m)
         except VehicleError as refused:
             # A retry whose first try was accepted (its acknowledgement lost) is refused:
             # the copter is already climbing. Only a copter still on the ground failed.
-            time.sleep(0.2)
-            if self._climbing():
+            with self._lock:
+                self._clock.wait_for(self._lock, lambda: self._climbing(base), 0.2)
+                climbing = self._climbing(base)
+            if not climbing:
+                # It was armed for this take-off: spinning propellers on the pad help nobody.
+                raise VehicleError(f"{refused}; {self._disarm_on_pad()}") from refused
+        now = self._clock.now()
+        with self._lock:
+            if not self._still_ours():  # taken during the command: the take-off is theirs
+                self._events.append(f"take-off accepted, but the copter is in {self._mode}")
                 return
-            # It was armed for this take-off: spinning propellers on the pad help nobody.
+            self._takeoff = _Takeoff(altitude_m, base, now, now + self.takeoff_timeout_s)
+            self._events.append(f"taking off to {altitude_m:.1f} m: no setpoint until it is "
+                                "in the air there")
+
+    def _disarm_on_pad(self) -> str:
+        """Disarm a copter that did not leave the pad; what came of it, for a message."""
+        with self._lock:
+            if self._in_the_air():  # never a disarm in the air, whatever the height says
+                return "not disarmed: the autopilot says it is in the air"
+            self._own_disarm = True
+        try:
+            self._command(_MAV.MAV_CMD_COMPONENT_ARM_DISARM, "disarming", 0.0)
+        except VehicleError as exc:
+            return f"and {exc}"
+        return "disarmed again"
+
+    def _arm(self) -> None:
+        """Wait until the autopilot is ready, then arm; a passing refusal is tried again."""
+        deadline = self._clock.now() + self.arm_timeout_s
+        self._wait_ready(deadline)
+        while True:
+            self._not_taken("arming")
             try:
-                self._command(_MAV.MAV_CMD_COMPONENT_ARM_DISARM, "disarming", 0.0)
-            except VehicleError as exc:
-                raise VehicleError(f"{refused}; and {exc}") from refused
-            raise VehicleError(f"{refused}; disarmed again") from refused
+                self._command(_MAV.MAV_CMD_COMPONENT_ARM_DISARM, "arming", 1.0)
+                break
+            except _Refused as refused:
+                passing = refused.reasons and all(_passes(r) for r in refused.reasons)
+                if not passing or self._clock.now() + _ARM_RETRY_S > deadline:
+                    raise
+                with self._lock:
+                    self._events.append(f"arming refused ({'; '.join(refused.reasons)}): "
+                                        "trying again")
+                    self._clock.wait_for(self._lock, lambda: self._closed, _ARM_RETRY_S)
+        self._wait(lambda: self._armed, self.command_timeout_s * (self.retries + 1),
+                   "the autopilot acknowledged arming but reports itself disarmed")
+        with self._lock:
+            self._own_disarm = False
+            self._disarmed = None
+
+    def _not_taken(self, what: str) -> None:
+        """Raise if the copter left the launch's GUIDED: the pilot (or a failsafe) has it."""
+        with self._lock:
+            if self._still_ours():
+                return
+            mode = self._mode
+            at = self._left_guided[0] if self._left_guided is not None else self._clock.now()
+            who = self._taker(at)
+        raise VehicleError(f"not {what}: {who} took the copter to {mode} during the launch")
+
+    def _wait_ready(self, deadline: float) -> None:
+        """Wait for the autopilot's own readiness to arm, saying what it waits for.
+
+        ArduCopter runs its pre-arm checks once a second and reports their result in
+        SYS_STATUS (``MAV_SYS_STATUS_PREARM_CHECK``: enabled unless ARMING_CHECK is 0,
+        healthy when they pass, in the mode it is in now: GUIDED needs a position); its
+        reasons come as ``PreArm:`` texts, every 30 s by itself, at once when asked with
+        MAV_CMD_RUN_PREARM_CHECKS. The EKF's flags (EKF_STATUS_REPORT, where streamed) must
+        show a position.
+
+        Raises:
+            VehicleError: Not ready by ``deadline``, with the last reasons heard.
+        """
+        guided_at = self._clock.now()
+        asked = -math.inf
+        told = ""
+        while True:
+            self._not_taken("arming")
+            with self._lock:
+                why = self._not_ready(guided_at)
+                if why and why != told and not why.startswith("no "):
+                    told = why
+                    self._events.append(f"waiting for the autopilot to be ready to arm: {why}")
+            if not why:
+                return
+            now = self._clock.now()
+            if now >= deadline:
+                raise VehicleError(f"the autopilot was not ready to arm within "
+                                   f"{self.arm_timeout_s:g} s: {why}")
+            if now - asked >= _PREARM_ASK_S:  # the reasons now, not in 30 s
+                asked = now
+                self._send("command_long_send", *self._target,
+                           _MAV.MAV_CMD_RUN_PREARM_CHECKS, 0, 0, 0, 0, 0, 0, 0, 0)
+            with self._lock:
+                self._clock.wait(self._lock, min(0.1, max(deadline - now, 0.0)))
+
+    def _not_ready(self, since: float) -> str:
+        """What the autopilot is not ready in, or "" (call under the lock)."""
+        status = self._latest.get("SYS_STATUS")
+        # The checks run once a second: a SYS_STATUS from the first second in GUIDED may
+        # still show those of the mode before (GUIDED needs a position, STABILIZE does not).
+        if status is None or status[1] < since + 1.0:
+            return "no SYS_STATUS from GUIDED yet"
+        msg = status[0]
+        bit = _MAV.MAV_SYS_STATUS_PREARM_CHECK
+        enabled, healthy = msg.onboard_control_sensors_enabled, msg.onboard_control_sensors_health
+        if enabled & bit and not healthy & bit:
+            reasons = self._prearm_reasons()
+            return "its pre-arm checks fail" + (f" ({'; '.join(reasons)})" if reasons else "")
+        ekf = self._latest.get("EKF_STATUS_REPORT")
+        if "EKF_STATUS_REPORT" in self._optional_streams and ekf is None:
+            return "no EKF_STATUS_REPORT yet"
+        if ekf is not None and (ekf[0].flags & _EKF_NEEDED != _EKF_NEEDED
+                                or ekf[0].flags & _MAV.EKF_CONST_POS_MODE):
+            return f"its EKF has no position yet (EKF_STATUS_REPORT flags 0x{ekf[0].flags:x})"
+        return ""
+
+    def _prearm_reasons(self) -> list[str]:
+        """The latest burst of ``PreArm:`` texts, each once (call under the lock)."""
+        bursts = [(at, text) for at, _, text in self._all_texts if text.startswith("PreArm:")]
+        if not bursts:
+            return []
+        last = bursts[-1][0]
+        return list(dict.fromkeys(text for at, text in bursts if last - at <= 0.5))
 
     def _set_mode(self, name: str) -> None:
         number = MODE_NUMBERS[name]
@@ -500,14 +760,50 @@ class MavlinkVehicle:
         thread.start()
         self._threads.append(thread)
 
+    def _ask_stream(self, name: str, hz: float) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL for ``name`` at ``hz`` (at most ``rate``), noted."""
+        message_id = getattr(_MAV, f"MAVLINK_MSG_ID_{name}")
+        interval_us = 1e6 / min(hz, self.rate_hz)
+        self._command(_MAV.MAV_CMD_SET_MESSAGE_INTERVAL, f"stream {name}", message_id,
+                      interval_us)
+        with self._lock:
+            self._asked[name] = (message_id, interval_us)
+            self._asked_again[name] = self._clock.now()  # its first messages are on the way
+
+    def _ask_again(self) -> None:
+        """Ask again for each stream asked for that has sent nothing for a while.
+
+        ArduCopter acknowledges an interval asked for while it starts up (its heartbeat's
+        status BOOT) and then sets every stream from its ``SRn_`` parameters as it starts to
+        run, forgetting it; an autopilot that reboots forgets them all. Only while its
+        heartbeats come (a silent link is the link's loss, not a stream's), at most every
+        ``_STREAM_CHECK_S`` a stream, without awaiting the acknowledgement: the messages
+        are what count. LOCAL_POSITION_NED is asked for again until the EKF has a position,
+        which does no harm.
+        """
+        now = self._clock.now()
+        again = []
+        with self._lock:
+            if not self._streams_set or now - self._heartbeat_wall > _STREAM_CHECK_S:
+                return
+            for name, (message_id, interval_us) in self._asked.items():
+                got = self._latest.get(name)
+                quiet = got is None or now - got[1] > max(_STREAM_CHECK_S, 3e-6 * interval_us)
+                if quiet and now - self._asked_again.get(name, -math.inf) >= _STREAM_CHECK_S:
+                    self._asked_again[name] = now
+                    again.append((message_id, interval_us))
+        for message_id, interval_us in again:
+            self._send("command_long_send", *self._target, _MAV.MAV_CMD_SET_MESSAGE_INTERVAL,
+                       0, message_id, interval_us, 0, 0, 0, 0, 0)
+
     def _wait(self, done: Callable[[], bool], timeout_s: float, failure: str) -> None:
-        deadline = time.monotonic() + timeout_s
+        deadline = self._clock.now() + timeout_s
         with self._lock:
             while not done():
-                left = deadline - time.monotonic()
+                left = deadline - self._clock.now()
                 if left <= 0.0:
                     raise VehicleError(failure)
-                self._lock.wait(min(left, 0.1))
+                self._clock.wait(self._lock, min(left, 0.1))
 
     def _command(self, command: int, what: str, *params: float,
                  retries: int | None = None) -> None:
@@ -515,7 +811,7 @@ class MavlinkVehicle:
         values = [float(p) for p in params] + [0.0] * (7 - len(params))
         tries = (self.retries if retries is None else retries) + 1
         for attempt in range(tries):
-            sent = time.monotonic()
+            sent = self._clock.now()
             # A command waits for the link (a setpoint would rather be dropped): one that
             # never went out cannot be acknowledged.
             self._send("command_long_send", *self._target, command, attempt, *values,
@@ -526,23 +822,31 @@ class MavlinkVehicle:
                     ack = self._acks.get(command)
                     if ack is not None and ack[1] >= sent:
                         break
-                    left = deadline - time.monotonic()
+                    left = deadline - self._clock.now()
                     if left <= 0.0:
                         ack = None
                         break
-                    self._lock.wait(min(left, 0.05))
+                    self._clock.wait(self._lock, min(left, 0.05))
                 if ack is None:
                     continue
                 result = ack[0]
                 if result in (_MAV.MAV_RESULT_ACCEPTED, _MAV.MAV_RESULT_IN_PROGRESS):
                     return
-                # The autopilot says why in a STATUSTEXT sent with the refusal.
-                self._lock.wait(0.1)
-                reasons = [text for at, text in self._texts if at >= sent]
-            why = f" ({'; '.join(reasons)})" if reasons else ""
-            raise VehicleError(f"{what} refused by the autopilot: {_result_name(result)}{why}")
+                # The autopilot says why in STATUSTEXTs queued behind the acknowledgement.
+                self._clock.wait_for(self._lock, functools.partial(self._reasons_since, sent),
+                                     _REASON_WAIT_S)
+                # The rest of the burst: 50 ms on the clock, whoever notifies meanwhile.
+                self._clock.wait_for(self._lock, lambda: self._closed, 0.05)
+                reasons = self._reasons_since(sent)
+            why = f" ({'; '.join(reasons)})" if reasons else " (it gave no reason)"
+            raise _Refused(f"{what} refused by the autopilot: {_result_name(result)}{why}",
+                           reasons)
         raise VehicleError(f"{what}: no acknowledgement from the autopilot after "
                            f"{tries} tries of {self.command_timeout_s:g} s")
+
+    def _reasons_since(self, sent: float) -> list[str]:
+        """The warnings the autopilot sent since ``sent``, each once (call under the lock)."""
+        return list(dict.fromkeys(text for at, text in self._texts if at >= sent))
 
     def _send(self, method: str, *args: Any, wait_s: float = 0.05) -> bool:
         """One message out (``self._conn.mav.<method>(*args)``); whether it went.
@@ -574,7 +878,8 @@ class MavlinkVehicle:
         while True:
             self._send("heartbeat_send", _MAV.MAV_TYPE_ONBOARD_CONTROLLER,
                        _MAV.MAV_AUTOPILOT_INVALID, 0, 0, _MAV.MAV_STATE_ACTIVE)
-            if self._stop.wait(1.0):
+            self._ask_again()
+            if self._clock.sleep(self._stop, 1.0):
                 return
 
     def _read_loop(self) -> None:
@@ -660,7 +965,7 @@ class MavlinkVehicle:
             self._acknowledge(command, _MAV.MAV_RESULT_UNSUPPORTED, sender)
             return
         key = (*sender, command, name)
-        now = time.monotonic()
+        now = self._clock.now()
         with self._lock:
             if key in self._pending:
                 return  # a retry of one the run has not carried out yet
@@ -678,7 +983,7 @@ class MavlinkVehicle:
         def reply(accepted: bool, outcome: str) -> None:
             with self._lock:
                 self._pending.discard(key)
-                self._answered[key] = (accepted, time.monotonic())
+                self._answered[key] = (accepted, self._clock.now())
             self._acknowledge(command, _MAV.MAV_RESULT_ACCEPTED if accepted
                               else _MAV.MAV_RESULT_DENIED, sender)
 
@@ -697,7 +1002,7 @@ class MavlinkVehicle:
 
     def _note_seq(self, seq: int) -> None:
         """Keep the newest sequence number among the autopilot's messages (call under lock)."""
-        now = time.monotonic()
+        now = self._clock.now()
         newest = self._newest_seq
         if newest is None or now - newest[1] > _SEQ_FRESH_S or 0 < (seq - newest[0]) % 256 < 128:
             self._newest_seq = (seq, now)
@@ -717,7 +1022,7 @@ class MavlinkVehicle:
         newest = self._newest_seq
         heartbeat = self._newest_heartbeat
         stale = (newest is not None and heartbeat is not None
-                 and time.monotonic() - newest[1] <= _SEQ_FRESH_S
+                 and self._clock.now() - newest[1] <= _SEQ_FRESH_S
                  and 0 < (newest[0] - seq) % 256 < 128
                  and 0 <= (heartbeat - seq) % 256 < 128)
         if not stale:
@@ -725,29 +1030,17 @@ class MavlinkVehicle:
         return stale
 
     def _take(self, kind: str, msg: Any) -> None:
-        now = time.monotonic()
+        now = self._clock.now()
         if kind == "HEARTBEAT":
-            if self._link_lost_wall is not None:
-                self._events.append(f"link back after {now - self._link_lost_wall:.1f} s")
-                self._link_lost_wall = None
-                self._fresh_after_wall = now
-            self._heartbeat_wall = now
-            mode = MODE_NAMES.get(msg.custom_mode, f"mode {msg.custom_mode}")
-            if mode != self._mode:
-                if self._mode:
-                    self._events.append(f"mode {self._mode} -> {mode}")
-                self._mode = mode
-                if self._launched and mode != GUIDED and not self._taken_over:
-                    self._taken_over = True
-                    self._events.append(f"the pilot has the vehicle ({mode}): no setpoints "
-                                        "until it is back in GUIDED and resumed")
-            self._armed = bool(msg.base_mode & _MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+            self._take_heartbeat(msg, now)
             return
         if kind == "COMMAND_ACK":
             self._acks[msg.command] = (msg.result, now)
             return
         if kind == "STATUSTEXT":
             text = msg.text.rstrip("\x00").strip()
+            said = self._autopilot_s(now)
+            self._all_texts = [*self._all_texts[-49:], (said, int(msg.severity), text)]
             if msg.severity <= _MAV.MAV_SEVERITY_WARNING:  # the reasons; not INFO chatter
                 self._texts = [*self._texts[-19:], (now, text)]
             return
@@ -763,11 +1056,114 @@ class MavlinkVehicle:
             if self._boot_s is None or boot_s >= self._boot_s:
                 self._boot_s, self._boot_wall = boot_s, now
         self._latest[kind] = (msg, now)
+        if kind in ("LOCAL_POSITION_NED", "EXTENDED_SYS_STATE") and self._takeoff is not None:
+            self._watch_takeoff()
 
-    def _climbing(self) -> bool:
+    def _take_heartbeat(self, msg: Any, now: float) -> None:
+        """The autopilot's heartbeat: the link, the mode and the arming (under the lock)."""
+        if self._link_lost_wall is not None:
+            self._events.append(f"link back after {now - self._link_lost_wall:.1f} s")
+            self._link_lost_wall = None
+            self._fresh_after_wall = now
+        self._heartbeat_wall = now
+        mode = MODE_NAMES.get(msg.custom_mode, f"mode {msg.custom_mode}")
+        if mode != self._mode:
+            if self._mode:
+                self._events.append(f"mode {self._mode} -> {mode}")
+            self._mode = mode
+            ours = (bool(self._handing_to) and mode == self._handing_to
+                    and now <= self._handing_until)
+            if self._launched and mode != GUIDED and not self._taken_over and ours:
+                # This computer's hand-over, whether or not its acknowledgement came: the
+                # copter is the new mode's (back in GUIDED, it waits for resume()).
+                self._taken_over = True
+                self._handed_to = mode
+                self._takeoff = None
+            if self._launched and mode != GUIDED and not self._taken_over and not ours:
+                self._taken_over = True
+                self._left_guided = (self._autopilot_s(now), mode)
+                if self._takeoff is not None:  # ArduCopter's take-off ends with GUIDED
+                    self._takeoff = None
+                taker = self._taker(self._left_guided[0])
+                self._events.append(f"{taker} has the vehicle ({mode}): no setpoints until it "
+                                    "is back in GUIDED and resumed")
+        armed = bool(msg.base_mode & _MAV.MAV_MODE_FLAG_SAFETY_ARMED)
+        if self._armed and not armed and self._launched and self._disarmed is None:
+            self._disarmed = (self._autopilot_s(now), mode, self._takeoff is not None,
+                              self._height_m())
+            self._takeoff = None
+        self._armed = armed
+
+    def _autopilot_s(self, now: float) -> float:
+        """The autopilot's time at the clock's ``now`` (call under the lock).
+
+        Its latest ``time_boot_ms`` run on since, or ``now`` before it sent one.
+        """
+        if self._boot_s is None:
+            return now
+        return self._boot_s + (now - self._boot_wall)
+
+    @staticmethod
+    def _near(t: float, at: float) -> bool:
+        return at - _NEAR_BEFORE_S <= t <= at + _NEAR_AFTER_S
+
+    def _taker(self, at: float) -> str:
+        """Who took the copter to ``mode``: a failsafe its texts name, else the pilot."""
+        words = self._failsafe_texts(at)
+        return f"the autopilot's failsafe{_quoted(words)}" if words else "the pilot"
+
+    def _failsafe_texts(self, at: float) -> list[str]:
+        """The failsafe and fence texts near ``at`` (call under the lock)."""
+        return list(dict.fromkeys(
+            text for t, _, text in self._all_texts
+            if self._near(t, at) and any(w in text.lower() for w in _FAILSAFE_WORDS)
+            and not any(w in text.lower() for w in _NOT_FAILSAFE_WORDS)))
+
+    def _texts_near(self, at: float) -> list[str]:
+        """What the autopilot said near ``at``, but for its pre-arm chatter (under the lock)."""
+        return list(dict.fromkeys(
+            text for t, _, text in self._all_texts
+            if self._near(t, at) and not text.startswith(_NOT_WORDS)))
+
+    def _watch_takeoff(self) -> None:
+        """The take-off is done once in the air at its height (call under the lock)."""
+        t = self._takeoff
+        position = self._latest.get("LOCAL_POSITION_NED")
+        if t is None or position is None:
+            return
+        climbed = -float(position[0].z) - t.base_m
+        state = self._latest.get("EXTENDED_SYS_STATE")
+        if "EXTENDED_SYS_STATE" in self._optional_streams:
+            # ArduCopter's own word: IN_AIR once its take-off is complete (TAKEOFF before).
+            in_air = (state is not None and state[1] > t.since
+                      and state[0].landed_state == _MAV.MAV_LANDED_STATE_IN_AIR)
+        else:
+            in_air = True  # an autopilot without it: the height alone
+        if in_air and climbed >= t.altitude_m - self.takeoff_tolerance_m:
+            self._takeoff = None
+            self._events.append(f"take-off done: in the air at {climbed:.1f} m")
+            self._lock.notify_all()
+
+    def _takeoff_state(self) -> str:
+        """How the take-off stands, for a message (call under the lock)."""
+        t = self._takeoff
+        climbed = self._height_m() - (t.base_m if t is not None else 0.0)
+        state = self._latest.get("EXTENDED_SYS_STATE")
+        names = {_MAV.MAV_LANDED_STATE_ON_GROUND: "on the ground",
+                 _MAV.MAV_LANDED_STATE_TAKEOFF: "taking off",
+                 _MAV.MAV_LANDED_STATE_IN_AIR: "in the air",
+                 _MAV.MAV_LANDED_STATE_LANDING: "landing"}
+        said = f", the autopilot says {names.get(state[0].landed_state, 'nothing')}" if (
+            state is not None) else ""
+        of = f" of {t.altitude_m:.1f} m" if t is not None else ""
+        return f"{round(climbed, 1) + 0.0:.1f} m{of}{said}"  # + 0.0: never "-0.0 m"
+
+    def _climbing(self, base_m: float) -> bool:
+        """Whether the copter climbs from ``base_m`` (LOCAL_NED's height at the command)."""
         with self._lock:
             got = self._latest.get("LOCAL_POSITION_NED")
-            return got is not None and (-float(got[0].z) > 0.2 or float(got[0].vz) < -0.1)
+            return got is not None and (-float(got[0].z) - base_m > 0.2
+                                        or float(got[0].vz) < -0.1)
 
     def _height_m(self) -> float:
         got = self._latest.get("LOCAL_POSITION_NED")
@@ -776,12 +1172,18 @@ class MavlinkVehicle:
     # -- the Vehicle protocol ---------------------------------------------------------------
 
     @property
+    def taking_off(self) -> bool:
+        """The take-off is climbing: no setpoint goes out until it is in the air."""
+        with self._lock:
+            return self._takeoff is not None
+
+    @property
     def time_s(self) -> float:
         """The autopilot's clock: its latest ``time_boot_ms``, run on by the wall clock since."""
         with self._lock:
             if self._boot_s is None:
                 return 0.0
-            return self._boot_s + (time.monotonic() - self._boot_wall)
+            return self._autopilot_s(self._clock.now())
 
     def state(self) -> VehicleState | None:
         """The autopilot's estimate, or None before it has sent a position and an attitude.
@@ -807,7 +1209,7 @@ class MavlinkVehicle:
             fix = self._latest.get("GLOBAL_POSITION_INT")
             if fix is not None and (fix[0].lat or fix[0].lon):  # 0, 0: no global position
                 lat, lon = fix[0].lat / 1e7, fix[0].lon / 1e7
-            now = time.monotonic()
+            now = self._clock.now()
             ages = {name: now - got[1] for name, got in self._latest.items()}
             ages["HEARTBEAT"] = now - self._heartbeat_wall
             return VehicleState(
@@ -821,7 +1223,7 @@ class MavlinkVehicle:
                 latitude_deg=lat, longitude_deg=lon, ages_s=ages)
 
     def _check_link(self) -> None:
-        now = time.monotonic()
+        now = self._clock.now()
         if (self._link_lost_wall is None and self._heartbeat_wall > -math.inf
                 and now - self._heartbeat_wall > self.link_timeout_s):
             self._link_lost_wall = self._heartbeat_wall
@@ -834,17 +1236,25 @@ class MavlinkVehicle:
         self._check_link()
         if self._conn is None or self._closed:
             return "the vehicle is closed"
+        if self._failure:
+            return self._failure
         if self._link_lost_wall is not None:
             return "the link is lost"
         position = self._latest.get("LOCAL_POSITION_NED")
         if position is None or position[1] < self._fresh_after_wall:
             return "waiting for a fresh position"
-        if time.monotonic() - position[1] > self.telemetry_timeout_s:
+        if self._clock.now() - position[1] > self.telemetry_timeout_s:
             return f"the position estimate is older than {self.telemetry_timeout_s:g} s"
         if self._handed_to:
             return f"the copter was handed to {self._handed_to}"
-        if self._mode != GUIDED or self._taken_over:
-            return f"the pilot has the vehicle ({self._mode})"
+        if self._mode != GUIDED:
+            return f"the copter is in {self._mode}, not GUIDED"
+        if self._taken_over:
+            return "the copter is back in GUIDED, but not resumed"
+        if not self._armed:
+            return "the copter is disarmed"
+        if self._takeoff is not None:
+            return f"the take-off is climbing ({self._takeoff_state()})"
         return ""
 
     def command(self, setpoint: Setpoint) -> None:
@@ -876,7 +1286,7 @@ class MavlinkVehicle:
                             0, 0, 0, 0, 0, 0,
                             self.frame.yaw_to_ned(yaw) if with_yaw and yaw is not None
                             else 0.0, 0)
-            self._setpoint_wall = time.monotonic()
+            self._setpoint_wall = self._clock.now()
             message = self._setpoint_message()
         if message is not None:
             self._send("set_position_target_local_ned_send", *message)
@@ -887,7 +1297,7 @@ class MavlinkVehicle:
         if why:
             # Never re-send a target from before: the pilot may have flown elsewhere.
             self._stream = None
-            self._held_back_wall = time.monotonic()
+            self._held_back_wall = self._clock.now()
             if not self._refused:
                 self._refused = True
                 self._events.append(f"setpoint not sent: {why}")
@@ -910,7 +1320,13 @@ class MavlinkVehicle:
         has stopped: the copter goes to ``on_crash`` rather than hover on a dead target.
         """
         period = 1.0 / self.setpoint_rate_hz
-        while not self._stop.wait(period):
+        due = self._clock.now() + period
+        # On a fixed schedule, so the stream keeps its rate however long each send takes;
+        # a loop that fell more than a period behind starts again rather than bursting.
+        while not self._clock.sleep(self._stop, due - self._clock.now()):
+            due += period
+            if self._clock.now() > due:
+                due = self._clock.now() + period
             # The check and the send under the mode's lock: no copy can follow a hand-over's
             # mode command onto the link.
             if not self._mode_lock.acquire(blocking=False):
@@ -919,7 +1335,7 @@ class MavlinkVehicle:
                 with self._lock:
                     if self._setpoint_wall is None or self._closed or not self._may_send():
                         continue  # nothing to stream yet, or not allowed now
-                    silent = time.monotonic() - max(self._setpoint_wall, self._held_back_wall)
+                    silent = self._clock.now() - max(self._setpoint_wall, self._held_back_wall)
                     stalled = silent > self.planner_timeout_s
                     message = None if stalled else self._setpoint_message()
                 if message is not None:
@@ -948,6 +1364,7 @@ class MavlinkVehicle:
             if self._taken_over:
                 self._taken_over = False
                 self._handed_to = ""
+                self._left_guided = None  # the mission has the copter again
                 self._events.append("resumed in GUIDED")
             return True
 
@@ -1006,20 +1423,32 @@ class MavlinkVehicle:
                 if self._closed:
                     return "the vehicle is closed"
                 if self._link_lost_wall is not None:
+                    if self._armed and self._mode == GUIDED and not self._taken_over:
+                        self._events.append(f"{why}: could not leave it in {mode}: the link is "
+                                            "lost (it holds its last target until the pilot "
+                                            "or its failsafes act)")
                     return "the link is lost"
                 if not self._armed:
                     return "the copter is not armed"
                 if self._mode != GUIDED or self._taken_over:
-                    return f"the pilot has the copter ({self._mode})"
+                    return f"the copter is in {self._mode}: not ours to hand over"
+                # A heartbeat in the new mode may come before the acknowledgement, or after
+                # its last try: it is this computer's change, not the pilot's.
+                self._handing_to, self._handing_until = mode, math.inf
             try:
                 self._command(_MAV.MAV_CMD_DO_SET_MODE, f"mode {mode}",
                               _MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_NUMBERS[mode],
                               retries=retries)
             except VehicleError as exc:
+                with self._lock:
+                    if not self._taken_over:  # no heartbeat showed the change either
+                        self._events.append(f"{why}: could not leave it in {mode} ({exc}): "
+                                            f"it is in {self._mode}")
                 return str(exc)
             with self._lock:
                 self._taken_over = True  # nothing more goes out: the copter is in mode's hands
                 self._handed_to = mode
+                self._takeoff = None
             try:
                 self._wait(lambda: self._mode == mode, self.command_timeout_s, "")
                 shown = ""
@@ -1030,7 +1459,9 @@ class MavlinkVehicle:
             return ""
         finally:
             with self._lock:
-                self._held_back_wall = time.monotonic()  # the planner was held back meanwhile
+                # A heartbeat of the change may still be on its way: ours for a while yet.
+                self._handing_until = self._clock.now() + 2.0 * self.command_timeout_s
+                self._held_back_wall = self._clock.now()  # the planner was held back meanwhile
             self._mode_lock.release()
 
     def operator_requests(self) -> list[Request]:
@@ -1069,6 +1500,66 @@ class MavlinkVehicle:
         boot_ms = int(self.time_s * 1000.0) & 0xFFFFFFFF
         for name, value in values.items():
             self._send("named_value_float_send", boot_ms, name.encode()[:10], float(value))
+
+    def failure(self) -> str:
+        """Why the flight cannot go on, or "": the run ends when this says something.
+
+        A take-off that has not climbed within ``takeoff_timeout`` (the copter is then
+        disarmed if it is still on the pad, else left in ``operator.on_crash``), or a copter
+        the autopilot disarmed during its take-off. Called by the run at every tick.
+        """
+        with self._lock:
+            if self._failure:
+                return self._failure
+            disarmed, t = self._disarmed, self._takeoff
+            if disarmed is not None and disarmed[2] and not self._own_disarm:
+                said = self._texts_near(disarmed[0])
+                self._failure = ("the autopilot disarmed the copter during the take-off"
+                                 + _quoted(said))
+                return self._failure
+            if t is None or self._clock.now() < t.deadline:
+                return ""
+            what = (f"the take-off did not climb to {t.altitude_m:.1f} m within "
+                    f"{self.takeoff_timeout_s:g} s ({self._takeoff_state()})")
+            on_pad = self._height_m() - t.base_m < _ON_PAD_M and not self._in_the_air()
+            self._failure = what  # nothing goes out while it is dealt with
+            self._takeoff = None
+        if on_pad:
+            outcome = self._disarm_on_pad()
+        else:
+            why = self._hand_over(self.on_crash, "the take-off failed", retries=0)
+            outcome = f"left in {self.on_crash}" if not why else (
+                f"not left in {self.on_crash}: {why}")
+        with self._lock:
+            self._failure = f"{what}; {outcome}"
+            return self._failure
+
+    def cause(self) -> str:
+        """What took the copter from the mission, in a sentence with the autopilot's words.
+
+        "" when nothing did. For the summary of a run that ended early: a failsafe or the
+        pilot that took it out of GUIDED (and has it still), the autopilot disarming it, a
+        failed take-off, the link lost.
+        """
+        with self._lock:
+            if self._failure:
+                return self._failure
+            parts = []
+            if self._left_guided is not None:
+                at, mode = self._left_guided
+                words = self._failsafe_texts(at)
+                parts.append(f"the autopilot's failsafe took the copter to {mode}{_quoted(words)}"
+                             if words else f"the pilot took the copter to {mode}")
+            if self._disarmed is not None and not self._own_disarm:
+                at, mode, during, height = self._disarmed
+                where = ("during the take-off" if during
+                         else f"on landing in {mode}" if mode in ("LAND", "RTL")
+                         else "on the ground" if height < 0.5 else f"in the air at {height:.1f} m")
+                parts.append(f"the autopilot disarmed it {where}{_quoted(self._texts_near(at))}")
+            if self._link_lost_wall is not None:
+                parts.append(f"the link is lost (no heartbeat for "
+                             f"{self._clock.now() - self._link_lost_wall:.0f} s)")
+            return "; then ".join(parts)
 
     def events(self) -> list[str]:
         """Mode changes, takeovers, link losses and returns, refusals, since the last call."""

@@ -14,7 +14,8 @@ finding is flown with, but should be read.
 The rules (values as ArduCopter 4.5 documents them; lengths in the field frame, metres):
 
 - ``FS_GCS_ENABLE`` 0 (no ground-station failsafe): refuse. It acts only once a ground
-  station (``SYSID_MYGCS``) has been heard, then RTLs or lands when its heartbeats stop.
+  station (``MAV_GCS_SYSID``; ``SYSID_MYGCS`` before ArduCopter 4.7) has been heard, then
+  RTLs or lands when its heartbeats stop.
 - ``FS_THR_ENABLE`` 0 (no radio failsafe): refuse; losing the pilot's transmitter must act.
 - ``FS_OPTIONS`` with bit 2 (4, "continue if in Guided on RC failsafe"): refuse; the mission
   flies in GUIDED, so that bit turns the radio failsafe off for the whole mission.

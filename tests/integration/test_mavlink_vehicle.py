@@ -20,8 +20,10 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from integration.autopilots import Lockstep, Recording, wait_for
 
 from alligatr.api import Setpoint
+from alligatr.clock import ManualClock
 from alligatr.engine.core import Decision
 from alligatr.engine.runner import RunOptions, RunResult, SimulatedRun
 from alligatr.errors import VehicleError
@@ -35,28 +37,6 @@ from alligatr.vehicles.mavlink import FieldFrame, MavlinkVehicle
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = load(ROOT / "missions" / "alligatr.yaml")
 SPEED = 30.0  # simulated seconds per wall second
-
-
-class Recording:
-    """An autopilot that notes every position target it receives, with its mode then."""
-
-    def __init__(self, **options: Any) -> None:
-        # At 30x, ArduCopter's 10 s auto-disarm on the ground is a third of a wall second: a
-        # loaded machine could lose the take-off to it. The tests that need it set it.
-        params = {"DISARM_DELAY": 0.0, **options.pop("params", {})}
-        self.ap = SimAutopilot("tcpin:127.0.0.1:0", ekf_ready_s=1.0, params=params,
-                               **options)
-        self.targets: list[tuple[float, str]] = []
-        handle = self.ap._handle_position_target
-
-        def noting(msg: Any) -> None:
-            self.targets.append((self.ap.time_s, self.ap.mode))
-            handle(msg)
-        self.ap._handle_position_target = noting  # type: ignore[method-assign]
-
-    @property
-    def url(self) -> str:
-        return f"tcp:127.0.0.1:{self.ap.port}"
 
 
 @pytest.fixture
@@ -104,7 +84,7 @@ def test_the_pad_is_surveyed_at_start_and_a_turned_field_flies_turned(
     vehicle = _vehicle(autopilot.url)
     turned = dataclasses.replace(MISSION.field, heading_rad=math.radians(90.0))
     try:
-        vehicle.start(dataclasses.replace(MISSION, field=turned))
+        _start(vehicle, dataclasses.replace(MISSION, field=turned))
         assert any(e.startswith("the pad is ") for e in vehicle.events())
         state = vehicle.state()
         assert state is not None
@@ -157,6 +137,17 @@ def test_a_pilot_takeover_stops_the_setpoints_until_guided_and_resumed(
     def on_tick(decision: Decision, run: SimulatedRun) -> None:
         now = decision.time_s
         decisions.append((now, decision))
+        vehicle = run.vehicle
+        assert isinstance(vehicle, MavlinkVehicle)
+        if not noticed:
+            take = vehicle._take_heartbeat
+
+            def noting(msg: Any, now: float) -> None:  # when the vehicle hears of it
+                take(msg, now)
+                if vehicle._taken_over and "takeover" not in noticed:
+                    noticed["takeover"] = ap.time_s
+            vehicle._take_heartbeat = noting  # type: ignore[method-assign]
+            noticed["wrapped"] = 0.0
         if "takeover" not in marks and run.engine.phase == "coarse":
             ap.operator_mode("LOITER")  # the pilot flips the switch during coarse
             marks["takeover"] = ap.time_s
@@ -172,14 +163,17 @@ def test_a_pilot_takeover_stops_the_setpoints_until_guided_and_resumed(
             marks["end_mode_is_guided"] = float(ap.mode == "GUIDED")
             raise KeyboardInterrupt  # enough: end the run as Ctrl-C does
 
+    noticed: dict[str, float] = {}
     _, result = _run(autopilot.url, on_tick=on_tick, on_event=events.append)
 
     assert result.interrupted
     assert set(marks) == {"takeover", "guided", "resume", "end_mode_is_guided"}
-    # No target reached the autopilot while it was not in GUIDED (beyond one heartbeat of
-    # the switch, the time it takes to hear of it), nor after GUIDED came back until resumed.
+    # It heard of the switch with the next heartbeat (5 Hz; a loaded machine may take longer
+    # at 30x). No target reached the autopilot outside GUIDED once the vehicle knew (beyond
+    # what was already on its way), nor after GUIDED came back until resumed.
+    assert marks["takeover"] <= noticed["takeover"]
     late = [t for t, mode in autopilot.targets if mode != "GUIDED"
-            and t > marks["takeover"] + 0.5]
+            and t > noticed["takeover"] + 0.5]
     assert late == []
     quiet = [t for t, _ in autopilot.targets if marks["guided"] < t < marks["resume"]]
     assert quiet == []
@@ -240,11 +234,14 @@ def test_start_without_a_position_estimate_says_so_within_its_timeout() -> None:
         ap.close()
 
 
-def _wait_for(condition: Any, timeout_s: float = 5.0) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        assert time.monotonic() < deadline, "timed out"
-        time.sleep(0.01)
+def _wait_for(condition: Any, timeout_s: float = 10.0) -> None:
+    wait_for(condition, timeout_s)
+
+
+def _start(vehicle: MavlinkVehicle, mission: Any = MISSION) -> None:
+    """Connect, launch, and wait until the take-off is done (setpoints go out from then)."""
+    vehicle.start(mission)
+    _wait_for(lambda: not vehicle.taking_off)
 
 
 def test_the_vehicle_itself_sends_nothing_while_the_pilot_has_it(autopilot: Recording) -> None:
@@ -254,8 +251,8 @@ def test_the_vehicle_itself_sends_nothing_while_the_pilot_has_it(autopilot: Reco
     vehicle = MavlinkVehicle(resolve_params(MavlinkVehicle.params_schema,
                                             {"connect": autopilot.url}))
     try:
-        vehicle.start(MISSION)
-        _wait_for(lambda: ap.drone.position[2] > 5.0)
+        _start(vehicle)
+        assert ap.drone.position[2] > 5.0
         home_x, home_y = MISSION.field.home_m
         target = Setpoint(home_x + 3.0, home_y + 3.0, 10.0)
         vehicle.command(target)  # streamed at 10 Hz from now on
@@ -272,7 +269,7 @@ def test_the_vehicle_itself_sends_nothing_while_the_pilot_has_it(autopilot: Reco
         vehicle.command(target)
         time.sleep(0.3)
         assert len(autopilot.targets) == known
-        assert any("setpoint not sent: the pilot has the vehicle" in e
+        assert any("setpoint not sent: the copter is in LOITER, not GUIDED" in e
                    for e in vehicle.events())
         assert vehicle.resume()
         vehicle.command(target)
@@ -311,6 +308,10 @@ def test_a_mission_flies_from_the_command_line_against_the_autopilot_command() -
 @pytest.mark.parametrize(("args", "says"), [
     (["--speed", "fast"], "--speed 'fast': expected a positive number or max"),
     (["--ekf-ready", "-1"], "--ekf-ready -1.0: expected seconds"),
+    (["--imu-settle", "nan"], "--imu-settle nan: expected seconds"),
+    (["--param", "FS_GCS_ENABL=1"], "no parameter FS_GCS_ENABL: did you mean FS_GCS_ENABLE?"),
+    (["--param", "DISARM_DELAY=soon"], "DISARM_DELAY's value must be a finite number"),
+    (["--param", "DISARM_DELAY"], "--param 'DISARM_DELAY': expected NAME=VALUE"),
     (["--listen", "tcpin:127.0.0.1:99999"], "cannot open tcpin:127.0.0.1:99999"),
     (["--listen", "tcpin:127.0.0.1:0", "--gcs", "udpout:127.0.0.1:99999"],
      "cannot open tcpin:127.0.0.1:0 and udpout:127.0.0.1:99999"),
@@ -472,8 +473,8 @@ def test_a_refused_take_off_says_why_and_disarms_the_copter() -> None:
     rec = Recording(params={"DISARM_DELAY": 0})  # no auto-disarm: only the vehicle disarms
     ap = rec.ap
 
-    def refuse(altitude_m: float) -> int:
-        ap._statustext(2, "Takeoff: throttle check failed")  # MAV_SEVERITY_CRITICAL
+    def refuse(altitude_m: float, *, pilot_may_navigate: bool) -> int:
+        ap.copter.texts.append((2, "Takeoff: throttle check failed"))  # after the ack
         return 4  # MAV_RESULT_FAILED
     ap._command_takeoff = refuse  # type: ignore[method-assign]
     ap.start(speed=SPEED)
@@ -536,40 +537,62 @@ def test_a_stale_heartbeat_delivered_late_is_not_a_takeover(
         vehicle.close()
 
 
+def _lockstep(rec: Recording, **params: Any) -> Lockstep:
+    """A vehicle on ``rec`` whose clock moves only with the autopilot's steps."""
+    clock = ManualClock()
+    vehicle = MavlinkVehicle(resolve_params(MavlinkVehicle.params_schema,
+                                            {"connect": rec.url, **params}), clock=clock)
+    return Lockstep(rec, vehicle, clock)
+
+
+@pytest.fixture
+def stepped() -> Iterator[Recording]:
+    rec = Recording()
+    yield rec
+    rec.ap.close()
+
+
 def test_setpoints_stream_steadily_and_a_silent_planner_leaves_the_copter_in_loiter(
-        autopilot: Recording) -> None:
-    ap = autopilot.ap
-    vehicle = _vehicle(autopilot.url, setpoint_rate="20 Hz", planner_timeout="1 s")
+        stepped: Recording) -> None:
+    # Time is the test's: the autopilot is stepped here and the vehicle's clock with it.
+    run = _lockstep(stepped, setpoint_rate="20 Hz", planner_timeout="1 s")
+    vehicle, ap = run.vehicle, stepped.ap
     quick = dataclasses.replace(MISSION, planner=dataclasses.replace(MISSION.planner,
                                                                      rate_hz=4.0))
     try:
-        vehicle.start(quick)  # at 4 Hz, three ticks are 0.75 s: the 1 s timeout stands
+        run.call(lambda: vehicle.start(quick), 20.0)  # at 4 Hz, three ticks are 0.75 s
+        run.until(lambda: not vehicle.taking_off, 20.0)
         state = vehicle.state()
         assert state is not None
-        before = len(autopilot.targets)
+        before = len(stepped.targets)
         vehicle.command(Setpoint(state.x_m, state.y_m, 10.0))
-        time.sleep(0.7)  # one command, streamed at 20 Hz until the next
-        streamed = len(autopilot.targets) - before
-        assert 9 <= streamed <= 16, streamed
+        run.step(0.7)  # one command, streamed at 20 Hz until the next
+        streamed = len(stepped.targets) - before
+        assert 14 <= streamed <= 15, streamed  # the command and 0.7 s at 20 Hz
         assert ap.mode == "GUIDED"
-        _wait_for(lambda: ap.mode == "LOITER", 2.0)  # a second without a new setpoint
+        waited = run.until(lambda: ap.mode == "LOITER", 2.0)  # no new setpoint for a second
+        assert 0.25 <= waited <= 0.5, waited
         assert vehicle.planner_timeout_s == 1.0
-        events = vehicle.events()
-        assert any(e.startswith("no setpoint from the planner for 1.") and
-                   e.endswith(": left in LOITER") for e in events), events
-        count = len(autopilot.targets)
-        time.sleep(0.3)
-        assert len(autopilot.targets) == count  # and nothing more goes out
+        events: list[str] = []
+
+        def told() -> bool:
+            events.extend(vehicle.events())
+            return any(e.startswith("no setpoint from the planner for 1.") and
+                       e.endswith(": left in LOITER") for e in events)
+        run.until(told, 1.0)  # once a heartbeat shows LOITER
+        count = len(stepped.targets)
+        run.step(1.0)
+        assert len(stepped.targets) == count  # and nothing more goes out
     finally:
         vehicle.close()
     # A slower planner gets a longer watchdog: three of its ticks.
-    slow = _vehicle(autopilot.url, planner_timeout="1 s")
+    slow = _lockstep(stepped, planner_timeout="1 s")
     try:
-        slow.connect(dataclasses.replace(MISSION, planner=dataclasses.replace(
-            MISSION.planner, rate_hz=0.5)))
-        assert slow.planner_timeout_s == 6.0
+        slow.call(lambda: slow.vehicle.connect(dataclasses.replace(
+            MISSION, planner=dataclasses.replace(MISSION.planner, rate_hz=0.5))), 20.0)
+        assert slow.vehicle.planner_timeout_s == 6.0
     finally:
-        slow.close()
+        slow.vehicle.close()
 
 
 def test_parameters_that_contradict_the_mission_refuse_the_arming() -> None:
@@ -729,7 +752,7 @@ def test_ctrl_c_between_guided_and_the_end_of_the_take_off_leaves_loiter(
     try:
         vehicle.connect(MISSION)
         vehicle._set_mode("GUIDED")  # the launch, stopped half way: GUIDED and armed
-        vehicle._command(400, "arming", 1.0)  # MAV_CMD_COMPONENT_ARM_DISARM
+        vehicle._arm()
         _wait_for(lambda: vehicle.state().armed)  # type: ignore[union-attr]
         assert vehicle.emergency("interrupted")
         _wait_for(lambda: autopilot.ap.mode == "LOITER")
