@@ -121,6 +121,18 @@ class Lockstep:
             self.step()
         return self.ap.time_s - start
 
+    def _waits(self, thread: threading.Thread, patience_s: float = 2.0) -> bool:
+        """Wait (real time) until ``thread`` waits on the clock or ends; False if it ended.
+
+        After ``patience_s`` of real time running (it waits on something else), True anyway.
+        """
+        deadline = time.monotonic() + patience_s
+        while thread.is_alive() and not self.clock.blocked(thread):
+            if time.monotonic() > deadline:
+                return True
+            time.sleep(0.0002)
+        return thread.is_alive()
+
     def call(self, function: Callable[[], object], max_s: float) -> Any:
         """Run ``function`` in a thread, stepping until it returns; its result (or raise)."""
         box: dict[str, Any] = {}
@@ -132,7 +144,14 @@ class Lockstep:
                 box["error"] = exc
         thread = threading.Thread(target=run, daemon=True)
         thread.start()
-        self.until(lambda: not thread.is_alive(), max_s)
+        start = self.ap.time_s
+        while thread.is_alive():
+            assert self.ap.time_s - start < max_s, f"not within {max_s} s of simulated time"
+            # Time moves only while the call waits on the clock (for an acknowledgement, a
+            # heartbeat): a thread the machine has not scheduled yet must not lose its time.
+            if not self._waits(thread):
+                continue
+            self.step()
         thread.join()
         if "error" in box:
             raise box["error"]
