@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Literal, cast
 import cv2
 
 from alligatr.api import Detection, Frame
-from alligatr.errors import FAULT_TEXT_LIMIT, CaptureError, describe_exception
+from alligatr.errors import FAULT_TEXT_LIMIT, CaptureError, describe_exception, plugins_fault
 from alligatr.sensing import Fault
 
 if TYPE_CHECKING:
@@ -489,7 +489,9 @@ class DetectionWorker:
                 if self.on_result is not None:
                     try:
                         self.on_result(result)
-                    except Exception as exc:
+                    except BaseException as exc:
+                        if not plugins_fault(exc):
+                            raise
                         with self._lock:
                             self._error = "on_result: " + describe_exception(
                                 exc, FAULT_TEXT_LIMIT)
@@ -500,7 +502,9 @@ class DetectionWorker:
         try:
             detections, faults = self.detect(frame)
             found, failed = tuple(detections), tuple(faults)
-        except (Exception, SystemExit) as exc:  # a plugin's sys.exit too
+        except BaseException as exc:  # a plugin's sys.exit too
+            if not plugins_fault(exc):
+                raise
             found, failed = (), (Fault("capture", "detect",
                                        describe_exception(exc, FAULT_TEXT_LIMIT),
                                        frame.time_s),)

@@ -18,6 +18,7 @@ from collections.abc import Iterator, Sequence
 from typing import TextIO
 
 from alligatr import __version__
+from alligatr.errors import Interrupted, handling_interrupts, interrupt_off, interrupt_on
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # Ctrl-C, as shells report SIGINT
@@ -165,6 +166,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (the console script exits with it)."""
     args = _parser().parse_args(argv)
     debug = bool(getattr(args, "debug", False))
+    saved = interrupt_on() if args.command != "run" else None  # run has its own (all signals)
     try:
         if args.command == "validate":
             return _validate(args, sys.stdout)
@@ -193,6 +195,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                   "  this is a bug in alligatr; run again with --debug and report the output",
                   file=sys.stderr)
         return EXIT_INTERNAL
+    finally:
+        if saved is not None:
+            interrupt_off(saved)
     return EXIT_USAGE
 
 
@@ -362,14 +367,18 @@ def _signals_interrupt() -> Iterator[None]:
     def interrupt(signum: int, frame: object) -> None:
         for number in ours:
             signal.signal(number, signal.SIG_IGN)  # the first one only
-        raise KeyboardInterrupt(signal.Signals(signum).name)
+        raise Interrupted(signal.Signals(signum).name)
 
     saved = {number: signal.signal(number, interrupt) for number in ours}
     if hasattr(signal, "SIGTTIN"):
         saved[signal.SIGTTIN] = signal.signal(signal.SIGTTIN, signal.SIG_IGN)
+    # Every real interrupt now comes as Interrupted: a plugin's own KeyboardInterrupt is its
+    # fault (with SIGINT ignored, nothing can interrupt the run but SIGTERM and SIGHUP).
+    handling_interrupts(True)
     try:
         yield
     finally:
+        handling_interrupts(False)
         for number, handler in saved.items():
             signal.signal(number, handler)
 

@@ -8,6 +8,8 @@ errors. Only the CLI prints them.
 
 from __future__ import annotations
 
+import signal
+import threading
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -175,3 +177,63 @@ def describe_exception(exc: BaseException, limit: int = 200) -> str:
     described = text if name.startswith("_") and text else f"{name}: {text}"
     described = described.rstrip(": ")
     return described if len(described) <= limit else described[:limit - 3] + "..."
+
+
+class Interrupted(KeyboardInterrupt):
+    """The operator's Ctrl-C, or a termination signal: the run's own interrupt.
+
+    Raised by the signal handlers :func:`interrupt_on` installs. A plugin's code may raise
+    ``KeyboardInterrupt`` or ``SystemExit`` itself; neither ends a run (see :func:`ours`).
+    """
+
+
+_HANDLING = threading.Event()  # alligatr's handlers are installed: every real one is ours
+
+
+def _raise_interrupted(signum: int, frame: object) -> None:
+    raise Interrupted(signal.Signals(signum).name)
+
+
+def interrupt_on() -> dict[int, object]:
+    """Raise :class:`Interrupted` on SIGINT (unless it is ignored); the handlers it replaced.
+
+    Only from the main thread (elsewhere nothing is installed). Give the result to
+    :func:`interrupt_off` to put them back.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    saved: dict[int, object] = {}
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        saved[signal.SIGINT] = signal.signal(signal.SIGINT, _raise_interrupted)
+    _HANDLING.set()  # (with SIGINT ignored nothing interrupts: every KeyboardInterrupt is a fault)
+    return saved
+
+
+def interrupt_off(saved: dict[int, object]) -> None:
+    """Put back the handlers :func:`interrupt_on` replaced."""
+    for number, handler in saved.items():
+        signal.signal(number, handler)  # type: ignore[arg-type]
+    _HANDLING.clear()
+
+
+def handling_interrupts(active: bool) -> None:
+    """Say that alligatr's own handlers (raising :class:`Interrupted`) are, or are not, in place."""
+    if active:
+        _HANDLING.set()
+    else:
+        _HANDLING.clear()
+
+
+def plugins_fault(exc: BaseException) -> bool:
+    """Whether ``exc``, out of a plugin's code, is the plugin's fault, to contain.
+
+    Everything is (``SystemExit`` and a ``KeyboardInterrupt`` the plugin raised included) but
+    the run's own interrupt: an :class:`Interrupted`, or, where alligatr's handlers are not
+    in place (a library caller's own program), any ``KeyboardInterrupt``, which may be the
+    user's Ctrl-C.
+    """
+    if isinstance(exc, Interrupted):
+        return False
+    if isinstance(exc, KeyboardInterrupt):
+        return _HANDLING.is_set()
+    return not isinstance(exc, (MemoryError, GeneratorExit))

@@ -23,7 +23,7 @@ from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from alligatr.errors import Diagnostic, PluginError, Span, describe_exception
+from alligatr.errors import Diagnostic, PluginError, Span, describe_exception, plugins_fault
 from alligatr.mission import schema as mschema
 from alligatr.mission.yamlsrc import Path_, SourceMap
 from alligatr.units import DIMENSIONS_BY_NAME
@@ -153,7 +153,8 @@ class Registry:
         """Import the plugin class behind ``info`` (once) and check its declarations.
 
         Whatever the plugin's module does while it is imported (raise, even call
-        ``sys.exit``) becomes a :class:`PluginError`; only ``KeyboardInterrupt`` goes through.
+        ``sys.exit``) becomes a :class:`PluginError`; only the command's own interrupt goes
+        through (:func:`~alligatr.errors.plugins_fault`).
 
         Raises:
             PluginError: The import failed, or the object is not a plugin class.
@@ -163,9 +164,9 @@ class Registry:
             return self._loaded[key]
         try:
             obj = info.entry_point.load()
-        except KeyboardInterrupt:
-            raise
         except BaseException as exc:  # SystemExit too: a plugin must not end the command
+            if not plugins_fault(exc):
+                raise
             raise PluginError(
                 f"{_singular(info.kind)} {info.name!r} from {info.distribution} "
                 f"{info.version} failed to import: {describe_exception(exc)}",
@@ -191,7 +192,7 @@ class Registry:
         """Construct the plugin from SI parameters (offline, as every plugin must allow).
 
         The one place a plugin is constructed. As for :meth:`load`, anything the constructor
-        raises but ``KeyboardInterrupt`` (``SystemExit`` included) becomes a PluginError.
+        raises but the command's own interrupt (``SystemExit`` included) becomes a PluginError.
 
         Raises:
             PluginError: The class could not be loaded or its constructor raised.
@@ -199,9 +200,9 @@ class Registry:
         cls = self.load(info)
         try:
             return cls(params)
-        except KeyboardInterrupt:
-            raise
         except BaseException as exc:  # SystemExit too: a plugin must not end the command
+            if not plugins_fault(exc):
+                raise
             raise PluginError(
                 f"{_singular(info.kind)} {info.name!r} from {info.distribution} could not be "
                 f"built: {describe_exception(exc)}", kind=info.kind, name=info.name,

@@ -14,7 +14,8 @@ rendered frame and a real ``VideoCapture``:
    per localizer per frame.
 
 Plugin failures are sensor failures, not crashes: a detector or localizer that raises (even
-``SystemExit``; only ``KeyboardInterrupt`` gets through, so Ctrl-C still stops a run), or that
+``SystemExit`` or ``KeyboardInterrupt``; only the run's own interrupt gets through, so Ctrl-C
+still stops a run: :func:`alligatr.errors.plugins_fault`), or that
 returns something that is not a list of detections or observations, or values that are not
 finite, costs that output (the plugin's good detections or observations are kept) and is
 reported as a :class:`Fault` with the plugin's name; the other plugins still run. The pipeline
@@ -29,7 +30,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from alligatr.api import Detection, Frame, Observation, VehicleAttitude
-from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception
+from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception, plugins_fault
 
 __all__ = ["Fault", "SensorPipeline", "SensorResult", "merge_detections"]
 
@@ -166,7 +167,9 @@ class SensorPipeline:
             try:
                 found = (plugin.detect(frame) if windows is None
                          else plugin.detect(frame, windows))
-            except (Exception, SystemExit) as exc:  # a plugin's sys.exit too
+            except BaseException as exc:  # a plugin's sys.exit too
+                if not plugins_fault(exc):
+                    raise
                 faults.append(Fault(name, "detect", describe_exception(exc, FAULT_TEXT_LIMIT),
                                     frame.time_s))
                 continue
@@ -189,7 +192,9 @@ class SensorPipeline:
             for i, accepts in enumerate(self._accepts):
                 try:
                     ok = accepts is None or bool(accepts(d))
-                except (Exception, SystemExit):
+                except BaseException as exc:  # sys.exit too: a plugin cannot end the run
+                    if not plugins_fault(exc):
+                        raise
                     ok = False
                 if ok:
                     out[i].append(d)
@@ -234,7 +239,9 @@ class SensorPipeline:
             time_s = frames[batch[-1][0]][2]
             try:
                 results = many([(dets, frames[j][1]) for j, dets in batch], self.camera)
-            except (Exception, SystemExit) as exc:
+            except BaseException as exc:  # sys.exit too: a plugin cannot end the run
+                if not plugins_fault(exc):
+                    raise
                 faults.append(Fault(name, "locate", describe_exception(exc, FAULT_TEXT_LIMIT),
                                     time_s))
                 continue
@@ -252,7 +259,9 @@ class SensorPipeline:
               pose: VehicleAttitude, time_s: float) -> tuple[list[Observation], list[Fault]]:
         try:
             placed = plugin.locate(detections, pose, self.camera)
-        except (Exception, SystemExit) as exc:  # a plugin's sys.exit too
+        except BaseException as exc:  # a plugin's sys.exit too
+            if not plugins_fault(exc):
+                raise
             return [], [Fault(name, "locate", describe_exception(exc, FAULT_TEXT_LIMIT), time_s)]
         return self._checked(name, placed, time_s)
 

@@ -6,7 +6,7 @@ import traceback
 from pathlib import Path
 
 from alligatr.api import ParamProblem
-from alligatr.errors import Diagnostic, MissionError, PluginError, sort_key
+from alligatr.errors import Diagnostic, MissionError, PluginError, plugins_fault, sort_key
 from alligatr.mission.codes import CODES
 from alligatr.mission.loader import LoadResult, check_path, check_text
 from alligatr.mission.model import Mission, PluginRef
@@ -99,9 +99,9 @@ def _plugin_fit(ref: PluginRef, mission: Mission, registry: Registry) -> list[Di
         return []
     try:
         found = list(check(mission))
-    except (KeyboardInterrupt, MemoryError):
-        raise
     except BaseException as exc:  # a plugin's bug is reported, never raised at the user
+        if not plugins_fault(exc):
+            raise
         return [Diagnostic("E402", "error", f"{ref.name}.check() failed: "
                            f"{type(exc).__name__}: {exc}", ref.span,
                            f"report this to the plugin's authors ({info.distribution})",

@@ -34,7 +34,7 @@ from typing import Any
 from alligatr.api import DroneState, MotionContext, Setpoint, TargetView, VehicleState
 from alligatr.engine.machine import PhaseMachine
 from alligatr.engine.vote import PhaseVote
-from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception
+from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception, plugins_fault
 from alligatr.mission.guards import Decision as _Decide
 from alligatr.mission.guards import GuardState, Snapshot, compile_decision
 from alligatr.mission.model import Mission, Transition
@@ -268,7 +268,9 @@ class Engine:
         if motion is not None and self._started_motion:
             try:
                 motion.stop()
-            except Exception as exc:
+            except BaseException as exc:  # sys.exit too: a plugin cannot end the run
+                if not plugins_fault(exc):
+                    raise
                 self._fault(self.mission.phases[phase].motion.name, "stop", exc)
         self._started_motion = False
 
@@ -317,7 +319,9 @@ class Engine:
                     self._started_motion = True
                     motion.start(ctx)
                 raw = motion.step(ctx)
-            except Exception as exc:
+            except BaseException as exc:  # sys.exit too: a plugin cannot end the run
+                if not plugins_fault(exc):
+                    raise
                 self._fault(name, "step", exc)
                 raw = None
             else:

@@ -43,7 +43,7 @@ from typing import Any, Literal
 
 from alligatr.api import Detection, Frame, Observation, VehicleAttitude
 from alligatr.engine.core import Change, Decision, Engine
-from alligatr.errors import PluginError
+from alligatr.errors import PluginError, VehicleError, describe_exception, plugins_fault
 from alligatr.mission.model import Mission, PluginRef
 from alligatr.operator import Inbox, Record, Request
 from alligatr.registry import Registry
@@ -379,12 +379,18 @@ class SimulatedRun:
                         self._pace(wall0, now_us, o.speed)
             self._fault_counts()
             self._leave()
-        except KeyboardInterrupt:
-            interrupted = True
-            self._emergency("interrupted")
         except BaseException as exc:
-            self._emergency(f"the run failed ({type(exc).__name__})")
-            raise
+            if isinstance(exc, KeyboardInterrupt) and not plugins_fault(exc):
+                interrupted = True  # the operator's Ctrl-C, or a termination signal
+                self._emergency("interrupted")
+            else:
+                self._emergency(f"the run failed ({type(exc).__name__})")
+                if isinstance(exc, (SystemExit, KeyboardInterrupt)):
+                    # Out of the vehicle plugin (the others' are contained as faults): it
+                    # cannot end the run as a success, nor pass for the operator's Ctrl-C.
+                    raise VehicleError(f"the vehicle plugin ended the run: "
+                                       f"{describe_exception(exc)}") from exc
+                raise
         finally:
             self.vehicle.close()  # first: its stream and watchdog stop with it
             for source, worker in self._captures.values():

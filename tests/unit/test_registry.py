@@ -19,7 +19,15 @@ from pathlib import Path
 import pytest
 
 from alligatr import cli
-from alligatr.errors import Diagnostic, PluginError, Span
+from alligatr.errors import (
+    Diagnostic,
+    Interrupted,
+    PluginError,
+    Span,
+    interrupt_off,
+    interrupt_on,
+    plugins_fault,
+)
 from alligatr.mission.yamlsrc import SourceMap
 from alligatr.registry import Registry
 from alligatr.validation import validate_path, validate_text
@@ -915,3 +923,78 @@ def test_cli_plugins_lists_a_broken_plugin_as_broken_and_still_exits_0(
     assert "climb" in out
     assert "--debug" in out
     assert "Traceback" not in out + err
+
+
+# -- a plugin cannot end or interrupt a run (issue 13) ----------------------------------------
+
+ENDS_IN_STEP = '''
+import sys
+
+from alligatr.api import Setpoint
+
+
+class Plugin:
+    description = "a motion whose step ends the process, or interrupts it"
+    params_schema = {"type": "object"}
+
+    def __init__(self, params):
+        pass
+
+    def start(self, ctx):
+        pass
+
+    def step(self, ctx):
+        {how}
+
+    def stop(self):
+        pass
+'''
+
+
+@pytest.mark.parametrize("how", ["sys.exit(0)", "raise KeyboardInterrupt",
+                                 "raise SystemExit('done')"])
+def test_a_motion_that_exits_or_interrupts_in_step_is_a_fault_and_the_run_goes_on(
+        site: Site, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        tmp_path: Path, how: str) -> None:
+    mod = site.module("ends", ENDS_IN_STEP.replace("{how}", how))
+    site.dist("abrupt", motions={"quit": f"{mod}:Plugin"})
+    dists = [ALLIGATR, *site.distributions()]
+    path = tmp_path / "m.yaml"
+    path.write_text(with_fine_motion("quit", ""), encoding="utf-8")
+    monkeypatch.setattr(importlib.metadata, "distributions", lambda **kwargs: iter(dists))
+
+    code = cli.main(["run", str(path), "--quiet"])
+
+    out, err = capsys.readouterr()
+    # The run went on to its end and its summary (the fine phase held its last safe setpoint
+    # meanwhile): the exit code is the summary's, never the plugin's 0 nor Ctrl-C's 130.
+    summary = out.splitlines()[0]
+    assert summary.startswith("mission 'alligatr': "), out
+    assert code == (0 if ": SUCCESS:" in summary else 1), out + err
+    assert "interrupted" not in summary
+    assert re.search(r"faults: .*quit x\d+", out), out  # counted, with the plugin's name
+    assert "Traceback" not in out + err
+
+
+def test_a_plugin_s_keyboard_interrupt_is_its_fault_where_alligatr_handles_the_signals(
+        site: Site) -> None:
+    mod = site.module("ctrl_c", "raise KeyboardInterrupt\n")
+    site.dist("abrupt", motions={"quit": f"{mod}:Plugin"})
+    registry = Registry(distributions=site.distributions())
+    saved = interrupt_on()
+    try:
+        with pytest.raises(PluginError, match="KeyboardInterrupt"):
+            registry.load(registry.find("motions", "quit"))
+    finally:
+        interrupt_off(saved)
+
+
+def test_the_run_s_own_interrupt_goes_through_a_plugin() -> None:
+    saved = interrupt_on()
+    try:
+        assert not plugins_fault(Interrupted("SIGTERM"))
+        assert plugins_fault(KeyboardInterrupt())  # raised by a plugin, not by a signal
+        assert plugins_fault(SystemExit(0))
+    finally:
+        interrupt_off(saved)
+    assert not plugins_fault(KeyboardInterrupt())  # no handler of alligatr's: maybe Ctrl-C
