@@ -383,7 +383,73 @@ def _signals_interrupt() -> Iterator[None]:
             signal.signal(number, handler)
 
 
+class _Output:
+    """A run's stdout: a closed pipe or a full disk drops the output, never the flight.
+
+    The first failure is said once on stderr; the rest of the output is counted and dropped
+    (the file descriptor is pointed at the null device, so nothing fails at exit either), and
+    the run's exit status stays its own.
+    """
+
+    def __init__(self, stream: TextIO, err: TextIO) -> None:
+        self._stream, self._err = stream, err
+        self.failed = ""
+        self.dropped = 0  # lines
+
+    def isatty(self) -> bool:
+        try:
+            return self._stream.isatty()
+        except (OSError, ValueError):
+            return False
+
+    def write(self, text: str) -> int:
+        if not self.failed:
+            try:
+                return self._stream.write(text)
+            except (OSError, ValueError) as exc:
+                self._fail(exc)
+        self.dropped += text.count("\n")
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.failed:
+            try:
+                self._stream.flush()
+            except (OSError, ValueError) as exc:
+                self._fail(exc)
+
+    def _fail(self, exc: BaseException) -> None:
+        import os
+
+        self.failed = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        with contextlib.suppress(OSError, ValueError):
+            print(f"alligatr-fsm run: stdout failed ({self.failed}): the run goes on, its "
+                  "output dropped", file=self._err, flush=True)
+        try:  # what is still buffered goes nowhere, instead of failing again at exit
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, self._stream.fileno())
+            os.close(null)
+        except (OSError, ValueError, AttributeError):
+            pass
+
+    def close(self) -> None:
+        """Flush; say how much was dropped, if anything was."""
+        self.flush()
+        if self.failed:
+            with contextlib.suppress(OSError, ValueError):
+                print(f"alligatr-fsm run: {self.dropped} lines of output dropped after stdout "
+                      "failed", file=self._err, flush=True)
+
+
 def _run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    guarded = _Output(out, err)
+    try:
+        return _run_guarded(args, guarded, err)  # type: ignore[arg-type]
+    finally:
+        guarded.close()
+
+
+def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     from alligatr.engine.runner import RunOptions, SimulatedRun
     from alligatr.errors import CaptureError, PluginError, VehicleError
     from alligatr.operator import read_terminal

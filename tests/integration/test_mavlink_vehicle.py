@@ -305,6 +305,24 @@ def test_a_mission_flies_from_the_command_line_against_the_autopilot_command() -
     assert server.returncode == 0
 
 
+def test_a_closed_stdout_does_not_end_a_flight_on_the_autopilot(autopilot: Recording) -> None:
+    # A killed `tee` or log pipe: the flight goes on to its end, its output dropped.
+    with subprocess.Popen(
+            [sys.executable, "-m", "alligatr.cli", "run", str(ROOT / "missions" / "alligatr.yaml"),
+             "--vehicle", "mavlink", "--connect", autopilot.url], stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
+        assert proc.stdout is not None
+        assert proc.stderr is not None
+        proc.stdout.readline()
+        proc.stdout.close()
+        err = proc.stderr.read()
+        proc.wait(timeout=120)
+    assert proc.returncode == 0, err  # the mission completed: its own status
+    assert "stdout failed (BrokenPipeError" in err
+    assert autopilot.ap.mode == "LOITER"  # left there at the run's end, as always
+    assert len(autopilot.targets) > 100  # it flew the mission, not a second of it
+
+
 @pytest.mark.parametrize(("args", "says"), [
     (["--speed", "fast"], "--speed 'fast': expected a positive number or max"),
     (["--ekf-ready", "-1"], "--ekf-ready -1.0: expected seconds"),

@@ -207,3 +207,45 @@ def test_a_seed_flies_the_same_mission_in_any_process() -> None:
         outputs.append([line for line in lines if "simulated in" not in line])
     assert outputs[0] == outputs[1]
     assert len(outputs[0]) > 10
+
+
+# -- a closed or full stdout (issue 13, item 2) ------------------------------------------------
+
+
+@pytest.mark.parametrize(("args", "code"), [(["--detection-failure", "1.0"], 1), ([], 0)],
+                         ids=["a failing mission", "a mission that succeeds"])
+def test_a_closed_stdout_drops_the_output_and_the_exit_status_is_the_run_s(
+        args: list[str], code: int) -> None:
+    # `run ... | head -1`: the reader goes away after the first line.
+    with subprocess.Popen([sys.executable, "-m", "alligatr.cli", "run", MISSION, *args],
+                          cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          stdin=subprocess.DEVNULL, text=True) as proc:
+        assert proc.stdout is not None
+        assert proc.stderr is not None
+        first = proc.stdout.readline()
+        proc.stdout.close()
+        err = proc.stderr.read()
+        proc.wait(timeout=120)
+    assert first.startswith("flying 'alligatr' on the mock vehicle")
+    assert proc.returncode == code, err
+    lines = err.strip().splitlines()
+    assert lines[0] == ("alligatr-fsm run: stdout failed (BrokenPipeError: [Errno 32] Broken "
+                        "pipe): the run goes on, its output dropped"), err
+    assert re.fullmatch(r"alligatr-fsm run: \d+ lines of output dropped after stdout failed",
+                        lines[-1]), err
+    assert len(lines) == 2, err  # said once; nothing at exit either
+    assert "Traceback" not in err
+    assert "Exception ignored" not in err
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="no /dev/full here")
+def test_a_full_stdout_drops_the_output_and_the_run_still_succeeds() -> None:
+    with open("/dev/full", "w") as full:
+        done = subprocess.run([sys.executable, "-m", "alligatr.cli", "run", MISSION], cwd=ROOT,
+                              stdout=full, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL,
+                              text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr.startswith("alligatr-fsm run: stdout failed (OSError: [Errno 28] No "
+                                  "space left on device): the run goes on"), done.stderr
+    assert "internal error" not in done.stderr
+    assert "Traceback" not in done.stderr
