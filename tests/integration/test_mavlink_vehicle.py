@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from children import default_signals, stop
 from integration.autopilots import Lockstep, Recording, wait_for
 
 from alligatr.api import Setpoint
@@ -286,7 +287,8 @@ def test_a_mission_flies_from_the_command_line_against_the_autopilot_command() -
     with subprocess.Popen(
             [sys.executable, "-m", "alligatr.cli", "autopilot", "--listen",
              f"tcpin:127.0.0.1:{port}", "--speed", str(SPEED), "--ekf-ready", "1"],
-            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True) as server:
+            stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
+            preexec_fn=default_signals) as server:
         try:
             assert server.stdout is not None
             banner = server.stdout.readline()
@@ -296,8 +298,7 @@ def test_a_mission_flies_from_the_command_line_against_the_autopilot_command() -
                  str(ROOT / "missions" / "alligatr.yaml"), "--vehicle", "mavlink", "--connect",
                  f"tcp:127.0.0.1:{port}"], capture_output=True, text=True, timeout=120)
         finally:
-            server.send_signal(signal.SIGINT)  # Ctrl-C
-            server.wait(timeout=10)
+            stop(server)  # Ctrl-C (then SIGTERM, SIGKILL: never a wait for ever)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr
     assert "on the mavlink vehicle" in done.stdout
     assert "SUCCESS: complete in" in done.stdout
@@ -647,13 +648,17 @@ def test_sigterm_to_a_run_on_the_autopilot_leaves_the_copter_in_loiter(
     with subprocess.Popen(
             [sys.executable, "-m", "alligatr.cli", "run", str(ROOT / "missions" / "alligatr.yaml"),
              "--vehicle", "mavlink", "--connect", autopilot.url], stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as proc:
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+            preexec_fn=default_signals) as proc:
         assert proc.stdout is not None
-        for line in proc.stdout:
-            if "takeoff -> search" in line:
-                break
-        proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=30)
+        try:
+            for line in proc.stdout:
+                if "takeoff -> search" in line:
+                    break
+            proc.send_signal(signal.SIGTERM)
+            out, err = proc.communicate(timeout=30)
+        finally:
+            stop(proc, signal.SIGTERM)
     assert proc.returncode == 130, out + err
     assert "vehicle: interrupted: left in LOITER" in out
     assert "FAILED: interrupted in" in out

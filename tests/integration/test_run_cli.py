@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from children import default_signals, stop
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = "missions/alligatr.yaml"
@@ -90,13 +91,16 @@ def test_ctrl_c_stops_the_run_with_its_summary() -> None:
 
     proc = subprocess.Popen([sys.executable, "-m", "alligatr.cli", "run", MISSION, "--speed",
                              "5"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
-    assert proc.stdout is not None
-    first = proc.stdout.readline()  # the run has started
-    assert first.startswith("flying 'alligatr'")
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=60)
+                            text=True, preexec_fn=default_signals)
+    try:
+        assert proc.stdout is not None
+        first = proc.stdout.readline()  # the run has started
+        assert first.startswith("flying 'alligatr'")
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        stop(proc)
     assert proc.returncode == 130
     assert "FAILED: interrupted in" in out
     assert "faults:" in out
@@ -110,12 +114,15 @@ def test_a_termination_signal_ends_the_run_as_ctrl_c_does(name: str) -> None:
 
     proc = subprocess.Popen([sys.executable, "-m", "alligatr.cli", "run", MISSION, "--speed",
                              "5"], cwd=ROOT, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    assert proc.stdout is not None
-    assert proc.stdout.readline().startswith("flying 'alligatr'")
-    time.sleep(0.5)
-    proc.send_signal(getattr(signal, name))
-    out, err = proc.communicate(timeout=60)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=default_signals)
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().startswith("flying 'alligatr'")
+        time.sleep(0.5)
+        proc.send_signal(getattr(signal, name))
+        out, err = proc.communicate(timeout=60)
+    finally:
+        stop(proc)
     assert proc.returncode == 130, out + err
     assert "FAILED: interrupted in" in out
     assert "Traceback" not in err
@@ -126,6 +133,7 @@ def test_under_nohup_a_hangup_is_ignored_and_a_second_signal_does_not_cut_the_en
     import time
 
     def nohup() -> None:
+        default_signals()
         signal.signal(signal.SIGHUP, signal.SIG_IGN)
 
     proc = subprocess.Popen([sys.executable, "-m", "alligatr.cli", "run", MISSION, "--speed",
@@ -133,12 +141,15 @@ def test_under_nohup_a_hangup_is_ignored_and_a_second_signal_does_not_cut_the_en
                             stderr=subprocess.PIPE, text=True, preexec_fn=nohup)
     assert proc.stdout is not None
     assert proc.stdout.readline().startswith("flying 'alligatr'")
-    proc.send_signal(signal.SIGHUP)  # the terminal closed: nohup says fly on
-    time.sleep(0.5)
-    assert proc.poll() is None
-    proc.send_signal(signal.SIGTERM)
-    proc.send_signal(signal.SIGTERM)  # a second one at once, as timeout(1) sends
-    out, err = proc.communicate(timeout=60)
+    try:
+        proc.send_signal(signal.SIGHUP)  # the terminal closed: nohup says fly on
+        time.sleep(0.5)
+        assert proc.poll() is None
+        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signal.SIGTERM)  # a second one at once, as timeout(1) sends
+        out, err = proc.communicate(timeout=60)
+    finally:
+        stop(proc, signal.SIGTERM)
     assert proc.returncode == 130, out + err
     assert "FAILED: interrupted in" in out  # the summary, whole
     assert "faults:" in out

@@ -16,7 +16,6 @@ from __future__ import annotations
 import inspect
 import itertools
 import math
-import signal
 import socket
 import subprocess
 import sys
@@ -29,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from children import default_signals, stop
 from pymavlink import mavutil
 
 from alligatr.mission.model import Mission
@@ -1707,7 +1707,7 @@ def test_the_autopilot_command_boots_with_the_parameters_it_is_given() -> None:
             [sys.executable, "-m", "alligatr.cli", "autopilot", "--listen",
              f"tcpin:127.0.0.1:{port}", "--param", "fs_gcs_timeout=7", "--param",
              "DISARM_DELAY=3.5"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
-            text=True) as server:
+            text=True, preexec_fn=default_signals) as server:
         try:
             assert server.stdout is not None
             server.stdout.readline()  # listening
@@ -1723,7 +1723,6 @@ def test_the_autopilot_command_boots_with_the_parameters_it_is_given() -> None:
             finally:
                 link.close()
         finally:
-            server.send_signal(signal.SIGINT)
-            server.wait(timeout=10)
+            stop(server)
     # Given values, and the field-ready set's for the rest (the ground-station failsafe on).
     assert got == {"FS_GCS_TIMEOUT": 7.0, "DISARM_DELAY": 3.5, "FS_GCS_ENABLE": 1.0}
