@@ -140,6 +140,7 @@ _STREAMS: Mapping[str, float | None] = {"LOCAL_POSITION_NED": None, "ATTITUDE": 
 #: asked) and EKF_STATUS_REPORT (readiness to arm).
 _OPTIONAL_STREAMS: Mapping[str, float] = {"EXTENDED_SYS_STATE": 2.0, "EKF_STATUS_REPORT": 1.0}
 _HEARTBEAT_RATE_HZ = 5.0
+_LINK_TELL_S = 10.0  # a lost link is said again this often while it lasts
 _STREAM_CHECK_S = 2.0  # a stream asked for that sends nothing this long is asked for again
 _SEQ_FRESH_S = 0.5  # the autopilot's messages come far more often than this while it talks
 _REASON_WAIT_S = 1.0  # ArduCopter queues a refusal's texts behind its acknowledgement
@@ -314,6 +315,8 @@ class MavlinkVehicle:
                                                  "climb counts as done (with the autopilot's "
                                                  "IN_AIR)."},
             "link_timeout": _seconds("3 s", "No heartbeat for this long: the link is lost."),
+            "link_lost_timeout": _seconds("60 s", "A link lost this long ends the run: the "
+                                          "copter is its pilot's and its failsafes' by then."),
             "command_timeout": _seconds("1.5 s", "How long to wait for each acknowledgement."),
             "retries": {"type": "integer", "minimum": 0, "default": 2,
                         "description": "Tries after the first for a command not acknowledged."},
@@ -364,6 +367,7 @@ class MavlinkVehicle:
         self.takeoff_timeout_s = float(params.get("takeoff_timeout", 30.0))
         self.takeoff_tolerance_m = float(params.get("takeoff_tolerance", 0.5))
         self.link_timeout_s = float(params.get("link_timeout", 3.0))
+        self.link_lost_timeout_s = float(params.get("link_lost_timeout", 60.0))
         self.command_timeout_s = float(params.get("command_timeout", 1.5))
         self.retries = int(params.get("retries", 2))
         self.rate_hz = float(params.get("rate", 10.0))
@@ -409,6 +413,7 @@ class MavlinkVehicle:
         self._launched = False
         self._taken_over = False
         self._link_lost_wall: float | None = None
+        self._link_told = -math.inf  # when the lost link was last said
         self._fresh_after_wall = -math.inf
         self._refused = False
         self._closed = False
@@ -1227,9 +1232,15 @@ class MavlinkVehicle:
         if (self._link_lost_wall is None and self._heartbeat_wall > -math.inf
                 and now - self._heartbeat_wall > self.link_timeout_s):
             self._link_lost_wall = self._heartbeat_wall
+            self._link_told = now
             self._events.append(f"link lost: no heartbeat for {self.link_timeout_s:g} s; not "
                                 "commanding (the copter holds its last target until the "
                                 "pilot or its failsafes act)")
+        elif self._link_lost_wall is not None and now - self._link_told >= _LINK_TELL_S - 1e-6:
+            self._link_told = now  # said again while it lasts: silence is not an answer
+            self._events.append(
+                f"link still lost: no heartbeat for {now - self._link_lost_wall:.0f} s (the "
+                f"run ends at {self.link_lost_timeout_s:g} s)")
 
     def _may_command(self) -> str:
         """Why no setpoint may go out now, or "" (call under the lock)."""
@@ -1505,11 +1516,19 @@ class MavlinkVehicle:
         """Why the flight cannot go on, or "": the run ends when this says something.
 
         A take-off that has not climbed within ``takeoff_timeout`` (the copter is then
-        disarmed if it is still on the pad, else left in ``operator.on_crash``), or a copter
-        the autopilot disarmed during its take-off. Called by the run at every tick.
+        disarmed if it is still on the pad, else left in ``operator.on_crash``), a copter
+        the autopilot disarmed during its take-off, or a link lost for ``link_lost_timeout``.
+        Called by the run at every tick.
         """
         with self._lock:
             if self._failure:
+                return self._failure
+            self._check_link()
+            lost = self._link_lost_wall
+            if lost is not None and self._clock.now() - lost >= self.link_lost_timeout_s:
+                self._failure = (f"the link was lost for {self.link_lost_timeout_s:g} s (no "
+                                 "heartbeat): the copter is its pilot's and its failsafes'")
+                self._takeoff = None
                 return self._failure
             disarmed, t = self._disarmed, self._takeoff
             if disarmed is not None and disarmed[2] and not self._own_disarm:

@@ -428,9 +428,9 @@ def test_a_link_silent_for_link_timeout_is_lost_on_the_vehicle_s_clock(rec: Reco
         run.call(lambda: vehicle.start(MISSION), 30.0)
         run.until(lambda: not vehicle.taking_off, 20.0)
         run.silent = True  # the autopilot goes on; nothing of it reaches the vehicle
-        run.step(1.9)
+        run.step(1.7)  # its last heartbeat (5 Hz) came up to 0.2 s before: 1.9 s at most
         assert not any(e.startswith("link lost") for e in _events(vehicle, seen))
-        run.step(0.4)
+        run.step(0.6)
         assert any(e.startswith("link lost: no heartbeat for 2 s") for e in _events(vehicle, seen))
         assert vehicle.cause().startswith("the link is lost (no heartbeat for 2 s)")
     finally:
@@ -564,5 +564,30 @@ def test_a_hand_over_that_cannot_be_made_says_so(rec: Recording) -> None:
         assert rec.ap.mode == "GUIDED"
         assert ("interrupted: could not leave it in LOITER (mode LOITER: no acknowledgement "
                 "from the autopilot after 1 tries of 1.5 s): it is in GUIDED") in vehicle.events()
+    finally:
+        vehicle.close()
+
+
+def test_a_lost_link_is_said_again_while_it_lasts_and_ends_the_run_after_link_lost_timeout(
+        rec: Recording) -> None:
+    run = _lockstep(rec, link_timeout="2 s", link_lost_timeout="20 s")
+    vehicle = run.vehicle
+    seen: list[str] = []
+    try:
+        run.call(lambda: vehicle.start(MISSION), 30.0)
+        run.until(lambda: not vehicle.taking_off, 20.0)
+        run.silent = True  # the autopilot dies: nothing more reaches the vehicle
+        run.step(2.5)
+        assert any(e.startswith("link lost: no heartbeat for 2 s") for e in _events(vehicle, seen))
+        run.step(10.0)
+        still = [e for e in _events(vehicle, seen) if e.startswith("link still lost")]
+        assert len(still) == 1, seen  # said again 10 s after it was first said
+        assert re.fullmatch(r"link still lost: no heartbeat for 1[23] s \(the run ends at "
+                            r"20 s\)", still[0]), still
+        assert vehicle.failure() == ""
+        run.step(8.0)
+        assert vehicle.failure() == ("the link was lost for 20 s (no heartbeat): the copter is "
+                                     "its pilot's and its failsafes'")
+        assert rec.ap.armed  # nothing was done to it: nothing can be, without a link
     finally:
         vehicle.close()
