@@ -10,7 +10,9 @@ YAML's core schema (``!!python/object`` and friends), aliases that expand past a
 from __future__ import annotations
 
 import bisect
+import os
 import re
+import stat
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -177,12 +179,46 @@ class Lines:
         return Span(self.file, line, col, end_line, end_col)
 
 
+def _kind(mode: int) -> str:
+    """What a file that is not a regular one is, for a message ("" for a regular file)."""
+    for test, kind in ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISCHR, "a character device"),
+                       (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return kind
+    return ""
+
+
+def _read_bounded(name: str, limit: int) -> bytes:
+    """At most ``limit`` bytes of whatever ``name`` is; never blocks on a FIFO nobody writes."""
+    fd = os.open(name, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    try:
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)  # open did not wait for a writer; reads wait for data
+        chunks, got = [], 0
+        while got < limit:
+            chunk = os.read(fd, min(1 << 16, limit - got))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            got += len(chunk)
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
 def read_file(path: str | Path) -> tuple[str | None, list[Diagnostic]]:
-    """Read a mission file's text, refusing what is too large, missing or not UTF-8."""
+    """Read a mission file's text, refusing what is too large, missing or not UTF-8.
+
+    At most :data:`MAX_FILE_BYTES` and one more are read from anything (a symbolic link to
+    ``/dev/zero``, a pipe), whatever its size says; a FIFO that nobody writes reads as empty.
+    """
     name = str(path)
+    if not name:
+        return None, [Diagnostic("E001", "error", "the path is empty", Span("<empty path>", 1, 1),
+                                 "name a mission file, such as missions/alligatr.yaml")]
     p = Path(path)
     try:
-        size = p.stat().st_size
+        mode = p.stat().st_mode
     except OSError as exc:
         return None, [
             Diagnostic(
@@ -193,27 +229,33 @@ def read_file(path: str | Path) -> tuple[str | None, list[Diagnostic]]:
                 "check the path; validate takes mission files such as missions/alligatr.yaml",
             )
         ]
-    if p.is_dir():
+    if stat.S_ISDIR(mode):
         return None, [
             Diagnostic("E001", "error", f"{name} is a directory", Span(name, 1, 1),
-                       f"name the mission files inside it, such as {name}/*.yaml")
+                       f"name the mission files inside it, such as {name.rstrip('/')}/*.yaml")
         ]
-    if size > MAX_FILE_BYTES:
-        return None, [
-            Diagnostic(
-                "E002",
-                "error",
-                f"file is {size} bytes; mission files are limited to {MAX_FILE_BYTES} bytes",
-                Span(name, 1, 1),
-                "a mission this large is almost certainly not a mission file",
-            )
-        ]
+    kind = _kind(mode)
     try:
-        raw = p.read_bytes()
+        raw = _read_bounded(name, MAX_FILE_BYTES + 1)
     except OSError as exc:
         return None, [
             Diagnostic("E001", "error", f"cannot read {name}: {exc.strerror or exc}",
                        Span(name, 1, 1), "check the file's permissions")
+        ]
+    if kind and not raw:
+        return None, [Diagnostic("E001", "error", f"{name} is {kind} and nothing was written to "
+                                 "it", Span(name, 1, 1), "give the mission file itself")]
+    if len(raw) > MAX_FILE_BYTES:
+        what = f"{name} is {kind} and gave" if kind else "file is"
+        return None, [
+            Diagnostic(
+                "E002",
+                "error",
+                f"{what} more than {MAX_FILE_BYTES} bytes; mission files are limited to "
+                f"{MAX_FILE_BYTES} bytes",
+                Span(name, 1, 1),
+                "a mission this large is almost certainly not a mission file",
+            )
         ]
     try:
         text = raw.decode("utf-8-sig")

@@ -256,3 +256,62 @@ def test_char_span_finds_every_character_of_any_dumped_scalar(value, style, widt
         assert here == "\\", (k, ch, here, text)
         size = {"x": 4, "u": 6, "U": 10}.get(text[index + 1], 2)
         assert yaml.safe_load('"' + text[index:index + size] + '"') == ch
+
+
+# -- special files (issue 13, item 6) ---------------------------------------------------------
+
+
+def _read_in_thread(path, timeout_s=20.0):
+    """read_file(path) in a thread, so that a read that blocks fails the test, not the suite."""
+    import threading
+
+    box = {}
+    thread = threading.Thread(target=lambda: box.setdefault("got", yamlsrc.read_file(path)),
+                              daemon=True)
+    thread.start()
+    thread.join(timeout_s)
+    assert not thread.is_alive(), f"reading {path} blocked"
+    return box["got"]
+
+
+def test_a_symlink_to_an_endless_device_reads_only_the_limit_and_says_what_it_is(tmp_path):
+    import os
+
+    if not os.path.exists("/dev/zero"):
+        return
+    link = tmp_path / "zero.yaml"
+    link.symlink_to("/dev/zero")  # stat says 0 bytes; it never ends
+    text, diags = _read_in_thread(link)
+    assert text is None
+    assert [d.code for d in diags] == ["E002"]
+    assert diags[0].message.startswith(f"{link} is a character device and gave more than")
+
+
+def test_a_fifo_nobody_writes_is_refused_at_once(tmp_path):
+    import os
+
+    fifo = tmp_path / "m.yaml"
+    os.mkfifo(fifo)
+    text, diags = _read_in_thread(fifo)
+    assert text is None
+    assert [(d.code, d.message) for d in diags] == [
+        ("E001", f"{fifo} is a FIFO and nothing was written to it")]
+
+
+def test_a_pipe_with_a_mission_in_it_is_read(tmp_path):
+    import os
+
+    read_end, write_end = os.pipe()  # what `validate <(cat m.yaml)` hands over
+    os.write(write_end, b"a: 1\n")
+    os.close(write_end)
+    try:
+        text, diags = _read_in_thread(f"/dev/fd/{read_end}")
+    finally:
+        os.close(read_end)
+    assert (text, diags) == ("a: 1\n", [])
+
+
+def test_an_empty_path_is_said_to_be_empty_not_a_directory():
+    text, diags = yamlsrc.read_file("")
+    assert text is None
+    assert [(d.code, d.message) for d in diags] == [("E001", "the path is empty")]
