@@ -628,8 +628,6 @@ def _show(args: argparse.Namespace, out: TextIO) -> int:
 
 
 def _graph(args: argparse.Namespace, out: TextIO) -> int:
-    import os
-    import tempfile
     from pathlib import Path
 
     fmt = args.format
@@ -689,20 +687,12 @@ def _graph(args: argparse.Namespace, out: TextIO) -> int:
         else:
             out.write(data.decode())
         return EXIT_OK
-    target = Path(args.output)
+    from alligatr.files import OutputError, write_file
+
     try:
-        # Written beside the target and renamed over it, so a failure never leaves half a file.
-        fd, tmp = tempfile.mkstemp(dir=target.parent if str(target.parent) else ".",
-                                   prefix=f".{target.name}.", suffix=".tmp")
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; give the file the usual mode
-        os.replace(tmp, target)
-    except OSError as exc:
-        print(f"alligatr-fsm graph: cannot write {args.output}: {exc.strerror or exc}",
-              file=sys.stderr)
+        write_file(args.output, data, inputs=[args.file])
+    except OutputError as exc:
+        print(f"alligatr-fsm graph: {exc}", file=sys.stderr)
         return EXIT_INVALID
     return EXIT_OK
 
