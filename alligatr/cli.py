@@ -98,7 +98,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="a parameter of the vehicle plugin, as a mission writes it: "
                    "setpoint_rate=20Hz, link_timeout='2 s', on one option each (alligatr-fsm "
                    "plugins lists them; docs/flying.md explains the mavlink vehicle's)")
-    r.add_argument("--timeout", type=float, default=10.0, metavar="S",
+    r.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="with --vehicle mavlink: how long to wait for the autopilot's first "
                    "heartbeat (default 10 s)")
     r.add_argument("--wait-start", action="store_true",
@@ -211,19 +211,21 @@ def _probability(value: float, flag: str, err: TextIO) -> bool:
     return True
 
 
+_MIN_SPEED, _MAX_SPEED = 0.001, 1e6  # simulated seconds per real second
+_MAX_TIMEOUT_S = 86400.0
+
+
 def _speed(text: str, err: TextIO, command: str) -> float | bool | None:
     """``--speed``: a positive number, None for ``max``, False (reported) when invalid."""
-    import math
-
     if text == "max":
         return None
     try:
         speed = float(text)
     except ValueError:
         speed = -1.0
-    if not (speed > 0.0 and math.isfinite(speed)):
-        print(f"alligatr-fsm {command}: --speed {text!r}: expected a positive number or max",
-              file=err)
+    if not _MIN_SPEED <= speed <= _MAX_SPEED:
+        print(f"alligatr-fsm {command}: --speed {text!r}: expected a number from {_MIN_SPEED:g} "
+              f"to {_MAX_SPEED:.0f}, or max", file=err)
         return False
     return speed
 
@@ -470,11 +472,12 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
             print("alligatr-fsm run: --vehicle mavlink needs --connect URL (the autopilot's "
                   "link, such as tcp:127.0.0.1:5760)", file=err)
             return EXIT_USAGE
-        if not (args.timeout > 0.0 and args.timeout < float("inf")):
-            print(f"alligatr-fsm run: --timeout {args.timeout!r}: expected a positive number "
-                  "of seconds", file=err)
+        timeout = 10.0 if args.timeout is None else args.timeout
+        if not 0.0 < timeout <= _MAX_TIMEOUT_S:
+            print(f"alligatr-fsm run: --timeout {args.timeout!r}: expected a number of seconds "
+                  f"above 0 and at most {_MAX_TIMEOUT_S:g} (a day)", file=err)
             return EXIT_USAGE
-        vehicle_params = {"connect": args.connect, "heartbeat_timeout": f"{args.timeout} s",
+        vehicle_params = {"connect": args.connect, "heartbeat_timeout": f"{timeout} s",
                           "preflight": args.preflight}
     elif args.vehicle != "mock":
         print(f"alligatr-fsm run: --vehicle {args.vehicle!r}: expected mock or mavlink",
@@ -482,6 +485,10 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         return EXIT_USAGE
     elif args.connect:
         print("alligatr-fsm run: --connect is for --vehicle mavlink", file=err)
+        return EXIT_USAGE
+    elif args.timeout is not None:
+        print("alligatr-fsm run: --timeout is for --vehicle mavlink (the wait for the "
+              "autopilot's heartbeat)", file=err)
         return EXIT_USAGE
     for item in args.vehicle_param:
         pair = _pair(item, "--vehicle-param", "NAME=VALUE, such as setpoint_rate=20Hz", err)
@@ -589,10 +596,38 @@ def _validate(args: argparse.Namespace, out: TextIO) -> int:
     return EXIT_INVALID if invalid else EXIT_OK
 
 
+def _shown(text: str) -> str:
+    """``text`` with its control and format characters (but newlines) written as escapes.
+
+    A mission's description or names reach a terminal as they are: an ESC sequence there would
+    clear the screen or retitle the window, a U+202E reorder what follows.
+    """
+    import unicodedata
+
+    return "".join(c if c == "\n" or unicodedata.category(c) not in ("Cc", "Cf")
+                   else c.encode("unicode_escape").decode("ascii") for c in text)
+
+
+class _Shown:
+    """A text stream that writes through :func:`_shown`."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        self._stream.write(_shown(text))
+        return len(text)
+
+    def flush(self) -> None:
+        self._stream.flush()
+
+
 def _show(args: argparse.Namespace, out: TextIO) -> int:
     from alligatr.registry import Registry
     from alligatr.units import LENGTH, TIME, format_quantity
     from alligatr.validation import validate_path
+
+    out = _Shown(out)  # type: ignore[assignment]
 
     registry = Registry()
     r = validate_path(args.file, registry)

@@ -26,6 +26,7 @@ its setpoints, and while telemetry is missing or stale: it never fights the pilo
 from __future__ import annotations
 
 import math
+import numbers
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -89,14 +90,21 @@ class Decision:
     suspended: str = ""
 
 
+def _number(value: Any) -> bool:
+    """A finite real number: not a bool (True is 1 to Python, never a coordinate), not text."""
+    if isinstance(value, bool):
+        return False
+    return isinstance(value, numbers.Real) and math.isfinite(value)
+
+
 def _finite_setpoint(sp: Any) -> bool:
     if not isinstance(sp, Setpoint):
         return False
     try:
-        return (math.isfinite(sp.x_m) and math.isfinite(sp.y_m) and math.isfinite(sp.z_m)
-                and (sp.yaw_rad is None or math.isfinite(sp.yaw_rad))
-                and (sp.speed_mps is None or math.isfinite(sp.speed_mps)))
-    except (TypeError, ValueError, OverflowError):  # text, or an int too big for a float
+        return (_number(sp.x_m) and _number(sp.y_m) and _number(sp.z_m)
+                and (sp.yaw_rad is None or _number(sp.yaw_rad))
+                and (sp.speed_mps is None or _number(sp.speed_mps)))
+    except (TypeError, ValueError, OverflowError):  # an int too big for a float
         return False
 
 

@@ -325,7 +325,7 @@ def test_a_closed_stdout_does_not_end_a_flight_on_the_autopilot(autopilot: Recor
 
 
 @pytest.mark.parametrize(("args", "says"), [
-    (["--speed", "fast"], "--speed 'fast': expected a positive number or max"),
+    (["--speed", "fast"], "--speed 'fast': expected a number from 0.001 to 1000000, or max"),
     (["--ekf-ready", "-1"], "--ekf-ready -1.0: expected seconds"),
     (["--imu-settle", "nan"], "--imu-settle nan: expected seconds"),
     (["--param", "FS_GCS_ENABL=1"], "no parameter FS_GCS_ENABL: did you mean FS_GCS_ENABLE?"),

@@ -37,7 +37,12 @@ def test_the_reference_mission_flies_to_completion_and_says_so() -> None:
 
 
 @pytest.mark.parametrize(("args", "message"), [
-    (["--speed", "0"], "--speed '0': expected a positive number or max"),
+    (["--speed", "0"], "--speed '0': expected a number from 0.001 to 1000000, or max"),
+    (["--speed", "1e-300"], "--speed '1e-300': expected a number from 0.001 to 1000000"),
+    (["--timeout", "-1"], "--timeout is for --vehicle mavlink"),
+    (["--timeout", "nan"], "--timeout is for --vehicle mavlink"),
+    (["--vehicle", "mavlink", "--connect", "tcp:127.0.0.1:1", "--timeout", "1e12"],
+     "--timeout 1000000000000.0: expected a number of seconds above 0 and at most 86400"),
     (["--speed", "fast"], "--speed 'fast'"),
     (["--detection-failure", "1.5"], "--detection-failure 1.5: expected a probability"),
     (["--false-positive", "nan"], "--false-positive nan"),
@@ -47,7 +52,7 @@ def test_the_reference_mission_flies_to_completion_and_says_so() -> None:
     (["--vehicle", "mavlink", "--connect", "tcp:127.0.0.1:5760", "--camera", "render"],
      "--camera render flies on the mock vehicle only"),
     (["--vehicle", "mavlink", "--connect", "tcp:127.0.0.1:5760", "--timeout", "0"],
-     "--timeout 0.0: expected a positive number"),
+     "--timeout 0.0: expected a number of seconds above 0"),
     (["--vehicle-param", "max_speed"], "--vehicle-param 'max_speed': expected NAME=VALUE"),
     (["--vehicle-param", "bogus=1"],
      "--vehicle-param: mock: unknown key 'bogus' in the parameters"),

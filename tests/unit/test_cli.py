@@ -342,6 +342,24 @@ def test_show_lists_every_phase_in_file_order(capsys: pytest.CaptureFixture[str]
     assert re.search(r"^complete \(final\): return_home ", out, re.M)
 
 
+def test_show_writes_a_description_s_terminal_escapes_as_text(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    text = re.sub(r"^description: >-\n(?:  .*\n)+",
+                  'description: "clear\\\\e[2J\\\\e]0;owned\\\\artl\\\\u202eend"\n', REFERENCE,
+                  count=1, flags=re.M)
+    assert text != REFERENCE
+    path = tmp_path / "escapes.yaml"
+    path.write_text(text, encoding="utf-8")
+
+    code, out, _ = run(capsys, "show", str(path))
+
+    assert code == 0, out
+    first = out.splitlines()[0]
+    assert first == "mission alligatr: clear\\x1b[2J\\x1b]0;owned\\x07rtl\\u202eend", first
+    assert "\x1b" not in out
+    assert "\u202e" not in out
+
+
 def test_show_numbers_transitions_in_evaluation_order_safety_rules_first(
         capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "show", REL_MISSION)

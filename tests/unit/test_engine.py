@@ -158,7 +158,9 @@ class _Broken:
 
 
 @pytest.mark.parametrize("result", [RuntimeError("boom"), Setpoint(math.nan, 1.0, 10.0),
-                                    "north", None, Setpoint(1.0, 2.0, math.inf)])
+                                    "north", None, Setpoint(1.0, 2.0, math.inf),
+                                    Setpoint(True, False, True),  # type: ignore[arg-type]
+                                    Setpoint(1.0, 2.0, "10")])  # type: ignore[arg-type]
 def test_a_failing_motion_primitive_is_a_fault_and_the_drone_holds(result: object) -> None:
     engine = _engine()
     low = 3.0  # below the band: takeoff goes on climbing
