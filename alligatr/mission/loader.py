@@ -12,6 +12,7 @@ and convert each plugin's parameters (the registry is one).
 from __future__ import annotations
 
 import difflib
+import keyword
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -313,6 +314,10 @@ class _Builder:
             if name in RESERVED_TARGETS:
                 self.error("E200", f"target name {name!r} is reserved", ("targets", name),
                            "reserved: " + ", ".join(sorted(RESERVED_TARGETS)), key=True)
+            elif keyword.iskeyword(name):  # `lambda.in_view` would not parse in a guard
+                self.error("E200", f"target name {name!r} is a keyword of the guard language: "
+                           "no guard could name it", ("targets", name),
+                           f"rename it, such as {name}_1", key=True)
             marker = spec.get("marker")
             if marker is not None:
                 if marker in markers:
