@@ -427,7 +427,7 @@ def _field_image(k: int) -> np.ndarray:
 
 
 def test_a_run_on_the_autopilot_localizes_what_a_real_camera_sees(tmp_path: Path) -> None:
-    from alligatr.engine.runner import RunOptions, SimulatedRun
+    from alligatr.engine.runner import _POSE_GAP_S, RunOptions, SimulatedRun
     from alligatr.sim.autopilot import SimAutopilot
     from alligatr.validation import load
 
@@ -458,7 +458,9 @@ def test_a_run_on_the_autopilot_localizes_what_a_real_camera_sees(tmp_path: Path
                             "2304 x 1296") for f in faults), faults
     # Each observation carries its frame's capture time on the autopilot's clock.
     assert tracks["rgv_a"].last_seen_s is not None
-    assert start <= tracks["rgv_a"].last_seen_s <= start + result.duration_s
+    # (A frame up to the pose gap before the first tick takes the first tick's pose: a machine
+    # slow to start the run's loop sees one there.)
+    assert start - _POSE_GAP_S <= tracks["rgv_a"].last_seen_s <= start + result.duration_s
     assert source[0].frames == 90
 
 
