@@ -326,6 +326,14 @@ def probe_streams(p: Probe) -> dict[str, Any]:
     }
 
 
+def _armed_in_guided(p: Probe) -> int:
+    """Say hello, stream the telemetry, wait for the pre-arm checks, arm in GUIDED; when."""
+    p.heartbeat()
+    p.start_telemetry()
+    p.ready_to_arm()
+    return p.arm_in_guided()
+
+
 def _until_disarmed(p: Probe) -> tuple[set[Any], float]:
     """Wait for the auto-disarm: the landed states seen meanwhile, and the highest altitude."""
     states = {p.landed_state}
@@ -464,10 +472,7 @@ def probe_prearm(p: Probe) -> dict[str, Any]:
 
 def probe_flight(p: Probe) -> dict[str, Any]:
     """(d) NAV_TAKEOFF in GUIDED; (i) LOITER and GUIDED in flight; (j) LAND and disarm."""
-    p.heartbeat()
-    p.start_telemetry()
-    p.ready_to_arm()
-    armed_at = p.arm_in_guided()
+    armed_at = _armed_in_guided(p)
     takeoff_ack = p.takeoff(TAKEOFF_ALT_M)
     takeoff_at = p.t_ms
     states: list[list[Any]] = [[p.t_ms, p.landed_state, p._alt()]]
@@ -547,10 +552,7 @@ def probe_flight(p: Probe) -> dict[str, Any]:
 
 def probe_old_launch(p: Probe) -> dict[str, Any]:
     """(e) Targets streamed right after NAV_TAKEOFF's ACK: on the pad, then auto-disarmed."""
-    p.heartbeat()
-    p.start_telemetry()
-    p.ready_to_arm()
-    armed_at = p.arm_in_guided()
+    armed_at = _armed_in_guided(p)
     ground_alt = p.alt_m
     takeoff_ack = p.takeoff(TAKEOFF_ALT_M)
     p.stream_targets(0.0, 0.0, -TAKEOFF_ALT_M)
@@ -668,10 +670,7 @@ def probe_unknown_mode(p: Probe) -> dict[str, Any]:
 
 def probe_rtl_on_ground(p: Probe) -> dict[str, Any]:
     """(k) RTL while armed on the pad: accepted, stays on the ground, auto-disarmed."""
-    p.heartbeat()
-    p.start_telemetry()
-    p.ready_to_arm()
-    armed_at = p.arm_in_guided()
+    armed_at = _armed_in_guided(p)
     ground_alt = p.alt_m
     n = len(p.texts)
     rtl = p.set_mode(RTL)
