@@ -15,7 +15,7 @@ import sys
 import threading
 import traceback
 from collections.abc import Iterator, Sequence
-from typing import TextIO
+from typing import TextIO, cast
 
 from alligatr import __version__
 from alligatr.errors import Interrupted, handling_interrupts, interrupt_off, interrupt_on
@@ -162,31 +162,37 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _guarded(args: argparse.Namespace) -> int:
+    """A command other than run, with its stdout guarded (see :class:`_Output`)."""
+    real = sys.stdout
+    out = _Output(real, sys.stderr, args.command)
+    stream = cast(TextIO, out)
+    sys.stdout = stream  # print() without a file: the same guard
+    try:
+        command = args.command
+        if command == "autopilot":
+            code = _autopilot(args, stream, sys.stderr)
+        else:
+            code = {"validate": _validate, "show": _show, "graph": _graph, "plugins": _plugins,
+                    "signals": _signals}[command](args, stream)
+        out.flush()
+        return out.lost(code)
+    finally:
+        sys.stdout = real
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (the console script exits with it)."""
     args = _parser().parse_args(argv)
     debug = bool(getattr(args, "debug", False))
     saved = interrupt_on() if args.command != "run" else None  # run has its own (all signals)
     try:
-        if args.command == "validate":
-            return _validate(args, sys.stdout)
-        if args.command == "show":
-            return _show(args, sys.stdout)
-        if args.command == "graph":
-            return _graph(args, sys.stdout)
-        if args.command == "plugins":
-            return _plugins(args, sys.stdout)
-        if args.command == "signals":
-            return _signals(args, sys.stdout)
-        if args.command == "autopilot":
-            return _autopilot(args, sys.stdout, sys.stderr)
         if args.command == "run":
-            return _run(args, sys.stdout, sys.stderr)
+            return _run(args, sys.stdout, sys.stderr)  # guards its own stdout
+        return _guarded(args)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
-    except BrokenPipeError:
-        return EXIT_OK
     except Exception as exc:  # a bug in alligatr, never the user's mistake
         if debug:
             traceback.print_exc()
@@ -198,7 +204,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     finally:
         if saved is not None:
             interrupt_off(saved)
-    return EXIT_USAGE
 
 
 def _probability(value: float, flag: str, err: TextIO) -> bool:
@@ -386,17 +391,30 @@ def _signals_interrupt() -> Iterator[None]:
 
 
 class _Output:
-    """A run's stdout: a closed pipe or a full disk drops the output, never the flight.
+    """A command's stdout: a closed pipe or a full disk drops the output, never the work.
 
-    The first failure is said once on stderr; the rest of the output is counted and dropped
-    (the file descriptor is pointed at the null device, so nothing fails at exit either), and
-    the run's exit status stays its own.
+    For ``run``, the first failure is said once on stderr, the rest of the output is counted
+    and dropped, and the run's exit status stays its own: a broken log pipe must not end a
+    flight. For the other commands, whose output is what they are for, a reader that stops
+    reading (``validate ... | head -1``) is no failure and is not told: the exit status is
+    still the command's own verdict; any other failure (a full disk) is told, and a command
+    that would have succeeded exits :data:`EXIT_INVALID`, since its output was lost. Either
+    way the file descriptor is then pointed at the null device, so nothing fails at exit.
     """
 
-    def __init__(self, stream: TextIO, err: TextIO) -> None:
+    def __init__(self, stream: TextIO, err: TextIO, command: str = "run") -> None:
         self._stream, self._err = stream, err
+        self.command = command
         self.failed = ""
+        self.reader_left = False  # the failure was a pipe whose reader closed it
         self.dropped = 0  # lines
+        self.buffer = _Bytes(self)
+
+    def lost(self, code: int) -> int:
+        """The exit code for a command that would exit with ``code``."""
+        if self.failed and not self.reader_left and self.command != "run":
+            return code or EXIT_INVALID
+        return code
 
     def isatty(self) -> bool:
         try:
@@ -424,9 +442,14 @@ class _Output:
         import os
 
         self.failed = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        self.reader_left = isinstance(exc, BrokenPipeError)
         with contextlib.suppress(OSError, ValueError):
-            print(f"alligatr-fsm run: stdout failed ({self.failed}): the run goes on, its "
-                  "output dropped", file=self._err, flush=True)
+            if self.command == "run":
+                print(f"alligatr-fsm run: stdout failed ({self.failed}): the run goes on, its "
+                      "output dropped", file=self._err, flush=True)
+            elif not self.reader_left:
+                print(f"alligatr-fsm {self.command}: stdout failed ({self.failed}): the output "
+                      "is lost", file=self._err, flush=True)
         try:  # what is still buffered goes nowhere, instead of failing again at exit
             null = os.open(os.devnull, os.O_WRONLY)
             os.dup2(null, self._stream.fileno())
@@ -435,12 +458,28 @@ class _Output:
             pass
 
     def close(self) -> None:
-        """Flush; say how much was dropped, if anything was."""
+        """Flush; say how much a run dropped, if anything."""
         self.flush()
-        if self.failed:
+        if self.failed and self.command == "run":
             with contextlib.suppress(OSError, ValueError):
                 print(f"alligatr-fsm run: {self.dropped} lines of output dropped after stdout "
                       "failed", file=self._err, flush=True)
+
+
+class _Bytes:
+    """The binary side of an :class:`_Output` (``graph --format png`` writes bytes)."""
+
+    def __init__(self, text: _Output) -> None:
+        self._text = text
+
+    def write(self, data: bytes) -> int:
+        if not self._text.failed:
+            try:
+                self._text._stream.flush()
+                return self._text._stream.buffer.write(data)
+            except (OSError, ValueError) as exc:
+                self._text._fail(exc)
+        return len(data)
 
 
 def _run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
@@ -717,8 +756,8 @@ def _graph(args: argparse.Namespace, out: TextIO) -> int:
                 return EXIT_INVALID
     if args.output is None:
         if fmt in ("png", "pdf"):
-            sys.stdout.flush()
-            sys.stdout.buffer.write(data)
+            out.flush()
+            out.buffer.write(data)
         else:
             out.write(data.decode())
         return EXIT_OK

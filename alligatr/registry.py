@@ -249,22 +249,23 @@ class Registry:
         what = f"{name}: "
         try:
             problems = mschema.validate(cls.params_schema, dict(raw), source, path, what=what)
-            params = None if problems else mschema.convert(cls.params_schema, dict(raw))
+            errors = any(p.severity == "error" for p in problems)
+            params = None if errors else mschema.convert(cls.params_schema, dict(raw))
         except Exception as exc:  # a schema that fails on these parameters (a dangling $ref)
             err = PluginError(
                 f"{_singular(kind)} {name!r} from {info.distribution} ({info.value}) "
                 f"{_unusable(exc)}", kind=kind, name=name, distribution=info.distribution,
                 details=traceback.format_exc())
             return None, [_plugin_failed(err, name_span)]
-        if problems:
+        if params is None:
             return None, [_as_plugin_problem(p) for p in problems]
         assert isinstance(params, dict)
-        return params, []
+        return params, problems  # warnings only, such as an unusual speed (W103)
 
 
 def _as_plugin_problem(d: Diagnostic) -> Diagnostic:
     # Units keep their own codes (E110-E112); everything else about parameters is E401.
-    if d.code in ("E110", "E111", "E112"):
+    if d.code in ("E110", "E111", "E112") or d.severity == "warning":
         return d
     return Diagnostic("E401", d.severity, d.message, d.span, d.hint, d.related)
 

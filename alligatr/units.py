@@ -223,10 +223,15 @@ def close_unit(unit: str) -> str | None:
 def format_quantity(value_si: float, dimension: Dimension) -> str:
     """``value_si`` in alligatr's SI unit for the dimension: ``9.144 m``.
 
-    Lengths also show feet, as mission files often use them: ``24.384 m (80 ft)``.
+    Lengths also show feet and angles degrees, as mission files often use them:
+    ``24.384 m (80 ft)``, ``1.5708 rad (90 deg)``.
     """
     unit = dimension.si_unit
     text = f"{value_si:.6g} {unit}".strip()
     if dimension == LENGTH and value_si != 0:
         text += f" ({value_si / _FT:.4g} ft)"
+    elif dimension == ANGLE and value_si != 0:
+        text += f" ({math.degrees(value_si):.4g} deg)"
+    elif dimension == TIME and abs(value_si) >= 120:
+        text += f" ({value_si / 60:.4g} min)"
     return text

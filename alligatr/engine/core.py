@@ -365,7 +365,7 @@ class Engine:
             "drone.x": x, "drone.y": y, "drone.altitude": z,
             "drone.speed": math.hypot(state.vx_mps, state.vy_mps),
             "drone.climb_rate": state.vz_mps,
-            "drone.heading": (math.pi / 2.0 - state.yaw_rad) % _TAU,
+            "drone.heading": _heading(state.yaw_rad),
             "drone.in_field": in_field, "drone.in_band": in_band,
             "drone.in_bounds": in_field and in_band,
             "drone.home_distance": math.hypot(x - hx, y - hy),
@@ -395,3 +395,12 @@ class Engine:
         values["phase.elapsed"] = now - self._phase_since
         values["mission.elapsed"] = self.mission_elapsed_s
         return Snapshot(now, values, stamps)
+
+
+def _heading(yaw_rad: float) -> float:
+    """The compass heading of an ENU yaw, in [0, 2 pi) as the catalogue promises.
+
+    ``%`` alone can return 2 pi itself, for a yaw a hair above pi / 2.
+    """
+    heading = (math.pi / 2.0 - yaw_rad) % _TAU
+    return 0.0 if heading >= _TAU else heading

@@ -22,11 +22,18 @@ CODES: dict[str, tuple[str, str]] = {
     "E008": ("bad mapping key", "Keys are plain words; '<<' merges mappings only."),
     "E009": ("duplicate key", "A key appears twice in one mapping; YAML would silently keep "
              "the last. Both places are shown."),
+    "E010": ("boolean spelled as a word", "yes, no, on and off are booleans in YAML 1.1 (which "
+             "PyYAML reads) and text in YAML 1.2: write true or false, or quote the word."),
     # Shape and values
     "E100": ("missing key", "A required key is absent."),
     "E101": ("unknown key", "A key the schema does not define; often a misspelling."),
     "E102": ("wrong type", "A value of the wrong kind (a list where a mapping belongs, say)."),
-    "E103": ("bad value", "A value outside its allowed set or range."),
+    "E103": ("bad value", "A value outside its allowed set or range: one that is impossible for "
+             "a multicopter mission, such as an altitude band reaching 60 km or a planner "
+             "ticking every 10 s. docs/mission-file.md gives every quantity's range."),
+    "W103": ("unusual value", "A value that is possible but unusual for a multicopter mission, "
+             "often a slip of the unit or the decimal point: a band above 120 m (400 ft), a "
+             "speed above 10 m/s, a time limit longer than a battery lasts."),
     "E110": ("unknown unit", "The unit is not one alligatr knows."),
     "E111": ("wrong kind of quantity", "A quantity of the wrong dimension, such as a time where "
              "a length belongs, or text that is not a quantity."),
@@ -67,6 +74,8 @@ CODES: dict[str, tuple[str, str]] = {
              "comprehensions, private names, calls outside the function list, ** ..."),
     "E305": ("guard too large", "The guard exceeds a size, nesting or magnitude limit."),
     "E306": ("bad function call", "An unknown function, or the wrong number of arguments."),
+    "E307": ("division by zero", "The guard divides by a constant that is zero, so the "
+             "quotient, and any comparison of it, is never known."),
     "W301": ("transition can never fire", "Whenever its guard is true, the guard of an earlier "
              "transition of the phase (or of a safety rule, checked first) is true too."),
     "W302": ("overlapping guards", "Two transitions of a phase can both be true and lead to "
@@ -90,6 +99,10 @@ CODES: dict[str, tuple[str, str]] = {
     # Geometry
     "E500": ("launch pad inside the field", "The pad must be outside the field (FR 3)."),
     "E501": ("launch pad too close", "The pad is closer to the field than the standoff."),
+    "E503": ("launch pad too far", "The pad is more than 10 km from the field: beyond any "
+             "multicopter's reach, and surely a slip of the unit."),
+    "W503": ("launch pad far away", "The pad is more than 1 km from the field, beyond a "
+             "pilot's sight of the copter (the operator must be able to take over)."),
     "E502": ("bad altitude band", "The band's bottom must be above the ground and below its "
              "top."),
 }

@@ -106,6 +106,11 @@ class Atom:
     signal: str | None = None
     op: str | None = None
     bound: float | None = None
+    # What the guard wrote, and where in it: for the validator's messages. ``implied_by`` names
+    # the call an atom stands for when the guard did not write it (held's phase.elapsed).
+    text: str = field(default="", compare=False)
+    offset: int = field(default=0, compare=False)
+    implied_by: str = field(default="", compare=False)
 
 
 @dataclass(frozen=True)
@@ -644,6 +649,7 @@ class _Compiler:
     def __init__(self, text: str, table: SignalTable) -> None:
         self.text = text
         self.table = table
+        self.lead = 0  # white space before the guard, which offsets into the parsed text skip
         self.reads: set[str] = set()
         self.updaters: list[_Updater] = []
         self.cell = _Cell()
@@ -671,7 +677,7 @@ class _Compiler:
         prepared, self.quantities = _prepare(self.text)
         # ast rejects leading white space ("unexpected indent"): parse without it and shift
         # every reported offset back.
-        lead = len(prepared) - len(prepared.lstrip())
+        lead = self.lead = len(prepared) - len(prepared.lstrip())
         self.src = self.text[lead:]
         try:
             return self.compile_body(prepared[lead:])
@@ -988,13 +994,13 @@ class _Compiler:
     def atom_for(self, left: _Node, symbol: str, right: _Node, key: str) -> Atom:
         if left.signal and right.is_const and isinstance(right.const, float):
             return Atom(f"{left.signal} {symbol} {right.const!r}", left.signal, symbol,
-                        right.const)
+                        right.const, key, self.lead + left.offset)
         if right.signal and left.is_const and isinstance(left.const, float):
             flipped = _FLIPPED[symbol]
             return Atom(f"{right.signal} {flipped} {left.const!r}", right.signal, flipped,
-                        left.const)
+                        left.const, key, self.lead + left.offset)
         # Anything else is opaque; the same text in two guards is the same condition.
-        return Atom(key)
+        return Atom(key, text=key, offset=self.lead + left.offset)
 
     def check_dims(self, left: _Node, right: _Node, what: str) -> None:
         assert isinstance(left.type, NumType)
@@ -1041,6 +1047,10 @@ class _Compiler:
         else:
             dim = left.type.dim / right.type.dim
             func = _divide
+            if right.is_const and right.const == 0.0:
+                # A quotient that is never a number leaves its comparison unknown for ever.
+                raise GuardError("E307", "division by zero: the divisor is always 0",
+                                 "divide by a quantity that is not zero", right.offset)
         lf, rf = left.fn, right.fn
 
         def fn(s: Snapshot) -> Value:
@@ -1175,10 +1185,13 @@ class _Compiler:
                            "if _c else None",
                            f"{_INLINE}_h.value = (now - _h.since >= {hold_s!r}) if _c else "
                            f"(False if {_falsity(cond)} else None)"]
-            # held(c, d) is true only while c is, and only once c has lasted d: the analysis
-            # sees c and a warm-up of its own.
+            # held(c, d) is true only while c is, and only once c has lasted d, which takes
+            # the phase at least d: the analysis sees c, a warm-up of its own, and that.
             warm = Logic("atom", atom=Atom(f"warm-up of {text}"))
-            logic = _and([cond.logic or Logic("const", value=bool(cond.const)), warm])
+            lasted = Logic("atom", atom=Atom(f"phase.elapsed >= {hold_s!r}", "phase.elapsed",
+                                             ">=", hold_s, text, self.lead + node.col_offset,
+                                             name))
+            logic = _and([cond.logic or Logic("const", value=bool(cond.const)), warm, lasted])
             return _Node(BOOL, value, node.col_offset, logic=logic, code=self.tmp(f"S[{k}].value"))
 
         def update_recently(s: Snapshot, slots: list[_Temporal]) -> None:

@@ -19,7 +19,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Protocol
 
-from alligatr.errors import Diagnostic, MissionError, Span
+from alligatr.errors import Diagnostic, MissionError, Severity, Span
 from alligatr.mission import check, schema, yamlsrc
 from alligatr.mission.guards import Guard, GuardError, compile_guard
 from alligatr.mission.model import (
@@ -38,8 +38,14 @@ from alligatr.mission.model import (
 )
 from alligatr.mission.signals import RESERVED_ROOTS, TARGET_ALIASES, SignalTable
 from alligatr.mission.yamlsrc import Path_, SourceMap
+from alligatr.units import LENGTH, TIME, format_quantity
 
 TIME_LIMIT_RULE = "time_limit"
+# The launch pad is beside the field: farther than the first, a pilot at the pad cannot see
+# the copter to take over (a warning); farther than the second, no multicopter flies out and
+# back on one battery, and the number is surely a slip of its unit (an error).
+PAD_USUAL_DISTANCE_M = 1000.0
+PAD_MAX_DISTANCE_M = 10_000.0
 # The mission settings a guard may read, as the schema's defaults give them: enough to check a
 # guard's names and units when the mission itself could not be read.
 _DEFAULT_CONSTANTS = {
@@ -123,8 +129,8 @@ def check_text(text: str, file: str = "<mission>",
             doc.source.value(()), "start from missions/alligatr.yaml"))
         return _finish(result)
     problems = schema.validate(schema.mission_schema(), doc.data, doc.source)
-    if problems:
-        result.diagnostics.extend(problems)
+    result.diagnostics.extend(problems)
+    if any(p.severity == "error" for p in problems):
         # The model cannot be built, but guards and plugin names stand on their own: check
         # them too, so one misspelt key does not hide every other mistake.
         result.diagnostics.extend(_salvage(doc.data, doc.source, resolver, problems))
@@ -190,6 +196,10 @@ def _salvage(raw: dict[str, Any], source: SourceMap, resolver: PluginResolver | 
 
 def _finish(result: LoadResult) -> LoadResult:
     from alligatr.errors import sort_key
+    # An unusual value that is also wrong is told once, by the error (W103 beside E103).
+    errors = {(d.span, d.code[1:]) for d in result.diagnostics if d.severity == "error"}
+    result.diagnostics = [d for d in result.diagnostics
+                          if d.severity == "error" or (d.span, d.code[1:]) not in errors]
     result.diagnostics.sort(key=sort_key)
     return result
 
@@ -225,9 +235,12 @@ class _Builder:
         return [d for d in self.diags if d.severity == "error"]
 
     def error(self, code: str, message: str, path: Path_, hint: str, *,
-              key: bool = False) -> None:
+              key: bool = False, severity: Severity = "error") -> None:
         where = self.source.key(path) if key else self.source.value(path)
-        self.diags.append(Diagnostic(code, "error", message, where, hint))
+        self.diags.append(Diagnostic(code, severity, message, where, hint))
+
+    def warn(self, code: str, message: str, path: Path_, hint: str) -> None:
+        self.error(code, message, path, hint, severity="warning")
 
     # -- the whole mission -------------------------------------------------------------
 
@@ -254,6 +267,7 @@ class _Builder:
         sensors = self.sensors(d["sensors"])
         localizers = self.plugins("localizers", d.get("localizer"), ("localizer",))
         planner = self.planner(d.get("planner") or {})
+        self.time_limit(limits["mission_time"], planner, collection)
         phase_names = list(d["phases"])
         finals = self.phase_list(d["final"], ("final",), phase_names)
         initial = d["initial"]
@@ -304,6 +318,16 @@ class _Builder:
                 self.error("E501", f"the launch pad is {gap:.2f} m from the field, closer than "
                            f"the standoff of {fld.standoff_m:.2f} m", ("field", "home"),
                            "move the pad further out or lower field.standoff")
+            elif gap > PAD_MAX_DISTANCE_M:
+                self.error("E503", f"the launch pad is {format_quantity(gap, LENGTH)} from the "
+                           f"field, more than {format_quantity(PAD_MAX_DISTANCE_M, LENGTH)}",
+                           ("field", "home"), "the pad is beside the field; check the numbers "
+                           "and their units, such as [-30 ft, -30 ft]")
+            elif gap > PAD_USUAL_DISTANCE_M:
+                self.warn("W503", f"the launch pad is {format_quantity(gap, LENGTH)} from the "
+                          f"field, more than {format_quantity(PAD_USUAL_DISTANCE_M, LENGTH)}",
+                          ("field", "home"), "a pilot keeps the copter in sight to take over "
+                          "(AUT 11); if the pad is that far, the warning can stay")
         return fld
 
     def targets(self, t: dict[str, Any]) -> dict[str, Target]:
@@ -352,6 +376,28 @@ class _Builder:
                        ("planner", "vote", "majority") if "vote" in p else ("planner",),
                        f"use a majority from {window // 2 + 1} to {window}")
         return Planner(p.get("rate", 2.0), window, majority, p.get("estimate_window", 15))
+
+    def time_limit(self, mission_s: float, planner: Planner, collection: Collection) -> None:
+        """A time limit that ends the mission before it can do anything, or its data."""
+        limits = self.raw.get("limits")
+        if not isinstance(limits, dict) or "mission_time" not in limits:
+            return  # the default, 8 min
+        path: Path_ = ("limits", "mission_time")
+        vote_s = planner.vote_majority / planner.rate_hz
+        if mission_s < vote_s:
+            self.error("E103", f"limits.mission_time {format_quantity(mission_s, TIME)} ends the "
+                       "mission before the planner can take one transition: the vote needs "
+                       f"{planner.vote_majority} ticks at {planner.rate_hz:g} Hz "
+                       f"({format_quantity(vote_s, TIME)})", path,
+                       "a mission lasts minutes, such as 8 min")
+            return
+        for kind in ("coarse", "fine", "joint"):
+            need_s = getattr(collection, f"{kind}_s")
+            if need_s > mission_s:
+                self.warn("W103", f"collection.{kind} ({format_quantity(need_s, TIME)}) is "
+                          f"longer than limits.mission_time ({format_quantity(mission_s, TIME)}): "
+                          "the time limit ends every run before it is gathered", path,
+                          f"lengthen the time limit, or shorten collection.{kind}")
 
     def operator(self, o: dict[str, Any]) -> Operator:
         default = Operator()

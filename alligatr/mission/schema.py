@@ -4,7 +4,12 @@ Schemas (the mission's own, ``mission.schema.json``, and each plugin's ``params_
 a physical quantity with the keyword ``"x-quantity"``, whose value is a dimension name
 (``length``, ``time``, ``speed``, ``angle``, ``frequency``, ``angular rate``,
 ``acceleration``, ``number``). Optional ``"x-min"``, ``"x-max"`` and ``"x-exclusive-min"``
-bound it, in SI units. :func:`validate` reports every problem as a located
+bound it, in SI units: outside them the value is impossible for a multicopter mission (an
+error, E103). ``"x-usual-min"`` and ``"x-usual-max"`` bound what is usual: outside them the
+value is possible but more likely a slip of the unit or the decimal point (a warning, W103).
+``"x-why"`` says, in a few words, where the bounds come from, and ``"x-usual-why"`` where the
+usual range does when that is another reason; they begin the diagnostics' hints.
+:func:`validate` reports every problem as a located
 :class:`~alligatr.errors.Diagnostic`; :func:`convert` then turns quantity strings into SI
 floats and fills in defaults.
 """
@@ -13,7 +18,8 @@ from __future__ import annotations
 
 import difflib
 import json
-from collections.abc import Iterator, Mapping
+import operator
+from collections.abc import Callable, Iterator, Mapping
 from functools import cache, lru_cache
 from importlib import resources
 from typing import Any
@@ -47,7 +53,19 @@ def _quantity_keyword(
         return
 
 
-def _bound_keyword(key: str, words: str) -> Any:
+_BOUNDS: dict[str, tuple[str, Callable[[float, float], bool]]] = {
+    "x-min": ("at least", operator.ge),
+    "x-max": ("at most", operator.le),
+    "x-exclusive-min": ("more than", operator.gt),
+    "x-usual-min": ("less than", operator.ge),
+    "x-usual-max": ("more than", operator.le),
+}
+
+
+def _bound_keyword(key: str) -> Any:
+    words, holds = _BOUNDS[key]
+    usual = key.startswith("x-usual")
+
     def check(validator: Any, bound: float, instance: Any, schema: Schema) -> Iterator[
             ValidationError]:
         if isinstance(instance, bool) or not isinstance(instance, (str, int, float)):
@@ -56,14 +74,25 @@ def _bound_keyword(key: str, words: str) -> Any:
             q = parse_quantity(str(instance))
         except UnitError:
             return  # x-quantity reports it
-        ok = {"x-min": q.value >= bound, "x-max": q.value <= bound,
-              "x-exclusive-min": q.value > bound}[key]
-        if not ok:
-            err = ValidationError(f"{str(instance).strip()} must be {words} "
-                                  f"{format_quantity(bound, q.dimension)}", validator="x-range")
-            err.hint = "change the value"  # type: ignore[attr-defined]
-            yield err
+        if holds(q.value, bound):
+            return
+        if usual and not _within_hard_bounds(q.value, schema):
+            return  # the error says it
+        bound_text = format_quantity(bound, q.dimension)
+        err = ValidationError(
+            f"{str(instance).strip()} is {words} {bound_text}, which is unusual" if usual
+            else f"{str(instance).strip()} must be {words} {bound_text}",
+            validator="x-usual" if usual else "x-range")
+        why = schema.get("x-usual-why", schema.get("x-why")) if usual else schema.get("x-why")
+        err.hint = (f"{why}; " if why else "") + (  # type: ignore[attr-defined]
+            "if this is what you mean, the warning can stay" if usual else "change the value")
+        yield err
     return check
+
+
+def _within_hard_bounds(value: float, schema: Schema) -> bool:
+    return all(holds(value, schema[key]) for key, (_, holds) in _BOUNDS.items()
+               if not key.startswith("x-usual") and isinstance(schema.get(key), (int, float)))
 
 
 def _example(dimension: str) -> str:
@@ -94,9 +123,7 @@ _Validator = jsonschema.validators.extend(  # type: ignore[no-untyped-call]
     Draft202012Validator,
     {
         "x-quantity": _quantity_keyword,
-        "x-min": _bound_keyword("x-min", "at least"),
-        "x-max": _bound_keyword("x-max", "at most"),
-        "x-exclusive-min": _bound_keyword("x-exclusive-min", "more than"),
+        **{key: _bound_keyword(key) for key in _BOUNDS},
     },
 )
 
@@ -195,9 +222,10 @@ def _diagnose(
             code = "E110"
         yield Diagnostic(code, "error", f"{what}{name}: {message}", where, hint)
         return
-    if kind == "x-range":
-        yield Diagnostic("E103", "error", f"{what}{name}: {err.message}", where,
-                         getattr(err, "hint", None))
+    if kind in ("x-range", "x-usual"):
+        usual = kind == "x-usual"
+        yield Diagnostic("W103" if usual else "E103", "warning" if usual else "error",
+                         f"{what}{name}: {err.message}", where, getattr(err, "hint", None))
         return
     if kind == "additionalProperties":
         allowed = list(schema.get("properties", {}))
@@ -399,15 +427,19 @@ def quantity_property(
     minimum: float | None = None,
     maximum: float | None = None,
     above: float | None = None,
+    usual: tuple[float | None, float | None] = (None, None),
+    why: str | None = None,
 ) -> dict[str, Any]:
     """A plugin schema's property for a quantity; bounds in SI, ``default`` as a mission writes it.
 
     ``above`` is an exclusive lower bound (``x-exclusive-min``), ``minimum`` and ``maximum``
-    inclusive ones.
+    inclusive ones: errors. ``usual`` is the (low, high) range outside which the value draws a
+    warning; ``why`` says where the bounds come from.
     """
     prop: dict[str, Any] = {"x-quantity": dimension, "description": description}
     for key, value in (("default", default), ("x-min", minimum), ("x-max", maximum),
-                       ("x-exclusive-min", above)):
+                       ("x-exclusive-min", above), ("x-usual-min", usual[0]),
+                       ("x-usual-max", usual[1]), ("x-why", why)):
         if value is not None:
             prop[key] = value
     return prop

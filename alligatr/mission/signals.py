@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
@@ -57,6 +58,12 @@ class Signal:
         while_tracked: The value is unknown while its target is lost.
         implies: For boolean signals, the sibling boolean signals (same target) that must then
             hold the given value. Used by the validator's overlap analysis.
+        range: For numbers, the least and greatest values the signal can take, in SI units
+            (None: unbounded). The validator warns of a comparison the range decides.
+        up_to: What of the mission bounds the value from above, when the mission does:
+            :data:`MISSION_TIME` for the times that cannot outlast the time limit
+            (``mission.elapsed``, the data gathered), :data:`TARGET_COUNT` for a count of
+            targets. The validator takes the bound from the mission it checks.
     """
 
     name: str
@@ -65,6 +72,28 @@ class Signal:
     stale_after_s: float | None = None
     while_tracked: bool = False
     implies: Mapping[str, bool] = field(default_factory=dict)
+    range: tuple[float | None, float | None] = (None, None)
+    up_to: str = ""
+
+    @property
+    def range_text(self) -> str:
+        """The range in words, as the docs and the validator's messages give it; "" if none."""
+        low, high = self.range
+        if low is None and high is None:
+            return ""
+        angle = isinstance(self.type, NumType) and self.type.dim == ANGLE_DIM
+        unit = " deg" if angle else f" {self.unit}" if self.unit != "-" else ""
+
+        def show(v: float) -> str:
+            return f"{math.degrees(v):.4g}" if angle else f"{v:g}"
+        if angle and high == HEADING_MAX_RAD:
+            return "from 0 up to 360 deg"
+        top = self.up_to or (None if high is None else show(high) + unit)
+        if low is not None and top is not None:
+            return f"from {show(low)}{'' if self.up_to else unit} to {top}"
+        if low is not None:
+            return f"at least {show(low)}{unit}"
+        return f"at most {top}"
 
     @property
     def unit(self) -> str:
@@ -75,6 +104,11 @@ class Signal:
 
 
 TARGET = "<target>"
+# The mission's quantities that bound a signal (Signal.up_to).
+MISSION_TIME = "limits.mission_time"
+TARGET_COUNT = "the number of targets"
+# drone.heading is wrapped to [0, 360 deg): it never reaches a full turn.
+HEADING_MAX_RAD = math.nextafter(2.0 * math.pi, 0.0)
 # Telemetry older than this is unknown: the autopilot streams it at 4 Hz or more.
 TELEMETRY_STALE_S = 1.0
 # What the tracker computes is refreshed every planner tick; older than this, the tracker has
@@ -87,10 +121,12 @@ DRONE_SIGNALS: tuple[Signal, ...] = (
     Signal("drone.y", NumType(LENGTH), "North position in the field frame.", TELEMETRY_STALE_S),
     Signal("drone.altitude", NumType(LENGTH), "Height above the launch pad's ground.",
            TELEMETRY_STALE_S),
-    Signal("drone.speed", NumType(SPEED), "Horizontal ground speed.", TELEMETRY_STALE_S),
+    Signal("drone.speed", NumType(SPEED), "Horizontal ground speed.", TELEMETRY_STALE_S,
+           range=(0.0, None)),
     Signal("drone.climb_rate", NumType(SPEED), "Vertical speed, positive up.", TELEMETRY_STALE_S),
     Signal("drone.heading", NumType(ANGLE_DIM), "Compass heading of the body's x-axis, clockwise "
-           "from north.", TELEMETRY_STALE_S),
+           "from north, from 0 up to (not including) 360 deg.", TELEMETRY_STALE_S,
+           range=(0.0, HEADING_MAX_RAD)),
     Signal("drone.in_field", BOOL, "The horizontal position is inside the field rectangle.",
            TELEMETRY_STALE_S),
     Signal("drone.in_band", BOOL, "The altitude is inside the field's altitude band.",
@@ -98,12 +134,13 @@ DRONE_SIGNALS: tuple[Signal, ...] = (
     Signal("drone.in_bounds", BOOL, "Both in_field and in_band: the drone is inside the geofence.",
            TELEMETRY_STALE_S, implies={"in_field": True, "in_band": True}),
     Signal("drone.home_distance", NumType(LENGTH), "Horizontal distance to the launch pad.",
-           TELEMETRY_STALE_S),
+           TELEMETRY_STALE_S, range=(0.0, None)),
     Signal("drone.armed", BOOL, "The autopilot reports its motors armed.", TELEMETRY_STALE_S),
     Signal("drone.guided", BOOL, "The autopilot is in the mode that takes the engine's setpoints "
            "(GUIDED on ArduPilot).", TELEMETRY_STALE_S),
-    Signal("drone.battery", NumType(NUMBER), "Remaining battery charge as a fraction from 0 to 1; "
-           "unknown when the autopilot does not report it.", 5.0),
+    Signal("drone.battery", NumType(NUMBER), "Remaining battery charge as a fraction from 0 to 1 "
+           "(0.2 is 20 %); unknown when the autopilot does not report it.", 5.0,
+           range=(0.0, 1.0)),
 )
 
 def _from_tracker(*signals: Signal) -> tuple[Signal, ...]:
@@ -121,19 +158,22 @@ TARGET_SIGNALS: tuple[Signal, ...] = _from_tracker(
     Signal(f"{TARGET}.y", NumType(LENGTH), "North position of the latest estimate; unknown before "
            "the target is seen."),
     Signal(f"{TARGET}.distance", NumType(LENGTH), "Horizontal distance from the drone to the "
-           "latest estimate."),
+           "latest estimate.", range=(0.0, None)),
     Signal(f"{TARGET}.speed", NumType(SPEED), "Estimated ground speed; unknown while lost.",
-           while_tracked=True),
+           while_tracked=True, range=(0.0, None)),
     Signal(f"{TARGET}.stopped", BOOL, "Tracked and standing still, with hysteresis; false while "
            "lost.", implies={"lost": False, "moving": False, "seen": True}),
     Signal(f"{TARGET}.moving", BOOL, "Tracked and moving, with hysteresis; false while lost.",
            implies={"lost": False, "stopped": False, "seen": True}),
     Signal(f"{TARGET}.accuracy", NumType(LENGTH), "Predicted 2DRMS error of the current estimate; "
-           "unknown before enough observations.", while_tracked=False),
+           "unknown before enough observations.", while_tracked=False, range=(0.0, None)),
     Signal(f"{TARGET}.coarse_time", NumType(TIME), "Coarse localization data gathered so far "
-           "(time in a phase collecting coarse data with the target in view of its sensor)."),
-    Signal(f"{TARGET}.fine_time", NumType(TIME), "Fine localization data gathered so far."),
-    Signal(f"{TARGET}.joint_time", NumType(TIME), "Joint localization data gathered so far."),
+           "(time in a phase collecting coarse data with the target in view of its sensor).",
+           range=(0.0, None), up_to=MISSION_TIME),
+    Signal(f"{TARGET}.fine_time", NumType(TIME), "Fine localization data gathered so far.",
+           range=(0.0, None), up_to=MISSION_TIME),
+    Signal(f"{TARGET}.joint_time", NumType(TIME), "Joint localization data gathered so far.",
+           range=(0.0, None), up_to=MISSION_TIME),
     Signal(f"{TARGET}.coarse_done", BOOL, "coarse_time has reached the mission's "
            "collection.coarse."),
     Signal(f"{TARGET}.fine_done", BOOL, "fine_time has reached the mission's collection.fine."),
@@ -143,13 +183,17 @@ TARGET_SIGNALS: tuple[Signal, ...] = _from_tracker(
 
 GLOBAL_SIGNALS: tuple[Signal, ...] = (
     # The engine's own timers: present on every tick, never stale.
-    Signal("phase.elapsed", NumType(TIME), "Time since the current phase was entered."),
-    Signal("mission.elapsed", NumType(TIME), "Time since the mission started (the take-off)."),
+    Signal("phase.elapsed", NumType(TIME), "Time since the current phase was entered.",
+           range=(0.0, None), up_to=MISSION_TIME),
+    Signal("mission.elapsed", NumType(TIME), "Time since the mission started (the take-off).",
+           range=(0.0, None), up_to=MISSION_TIME),
     *_from_tracker(
         Signal("all_localized", BOOL, "Every target of the mission is localized."),
-        Signal("targets_in_view", NumType(NUMBER), "How many targets are in view now."),
+        Signal("targets_in_view", NumType(NUMBER), "How many targets are in view now.",
+               range=(0.0, None), up_to=TARGET_COUNT),
         Signal("joint_time", NumType(TIME), "Joint data gathered: time in a phase collecting "
-               "joint data with every target in view of its sensor at once."),
+               "joint data with every target in view of its sensor at once.",
+               range=(0.0, None), up_to=MISSION_TIME),
         Signal("joint_done", BOOL, "joint_time has reached the mission's collection.joint."),
     ),
 )

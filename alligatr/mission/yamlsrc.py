@@ -30,6 +30,9 @@ MAX_DEPTH = 64
 
 Path_ = tuple[str | int, ...]
 
+# Plain words PyYAML reads as booleans (YAML 1.1), with the spelling that says so.
+_WORD_BOOLEANS = {"yes": "true", "on": "true", "no": "false", "off": "false"}
+
 _CORE_TAGS = {
     "tag:yaml.org,2002:str",
     "tag:yaml.org,2002:int",
@@ -418,6 +421,15 @@ class _Builder:
             self.source.scalars.setdefault(path, (node.value, style, parent))
             if node.tag == "tag:yaml.org,2002:timestamp":
                 return node.value
+            if node.tag == "tag:yaml.org,2002:bool" and node.value.lower() in _WORD_BOOLEANS:
+                # YAML 1.1 reads these as booleans and YAML 1.2 as text: either way a reader
+                # of the file cannot tell what was meant.
+                meant = _WORD_BOOLEANS[node.value.lower()]
+                self.diags.append(Diagnostic(
+                    "E010", "error", f"{node.value!r} is ambiguous: YAML 1.1 reads it as "
+                    f"{meant}, YAML 1.2 as the word {node.value!r}", span,
+                    f"write {meant} for a condition, or '{node.value}' in quotes for the word"))
+                return meant == "true"
             try:
                 return self.constructor.construct_object(node, deep=True)
             except (yaml.YAMLError, ValueError, OverflowError):

@@ -84,9 +84,21 @@ def _sensor_property(purpose: str) -> dict[str, Any]:
             "description": f"The sensor (a name under sensors:) {purpose}."}
 
 
+# ArduCopter flies GUIDED position targets at WPNAV_SPEED: 10 m/s by default, 20 m/s at most
+# (AC_WPNav.cpp's @Range: 20 2000, in cm/s).
+_SPEED_MAX_MPS = 20.0
+_SPEED_USUAL_MPS = 10.0
+_SPEED_WHY = ("ArduCopter flies GUIDED targets at WPNAV_SPEED, 10 m/s by default and 20 m/s at "
+              "most")
+
+
+def _speed(description: str) -> dict[str, Any]:
+    return _quantity("speed", description, above=0.0, maximum=_SPEED_MAX_MPS,
+                     usual=(None, _SPEED_USUAL_MPS), why=_SPEED_WHY)
+
+
 def _speed_property() -> dict[str, Any]:
-    return _quantity("speed", "Speed limit on the way; absent: the vehicle's default.",
-                     above=0.0)
+    return _speed("Speed limit on the way; absent: the vehicle's default.")
 
 
 def _optional(params: Mapping[str, Any], name: str) -> float | None:
@@ -587,7 +599,7 @@ class Orbit(_Motion):
     description = "Circle the focus target at a radius and speed."
     params_schema = _object({
         "radius": _quantity("length", "Radius of the circle around the target.", above=0.0),
-        "speed": _quantity("speed", "Speed along the circle.", above=0.0),
+        "speed": _speed("Speed along the circle."),
         "altitude": _quantity("length", "Altitude of the circle.", above=0.0),
         "direction": {"enum": ["ccw", "cw"], "default": "ccw",
                       "description": "ccw: counter-clockwise seen from above; cw: clockwise."},
@@ -684,7 +696,10 @@ class Joint(_Motion):
         "margin": _quantity("length", "Ground kept between a target and the footprint's edge.",
                             default="3 m", minimum=0.0),
         "yaw_rate": _quantity("angular rate", "Turn rate while spinning to find the targets.",
-                              default="20 deg/s", above=0.0),
+                              default="20 deg/s", above=0.0, maximum=math.radians(1080),
+                              usual=(None, math.radians(90)),
+                              why="ArduCopter's yaw rate (ATC_RATE_Y_MAX) goes to 1080 deg/s; "
+                              "a camera turning faster than 90 deg/s blurs its frames"),
         "tolerance": _quantity("length", "Horizontal distance at which the point over the "
                                "targets counts as reached.", default="1 m", above=0.0),
         "climb_step": _quantity("length", "How much higher to go, per tick, while a target is "
