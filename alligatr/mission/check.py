@@ -18,13 +18,15 @@ from __future__ import annotations
 
 import itertools
 import math
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
-from alligatr.errors import Diagnostic, Related
+from alligatr.errors import Diagnostic, Related, Span
 from alligatr.mission.guards import Atom, Guard, Logic
 from alligatr.mission.model import Mission, Phase, PluginRef
-from alligatr.mission.signals import Entry, SignalTable
+from alligatr.mission.signals import MISSION_TIME, Entry, NumType, SignalTable
+from alligatr.units import format_quantity
 
 # Enumeration grows as 3^atoms: guards whose atoms combine in more ways than this are not
 # analysed (no warning rather than a slow validate).
@@ -45,12 +47,15 @@ def check_mission(mission: Mission, *, structural_errors: bool = False,
             reachability checks are then skipped, as their findings would be noise.
     """
     out: list[Diagnostic] = []
+    # The time limit bounds the times a guard reads (Signal.up_to).
+    table = SignalTable(mission.targets, {MISSION_TIME: mission.mission_time_s})
     if not structural_errors:
-        out += _graph_checks(mission)
-    table = SignalTable(mission.targets, {})
+        out += _graph_checks(mission, _never_true(mission, table))
+    ranged, explained = _range_checks(mission, table)
+    out += ranged
     for phase in mission.phases.values():
-        out += _guard_checks(mission, phase, table)
-    out += _rule_checks(mission, table, structural_errors=structural_errors)
+        out += _guard_checks(mission, phase, table, explained)
+    out += _rule_checks(mission, table, explained, structural_errors=structural_errors)
     out += _focus_checks(mission, follows_focus)
     return out
 
@@ -59,11 +64,23 @@ def check_mission(mission: Mission, *, structural_errors: bool = False,
 # The graph
 
 
-def _edges(mission: Mission, *, with_time_limit: bool) -> dict[str, set[str]]:
+def _never_true(mission: Mission, table: SignalTable) -> set[int]:
+    """The guards (by id) of the transitions and rules that can never fire: no edge."""
+    verdicts: dict[int, bool] = {}
+    for name in mission.phases:
+        for t in mission.transitions_from(name):
+            key = id(t.guard)
+            if key not in verdicts:
+                verdicts[key] = _Analysis(table, t.guard.logic).never_true()
+    return {key for key, never in verdicts.items() if never}
+
+
+def _edges(mission: Mission, never: set[int], *, with_time_limit: bool
+           ) -> dict[str, set[str]]:
     edges: dict[str, set[str]] = {p: set() for p in mission.phases}
     for name in mission.phases:
         for t in mission.transitions_from(name):
-            if t.name == "time_limit" and not with_time_limit:
+            if (t.name == "time_limit" and not with_time_limit) or id(t.guard) in never:
                 continue
             edges[name].add(t.dest)
     return edges
@@ -80,25 +97,31 @@ def _reachable(start: str, edges: dict[str, set[str]]) -> set[str]:
     return seen
 
 
-def _graph_checks(mission: Mission) -> list[Diagnostic]:
+def _graph_checks(mission: Mission, never: set[int]) -> list[Diagnostic]:
+    """Unreachable phases and traps; a transition that can never fire is no way out."""
     out: list[Diagnostic] = []
     if mission.initial not in mission.phases:
         return out
-    edges = _edges(mission, with_time_limit=True)
+    # Reachability counts every transition, so that a dead one is told once (W303, W306 and
+    # the trap below), not again for each phase behind it.
+    edges = _edges(mission, set(), with_time_limit=True)
     reached = _reachable(mission.initial, edges)
     for name, phase in mission.phases.items():
         if name not in reached:
             out.append(Diagnostic("W201", "warning", f"phase {name!r} is unreachable from "
                                   f"{mission.initial!r}", phase.span,
                                   "add a transition to it, or remove it"))
-    no_limit = _edges(mission, with_time_limit=False)
+    no_limit = _edges(mission, never, with_time_limit=False)
     for name, phase in mission.phases.items():
         if phase.final or name not in reached:
             continue
         if not _reachable(name, no_limit) & mission.finals:
+            dead = [t.dest for t in phase.transitions if id(t.guard) in never]
+            why = (f"; its transition{'s' if len(dead) > 1 else ''} to "
+                   + ", ".join(repr(d) for d in dead) + " can never fire") if dead else ""
             out.append(Diagnostic(
                 "E207", "error", f"no final phase can be reached from {name!r} except by the "
-                "time limit", phase.span,
+                f"time limit{why}", phase.span,
                 "add a transition that leads on towards " + ", ".join(sorted(mission.finals))))
         elif not phase.transitions:
             out.append(Diagnostic(
@@ -112,8 +135,13 @@ def _graph_checks(mission: Mission) -> list[Diagnostic]:
 # The guards
 
 
-def _guard_checks(mission: Mission, phase: Phase, table: SignalTable) -> list[Diagnostic]:
-    """Dead, never-true and overlapping transitions of one phase."""
+def _guard_checks(mission: Mission, phase: Phase, table: SignalTable, explained: set[int]
+                  ) -> list[Diagnostic]:
+    """Dead, never-true and overlapping transitions of one phase.
+
+    A guard in ``explained`` has had a comparison reported as decided by its signal's range
+    (W306): its being never true is that comparison's doing, and is not said again.
+    """
     out: list[Diagnostic] = []
     ordered = mission.transitions_from(phase.name)  # safety rules first, as the engine checks
     dead: set[int] = set()
@@ -122,9 +150,10 @@ def _guard_checks(mission: Mission, phase: Phase, table: SignalTable) -> list[Di
             continue  # rules are checked once, for the mission (_rule_checks)
         alone = _Analysis(table, t.guard.logic)
         if alone.decided and alone.never_true():
-            out.append(Diagnostic("W303", "warning", f"the guard of the transition to {t.dest!r} "
-                                  "is never true", t.guard_span,
-                                  "check the comparisons; this transition can never fire"))
+            if id(t.guard) not in explained:
+                out.append(Diagnostic("W303", "warning", "the guard of the transition to "
+                                      f"{t.dest!r} is never true", t.guard_span,
+                                      "check the comparisons; this transition can never fire"))
             dead.add(j)
             continue
         earlier = ordered[:j]
@@ -163,7 +192,7 @@ def _guard_checks(mission: Mission, phase: Phase, table: SignalTable) -> list[Di
     return out
 
 
-def _rule_checks(mission: Mission, table: SignalTable, *,
+def _rule_checks(mission: Mission, table: SignalTable, explained: set[int], *,
                  structural_errors: bool) -> list[Diagnostic]:
     """Safety rules that never fire, fire always, or leave the phase they lead to."""
     out: list[Diagnostic] = []
@@ -176,9 +205,10 @@ def _rule_checks(mission: Mission, table: SignalTable, *,
         if not analysis.decided:
             continue
         if analysis.never_true():
-            out.append(Diagnostic("W303", "warning", f"safety rule {rule.name!r} is never true",
-                                  rule.guard_span, "check the comparisons; the rule can never "
-                                  "fire"))
+            if id(sample.guard) not in explained:
+                out.append(Diagnostic("W303", "warning", f"safety rule {rule.name!r} is never "
+                                      "true", rule.guard_span, "check the comparisons; the rule "
+                                      "can never fire"))
         elif analysis.always_true():
             out.append(Diagnostic(
                 "W304", "warning", f"safety rule {rule.name!r} is always true: every phase it "
@@ -191,6 +221,82 @@ def _rule_checks(mission: Mission, table: SignalTable, *,
                 "it leads to, so it would enter that phase again on every tick it holds",
                 rule.span, f"add {rule.dest} to the rule's except:"))
     return out
+
+
+def _range_checks(mission: Mission, table: SignalTable) -> tuple[list[Diagnostic], set[int]]:
+    """Comparisons that their signal's range decides, and the guards (by id) holding them.
+
+    ``drone.battery < 20`` is true whenever the battery is known (it is a fraction from 0 to
+    1: 20 % is 0.2), ``drone.heading > 400 deg`` never is, nor is ``held(c, 1e9 s)`` in a
+    mission with an 8 min time limit.
+    """
+    guards: list[tuple[Guard, Span]] = [(t.guard, t.guard_span)
+                                        for p in mission.phases.values() for t in p.transitions]
+    for rule in mission.safety:
+        sample = next((t for ts in mission.safety_transitions.values() for t in ts
+                       if t.name == rule.name), None)
+        if sample is not None and rule.name != "time_limit":
+            guards.append((sample.guard, rule.guard_span))
+    out: list[Diagnostic] = []
+    explained: set[int] = set()
+    for guard, span in guards:
+        seen: set[str] = set()
+        for atom in _atoms(guard.logic):
+            if atom.key in seen or atom.signal is None:
+                continue
+            seen.add(atom.key)
+            verdict = _decided(atom, table.range(atom.signal))
+            if verdict is None:
+                continue
+            explained.add(id(guard))
+            out.append(_range_diagnostic(atom, verdict, table, span))
+    return out, explained
+
+
+def _decided(atom: Atom, bounds: tuple[float | None, float | None]) -> bool | None:
+    """The truth of ``atom`` wherever its signal's value is in ``bounds``; None if it varies."""
+    low, high = bounds
+    if atom.op is None or atom.bound is None or (low is None and high is None):
+        return None
+    b = atom.bound
+    eps = 1e-6 * max(1.0, abs(b))
+    points = [v for v in (low, high, b, b - eps, b + eps, b - 1.0, b + 1.0) if v is not None]
+    inside = [v for v in points if (low is None or v >= low) and (high is None or v <= high)]
+    truths = {_truth(atom, v) for v in inside}
+    return truths.pop() if len(truths) == 1 else None
+
+
+def _range_diagnostic(atom: Atom, verdict: bool, table: SignalTable, span: Span) -> Diagnostic:
+    entry = table.get(atom.signal or "")
+    assert entry is not None
+    assert entry.signal is not None
+    assert atom.bound is not None
+    signal = entry.signal
+    _, high = table.range(entry.name)
+    assert isinstance(signal.type, NumType)
+    if atom.implied_by:  # held(c, d): d longer than the mission can last
+        assert high is not None
+        dim = signal.type.dim
+        return Diagnostic(
+            "W306", "warning", f"{atom.text} is never true: it needs "
+            f"{format_quantity(atom.bound, dim)} of the phase, and the time limit ends the "
+            f"mission after {format_quantity(high, dim)}", span,
+            f"shorten the duration, or lengthen {MISSION_TIME}")
+    reach = signal.range_text + (f", {format_quantity(high, signal.type.dim)}"
+                                 if signal.up_to == MISSION_TIME and high is not None else "")
+    hint = "check the number and its unit"
+    if signal.range == (0.0, 1.0) and atom.bound > 1.0:
+        hint = (f"{entry.name} is a fraction: {atom.bound:g} % is {atom.bound / 100:g}, as in "
+                f"{atom.text.replace(_number_text(atom.text), f'{atom.bound / 100:g}', 1)}")
+    return Diagnostic(
+        "W306", "warning", f"{atom.text} is {'always' if verdict else 'never'} true: "
+        f"{entry.name} is {reach}", span, hint)
+
+
+def _number_text(text: str) -> str:
+    """The last number written in a comparison's text (``20`` in ``drone.battery < 20``)."""
+    found = re.findall(r"[0-9]+(?:\.[0-9]*)?(?:[eE][+-]?[0-9]+)?", text)
+    return found[-1] if found else text
 
 
 def _atoms(logic: Logic) -> Iterator[Atom]:
@@ -259,6 +365,7 @@ class _Analysis:
         self.decided = combinations <= MAX_COMBINATIONS
 
     def _groups(self) -> list[_Group]:
+        """Each group's truth assignments; a numeric signal's only within its range."""
         numeric: dict[str, list[Atom]] = {}
         groups: list[_Group] = []
         for a in self.atoms.values():
@@ -273,8 +380,11 @@ class _Analysis:
                 eps = 1e-6 * max(1.0, abs(b))
                 candidates += [b - eps, b, b + eps]
             candidates += [bounds[0] - 1.0, bounds[-1] + 1.0]
+            low, high = self.table.range(atoms[0].signal or "")
+            candidates += [v for v in (low, high) if v is not None]
             choices = {tuple(_truth(a, v) for a in atoms) for v in candidates
-                       if math.isfinite(v)}
+                       if math.isfinite(v) and (low is None or v >= low)
+                       and (high is None or v <= high)}
             unknown: tuple[bool | None, ...] = tuple(U for _ in atoms)
             groups.append(_Group(tuple(a.key for a in atoms), [*sorted(choices), unknown]))
         return groups

@@ -83,6 +83,10 @@ CODES: dict[str, tuple[str, str]] = {
              "which you mean."),
     "W303": ("guard never true", "The guard is false whatever the signals, so its transition "
              "(or safety rule) can never fire."),
+    "W306": ("comparison decided by a signal's range", "The signal's range (docs/guards.md) "
+             "makes the comparison always or never true: drone.battery is a fraction from 0 "
+             "to 1, so drone.battery < 20 always holds (20 % is 0.2); drone.heading > 400 deg "
+             "never does; held(c, d) with d longer than the time limit never fires."),
     "W304": ("safety rule always true", "The rule's guard is true whenever its signals are "
              "known, so every phase it covers would leave at once."),
     "W305": ("safety rule leaves its own destination", "The rule covers the phase it leads to, "

@@ -262,6 +262,26 @@ class SignalTable:
         """The entry for ``name``, or None."""
         return self.entries.get(name)
 
+    def range(self, name: str) -> tuple[float | None, float | None]:
+        """The least and greatest values signal ``name`` takes in this mission (None: no bound).
+
+        A bound the mission sets (:attr:`Signal.up_to`) comes from the table's constants
+        (``limits.mission_time``) or its targets.
+        """
+        entry = self.entries.get(name)
+        if entry is None or entry.signal is None:
+            return None, None
+        low, high = entry.signal.range
+        up_to: float | None = None
+        if entry.signal.up_to == MISSION_TIME:
+            limit = self.entries.get(MISSION_TIME)
+            up_to = limit.constant if limit is not None else None
+        elif entry.signal.up_to == TARGET_COUNT:
+            up_to = float(len(self.targets))
+        if up_to is not None:
+            high = up_to if high is None else min(high, up_to)
+        return low, high
+
     def suggest(self, name: str) -> str | None:
         """The closest known name to a misspelt ``name``."""
         found = difflib.get_close_matches(name, list(self.entries), n=1, cutoff=0.7)

@@ -147,7 +147,8 @@ def test_guards_with_too_many_combinations_are_left_unanalysed():
                                    "focus.moving and focus.lost", "focus.lost and focus.in_view",
                                    "1 m > 2 m"])
 def test_a_guard_that_can_never_be_true_is_a_warning(guard):
-    assert codes(phase_with(guard)) == ["W303"]
+    # A second way out, so that the phase is no trap (E207: the test below).
+    assert codes(phase_with(guard, "mission.elapsed > 1 s")) == ["W303"]
 
 
 def test_the_warning_points_at_the_later_guard_and_notes_the_earlier():
@@ -262,3 +263,66 @@ def test_a_schema_error_does_not_hide_guard_and_plugin_mistakes():
     e301 = next(d for d in result.diagnostics if d.code == "E301")
     assert e301.hint == "did you mean 'focus.lost'?"
     assert result.mission is None
+
+
+# -- the signals' ranges (issue 13, item 9) ---------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("guard", "verdict"),
+    [
+        ("drone.battery < 20", "always"),  # 20 % is 0.2
+        ("drone.battery <= 1", "always"),
+        ("drone.battery > 1", "never"),
+        ("drone.heading > 400 deg", "never"),
+        ("drone.heading >= 360 deg", "never"),  # wrapped to [0, 360 deg)
+        ("drone.speed < 0 m/s", "never"),
+        ("focus.distance >= 0 m", "always"),
+        ("targets_in_view > 2", "never"),  # this mission has two targets
+        ("mission.elapsed > 9 min", "never"),  # the time limit is 8 min
+        ("phase.elapsed >= 0 s", "always"),
+    ],
+)
+def test_a_comparison_its_signals_range_decides_is_a_warning(guard, verdict):
+    diags = [d for d in validate_text(phase_with(guard), "t.yaml").diagnostics
+             if d.code == "W306"]
+    assert [d.message.split(":")[0] for d in diags] == [f"{guard} is {verdict} true"]
+
+
+@pytest.mark.parametrize("guard", ["drone.battery < 0.2", "drone.heading > 350 deg",
+                                   "drone.heading > 0 deg and drone.battery > 0",
+                                   "targets_in_view >= 2", "mission.elapsed > 7 min",
+                                   "mission.elapsed >= limits.mission_time",
+                                   "held(drone.in_bounds, 7 min)"])
+def test_a_comparison_within_the_range_is_no_warning(guard):
+    assert "W306" not in codes(phase_with(guard))
+
+
+def test_a_never_true_comparison_is_said_once_not_again_as_a_never_true_guard():
+    found = codes(phase_with("drone.heading > 400 deg", "drone.in_bounds"))
+    assert "W306" in found
+    assert "W303" not in found
+
+
+def test_ranges_decide_overlaps_too():
+    # Both can be true if the heading could exceed 360 deg; it cannot, so no overlap.
+    assert "W302" not in codes(phase_with("drone.heading < 10 deg",
+                                          "drone.heading > 370 deg or drone.in_bounds and "
+                                          "drone.heading < 5 deg and drone.battery > 2"))
+
+
+def test_held_for_longer_than_the_time_limit_never_fires():
+    diags = validate_text(phase_with("held(drone.in_bounds, 1e9 s)", "drone.x > 1 m"),
+                          "t.yaml").diagnostics
+    w306 = [d for d in diags if d.code == "W306"]
+    assert len(w306) == 1
+    assert "the time limit ends the mission after 480 s" in w306[0].message
+
+
+def test_a_phase_whose_only_exit_is_false_is_a_trap():
+    text = phase_with("false")
+    found = codes(text)
+    assert "E207" in found
+    e207 = {d.message for d in validate_text(text, "t.yaml").diagnostics if d.code == "E207"}
+    assert "no final phase can be reached from 'a' except by the time limit; its transition "\
+        "to 'b' can never fire" in e207

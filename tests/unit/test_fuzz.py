@@ -26,6 +26,7 @@ from hypothesis import HealthCheck, assume, event, example, given, settings
 from hypothesis import strategies as st
 
 from alligatr.errors import Span
+from alligatr.mission.codes import CODES
 from alligatr.mission.guards import Guard, GuardError, Snapshot, compile_guard
 from alligatr.mission.loader import LoadResult
 from alligatr.mission.signals import BOOL, NumType, SignalTable
@@ -37,7 +38,7 @@ REFERENCE = Path(__file__).parents[2] / "missions" / "alligatr.yaml"
 REFERENCE_TEXT = REFERENCE.read_text(encoding="utf-8")
 REFERENCE_DATA: dict[str, Any] = yaml.safe_load(REFERENCE_TEXT)
 REGISTRY = Registry()
-GUARD_CODES = {f"E30{i}" for i in range(7)}
+GUARD_CODES = {code for code in CODES if code.startswith("E3")}
 
 
 def fuzz(n: int) -> settings:

@@ -1,4 +1,5 @@
-# expect: E103 65:17
+# expect: E103 66:17
+# expect: W306 126:15
 # expect-hint: E103 a mission lasts minutes
 # A time limit of 1.2 s: the vote needs 3 ticks at 2 Hz to take one transition.
 mission: alligatr
