@@ -153,6 +153,18 @@ class _Limit(Exception):
         self.diagnostic = diagnostic
 
 
+class _TooDeep(Exception):
+    """A node nested past MAX_DEPTH, at this index of the text."""
+
+    def __init__(self, index: int) -> None:
+        self.index = index
+
+
+def _too_deep(span: Span) -> Diagnostic:
+    return Diagnostic("E005", "error", f"YAML nesting is too deep: this value is at level "
+                      f"{MAX_DEPTH + 1}", span, f"mission files nest at most {MAX_DEPTH} levels")
+
+
 class Lines:
     """Line and column of a character offset, counted as editors count them.
 
@@ -308,9 +320,8 @@ def parse(text: str, file: str) -> Document:
         diags.append(Diagnostic("E004", "error", "YAML syntax: " + " ".join(str(exc).split()),
                                 Span(file, 1, 1), "check the file is YAML"))
         return Document(None, source, diags)
-    except RecursionError:
-        diags.append(Diagnostic("E005", "error", "YAML nesting is too deep", Span(file, 1, 1),
-                                f"mission files nest at most {MAX_DEPTH} levels"))
+    except _TooDeep as deep:
+        diags.append(_too_deep(lines.at(deep.index)))
         return Document(None, source, diags)
     if not nodes:
         diags.append(Diagnostic("E006", "error", "file is empty", Span(file, 1, 1),
@@ -332,8 +343,32 @@ def parse(text: str, file: str) -> Document:
     return Document(data, source, diags)
 
 
+class _Loader(yaml.SafeLoader):
+    """The safe loader, refusing a node nested deeper than :data:`MAX_DEPTH` as it composes.
+
+    PyYAML composes recursively, so a few hundred brackets would end in a RecursionError with
+    no place to report; the depth is counted as the builder counts it (the top node is 0).
+    """
+
+    def __init__(self, text: str) -> None:
+        super().__init__(text)
+        self.depth = -1
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
+        self.depth += 1
+        try:
+            # A mapping's plain key stands at its value's level without deepening anything.
+            is_key = isinstance(parent, yaml.MappingNode) and index is None
+            if self.depth > MAX_DEPTH and not (is_key and self.check_event(yaml.ScalarEvent)):
+                event = self.peek_event()  # type: ignore[no-untyped-call]
+                raise _TooDeep(event.start_mark.index)
+            return super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
+
+
 def _compose_all(text: str) -> Iterator[yaml.Node]:
-    loader = yaml.SafeLoader(text)
+    loader = _Loader(text)
     try:
         while loader.check_node():
             node = loader.get_node()
@@ -394,10 +429,8 @@ class _Builder:
                 self.lines.span(node),
                 "mission files are small (the reference mission has about 400 nodes); check "
                 "what was pasted in"))
-        if depth > MAX_DEPTH:
-            raise _Limit(Diagnostic("E005", "error", "YAML nesting is too deep",
-                                    self.lines.span(node),
-                                    f"mission files nest at most {MAX_DEPTH} levels"))
+        if depth > MAX_DEPTH:  # through aliases or merges; _Loader bounds what is written
+            raise _Limit(_too_deep(self.lines.span(node)))
         if id(node) in stack:
             raise _Limit(Diagnostic("E005", "error", "recursive YAML alias",
                                     self.lines.span(node),

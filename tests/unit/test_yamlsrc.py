@@ -87,7 +87,46 @@ def test_read_file_refuses_large_and_non_utf8_files(tmp_path):
 def test_deep_nesting_is_refused_without_a_recursion_error():
     doc = parse("a: " + "[" * 5000 + "]" * 5000 + "\n")
     assert doc.data is None
-    assert doc.diagnostics[0].code in ("E004", "E005")
+    [d] = doc.diagnostics
+    # `a`'s list is level 1, so level 65 is the 65th bracket, at column 4 + 64.
+    assert (d.code, d.span.line, d.span.col) == ("E005", 1, 68)
+
+
+def where(doc):
+    return [(d.code, d.span.line, d.span.col) for d in doc.diagnostics]
+
+
+def test_deep_flow_nesting_is_reported_at_the_bracket_past_the_limit():
+    levels = yamlsrc.MAX_DEPTH
+    lines = ["mission: x"] * 19 + ["deep: " + "{a: " * 1000 + "1" + "}" * 1000]
+    doc = parse("\n".join(lines) + "\n")
+    assert where(doc) == [("E005", 20, 7 + 4 * levels)]
+    assert str(yamlsrc.MAX_DEPTH) in doc.diagnostics[0].hint
+    # One level less is read.
+    assert parse("deep: " + "[" * (levels - 1) + "]" * (levels - 1) + "\n").diagnostics == []
+
+
+def test_deep_block_nesting_is_reported_at_the_key_past_the_limit():
+    # Mappings nested one space further each line: `k1:` is level 1, `k65:` level 65.
+    lines = [" " * i + f"k{i}:" for i in range(700)] + [" " * 700 + "x"]
+    doc = parse("\n".join(lines) + "\n")
+    assert where(doc) == [("E005", 66, 66)]
+
+
+def test_a_scalar_past_the_limit_is_reported_where_it_stands():
+    levels = yamlsrc.MAX_DEPTH
+    doc = parse("a: " + "[" * levels + "x" + "]" * levels + "\n")
+    assert where(doc) == [("E005", 1, 4 + levels)]
+    doc = parse("a: " + "{k: " * (levels - 1) + "{k: x}" + "}" * (levels - 1) + "\n")
+    assert where(doc) == [("E005", 1, 4 + 4 * levels)]
+
+
+def test_nesting_through_aliases_is_still_bounded():
+    half = yamlsrc.MAX_DEPTH // 2 + 1
+    doc = parse("a: &a " + "[" * half + "]" * half + "\nb: " + "[" * half + "*a"
+                + "]" * half + "\n")
+    assert doc.data is None
+    assert [d.code for d in doc.diagnostics] == ["E005"]
 
 
 def test_more_nodes_than_the_limit_without_aliases_does_not_blame_aliases():
