@@ -34,6 +34,10 @@ CODES: dict[str, tuple[str, str]] = {
     "W103": ("unusual value", "A value that is possible but unusual for a multicopter mission, "
              "often a slip of the unit or the decimal point: a band above 120 m (400 ft), a "
              "speed above 10 m/s, a time limit longer than a battery lasts."),
+    "E104": ("bad name", "A phase, target, sensor, safety rule or mission name that is not a "
+             "lower-case word: a letter, then lower-case letters, digits and _ (no capitals, "
+             "dots, spaces or accents, and not a word YAML reads as a boolean or null). The "
+             "hint suggests a spelling."),
     "E110": ("unknown unit", "The unit is not one alligatr knows."),
     "E111": ("wrong kind of quantity", "A quantity of the wrong dimension, such as a time where "
              "a length belongs, or text that is not a quantity."),

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import difflib
 import keyword
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,7 @@ from alligatr.mission.model import (
     Target,
     Transition,
 )
+from alligatr.mission.names import is_name, suggest_name
 from alligatr.mission.signals import RESERVED_ROOTS, TARGET_ALIASES, SignalTable
 from alligatr.mission.yamlsrc import Path_, SourceMap
 from alligatr.units import LENGTH, TIME, format_quantity
@@ -162,6 +164,7 @@ def _salvage(raw: dict[str, Any], source: SourceMap, resolver: PluginResolver | 
     targets = raw.get("targets")
     names = [t for t in targets if isinstance(t, str)] if isinstance(targets, dict) else []
     table = SignalTable(names, _DEFAULT_CONSTANTS)
+    refused = [t for t in names if not is_name(t)]  # E104 from the schema
     out: list[Diagnostic] = []
     phases = raw.get("phases")
     if not isinstance(phases, dict):
@@ -177,7 +180,8 @@ def _salvage(raw: dict[str, Any], source: SourceMap, resolver: PluginResolver | 
                     compile_guard(when, table)
                 except GuardError as exc:
                     out.append(Diagnostic(exc.code, "error", exc.message,
-                                          guard_span(source, path, exc.offset), exc.hint))
+                                          guard_span(source, path, exc.offset),
+                                          _refused_name_hint(when, refused, names) or exc.hint))
         motion = phase.get("motion")
         use = motion.get("use") if isinstance(motion, dict) else motion
         find = getattr(resolver, "find", None)
@@ -192,6 +196,20 @@ def _salvage(raw: dict[str, Any], source: SourceMap, resolver: PluginResolver | 
                 code = "E403" if "distributions:" in str(exc) else "E400"
                 out.append(Diagnostic(code, "error", str(exc), source.value(mpath), hint))
     return out
+
+
+def _refused_name_hint(guard: str, refused: list[str], names: list[str]) -> str | None:
+    """The hint for a guard that cannot compile because it names a target by a refused name.
+
+    ``not rgv b.localized`` cannot parse, and renaming the target alone would not mend it.
+    """
+    for name in refused:
+        if re.search(rf"(?<![\w.]){re.escape(name)}\s*\.\s*[A-Za-z_]", guard):
+            suggestion = suggest_name(name, "target", [n for n in names if is_name(n)])
+            rename = f"rename it {suggestion}" if suggestion else "rename it"
+            return (f"the guard names the target {name!r}, which no guard can name (E104): "
+                    f"{rename} here and in targets:")
+    return None
 
 
 def _finish(result: LoadResult) -> LoadResult:

@@ -221,7 +221,11 @@ def _walk(node: Mapping[str, Any], path: str, rows: list[str], required: set[str
         extra = sub.get("additionalProperties")
         if isinstance(extra, Mapping):
             extra = _resolve(extra, root)
-            rows.append(f"| `{name}.<name>` | {_kind(extra)} | | | one entry per name |")
+            names = sub.get("propertyNames")
+            rule = names.get("description") if isinstance(names, Mapping) else None
+            per = f"one entry per name: {rule[:1].lower()}{rule[1:]}" if rule else (
+                "one entry per name")
+            rows.append(f"| `{name}.<name>` | {_kind(extra)} | | | {per} |")
             _walk(extra, f"{name}.<name>", rows, set(extra.get("required", [])), root)
         items = sub.get("items")
         if isinstance(items, Mapping) and items.get("properties"):

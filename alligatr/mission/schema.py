@@ -19,6 +19,7 @@ from __future__ import annotations
 import difflib
 import json
 import operator
+import re
 from collections.abc import Callable, Iterator, Mapping
 from functools import cache, lru_cache
 from importlib import resources
@@ -29,6 +30,7 @@ from jsonschema import Draft202012Validator
 from jsonschema.exceptions import ValidationError
 
 from alligatr.errors import Diagnostic
+from alligatr.mission.names import NAME_PATTERN, is_name, name_hint, name_problem
 from alligatr.mission.yamlsrc import Path_, SourceMap
 from alligatr.units import DIMENSIONS_BY_NAME, UnitError, format_quantity, parse_quantity
 
@@ -193,7 +195,7 @@ def validate(
     out: list[Diagnostic] = []
     seen: set[tuple[Path_, str]] = set()
     for err in errors:
-        for d in _diagnose(err, schema, source, base, what, whole):
+        for d in _diagnose(err, schema, source, base, what, whole, data):
             key = ((*base, *err.absolute_path), d.message)
             if key not in seen:
                 seen.add(key)
@@ -203,13 +205,17 @@ def validate(
 
 def _diagnose(
     err: ValidationError, root: Schema, source: SourceMap, base: Path_, what: str,
-    whole: str = "the mission",
+    whole: str = "the mission", data: Any = None,
 ) -> Iterator[Diagnostic]:
     path: Path_ = (*base, *err.absolute_path)
     where = source.value(path)
     schema = err.schema if isinstance(err.schema, Mapping) else {}
     name = _name(path) if path else whole
     kind = err.validator
+    if list(err.absolute_schema_path)[-2:-1] == ["propertyNames"]:
+        # The instance is the key, the path its mapping's: point at the key itself.
+        yield _bad_key(err, schema, source, path, what, name, _at(data, err.absolute_path))
+        return
     if "x-quantity" in schema and kind in ("type", "pattern"):
         return  # the x-quantity keyword explains the same problem better
     if kind == "items" and err.validator_value is False:
@@ -288,18 +294,55 @@ def _diagnose(
         yield Diagnostic("E102", "error", f"{what}{name} must not be empty", where,
                          schema.get("description") or "add an entry")
         return
-    if kind == "pattern":
-        yield Diagnostic("E103", "error", f"{what}{name}: {err.instance!r} is not a valid name",
-                         where, schema.get("x-hint") or "use lower-case letters, digits and _")
+    if kind == "pattern" and err.validator_value == NAME_PATTERN:
+        title = str(schema.get("title") or "name")
+        text = str(err.instance)
+        hint = name_hint(text, _kind_of(title), _example_name(schema), named_elsewhere=False)
+        yield Diagnostic("E104", "error", f"{what}{title} {text!r} {name_problem(text)}", where,
+                         hint)
         return
-    if kind == "propertyNames":
-        bad = err.instance
-        yield Diagnostic("E103", "error", f"{what}{_describe(bad)} is not a valid name in {name}",
-                         source.key(path) if path else where,
-                         "names use lower-case letters, digits and _, starting with a letter")
+    if kind == "pattern":
+        yield Diagnostic("E103", "error", f"{what}{name}: {err.instance!r} does not match "
+                         f"{err.validator_value}", where,
+                         schema.get("description") or "change the value to match the pattern")
         return
     yield Diagnostic("E102", "error", f"{what}{name}: {err.message}", where,
                      schema.get("description"))
+
+
+def _bad_key(err: ValidationError, schema: Schema, source: SourceMap, path: Path_, what: str,
+             name: str, mapping: Any) -> Diagnostic:
+    """A key that its mapping's ``propertyNames`` refuses, such as a phase called ``rgv.b``."""
+    key = str(err.instance)
+    where = source.key((*path, key))
+    title = str(schema.get("title") or "key")
+    if schema.get("pattern") != NAME_PATTERN:
+        return Diagnostic("E103", "error", f"{what}{title} {key!r} is not allowed in {name}: "
+                          f"{err.message}", where, schema.get("description") or "rename it")
+    taken = [k for k in mapping if isinstance(k, str) and is_name(k)] if isinstance(
+        mapping, Mapping) else []
+    return Diagnostic("E104", "error", f"{what}{title} {key!r} {name_problem(key)}", where,
+                      name_hint(key, _kind_of(title), _example_name(schema), taken))
+
+
+def _kind_of(title: str) -> str:
+    """What a name names, as a prefix of a suggested one: "safety rule name" is safety_rule."""
+    return title.removesuffix(" name").replace(" ", "_") or "name"
+
+
+def _example_name(schema: Schema) -> str:
+    examples = schema.get("examples")
+    return str(examples[0]) if isinstance(examples, list) and examples else "search"
+
+
+def _at(data: Any, path: Any) -> Any:
+    """The part of ``data`` at ``path`` (keys and indices), or None."""
+    for part in path:
+        try:
+            data = data[part]
+        except (KeyError, IndexError, TypeError):
+            return None
+    return data
 
 
 def _split_guard_tail(mapping: Mapping[Any, Any], key: str) -> bool:
@@ -314,7 +357,6 @@ def _split_guard_tail(mapping: Mapping[Any, Any], key: str) -> bool:
 
 
 def _matches_pattern(schema: Schema, key: str) -> bool:
-    import re
     return any(re.search(p, key) for p in schema.get("patternProperties", {}))
 
 
