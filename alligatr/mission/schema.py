@@ -97,6 +97,41 @@ def _within_hard_bounds(value: float, schema: Schema) -> bool:
                if not key.startswith("x-usual") and isinstance(schema.get(key), (int, float)))
 
 
+def _pattern_keyword(
+    validator: Any, pattern: str, instance: Any, schema: Schema
+) -> Iterator[ValidationError]:
+    if validator.is_type(instance, "string") and not _ecma_pattern(pattern).search(instance):
+        yield ValidationError(f"{instance!r} does not match {pattern!r}", validator="pattern")
+
+
+@lru_cache(maxsize=256)
+def _ecma_pattern(pattern: str) -> re.Pattern[str]:
+    r"""``pattern`` as JSON Schema means it (ECMA 262), where ``$`` is the end of the text.
+
+    Python's ``$`` also matches before a final line break, which let ``"rgv_b\n"`` pass as
+    a name; each ``$`` outside a character class becomes ``\Z``.
+    """
+    out, in_class, i = [], False, 0
+    while i < len(pattern):
+        ch = pattern[i]
+        if ch == "\\":
+            out.append(pattern[i:i + 2])
+            i += 2
+            continue
+        if ch == "[" and not in_class:
+            # A ']' first in a class (after any '^') is one of its characters.
+            first = i + 2 if pattern.startswith("^", i + 1) else i + 1
+            end = first + 1 if pattern.startswith("]", first) else first
+            out.append(pattern[i:end])
+            in_class, i = True, end
+            continue
+        if ch == "]":
+            in_class = False
+        out.append("\\Z" if ch == "$" and not in_class else ch)
+        i += 1
+    return re.compile("".join(out))
+
+
 def _example(dimension: str) -> str:
     return {"length": "30 ft", "time": "60 s", "speed": "2 m/s", "angle": "70 deg",
             "frequency": "30 Hz", "angular rate": "20 deg/s", "acceleration": "2 m/s^2",
@@ -124,6 +159,7 @@ def _describe(value: Any) -> str:
 _Validator = jsonschema.validators.extend(  # type: ignore[no-untyped-call]
     Draft202012Validator,
     {
+        "pattern": _pattern_keyword,
         "x-quantity": _quantity_keyword,
         **{key: _bound_keyword(key) for key in _BOUNDS},
     },
@@ -357,7 +393,7 @@ def _split_guard_tail(mapping: Mapping[Any, Any], key: str) -> bool:
 
 
 def _matches_pattern(schema: Schema, key: str) -> bool:
-    return any(re.search(p, key) for p in schema.get("patternProperties", {}))
+    return any(_ecma_pattern(p).search(key) for p in schema.get("patternProperties", {}))
 
 
 def _a_type(wants: str) -> str:

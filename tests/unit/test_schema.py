@@ -33,6 +33,14 @@ def test_a_key_refused_by_another_rule_is_reported_at_the_key_too():
     assert "'abcd'" in d.message
 
 
+def test_dollar_is_the_end_of_the_text_as_in_json_schema():
+    # Python's $ also matches before a final line break; JSON Schema's (ECMA 262) does not.
+    assert where(check(NAMES, '"north\\n": 1\n')) == [("E104", 1, 1)]
+    schema = {"type": "object", "properties": {"a": {"pattern": "^[$]x$"}}}
+    assert check(schema, "a: $x\n") == []
+    assert where(check(schema, 'a: "$x\\n"\n')) == [("E103", 1, 4)]
+
+
 def test_a_mission_name_is_checked_where_it_stands():
     text = (Path(__file__).parents[2] / "missions" / "alligatr.yaml").read_text(encoding="utf-8")
     line = text.splitlines().index("mission: alligatr") + 1
