@@ -17,6 +17,7 @@ from typing import Any
 from alligatr import graph
 from alligatr.mission import reference
 from alligatr.mission.model import Mission
+from alligatr.mission.schema import range_text
 from alligatr.registry import KINDS, Registry
 
 
@@ -46,14 +47,14 @@ def plugins_markdown(registry: Registry | None = None) -> str:
             schema = cls.params_schema
             required = set(schema.get("required", []))
             lines += [f"### `{info.name}`", "", str(cls.description), "",
-                      "| parameter | kind | required | default | meaning |",
-                      "|---|---|---|---|---|"]
+                      "| parameter | kind | required | default | range | meaning |",
+                      "|---|---|---|---|---|---|"]
             for name, sub in schema.get("properties", {}).items():
                 default = sub.get("default")
                 lines.append(f"| `{name}` | {_plugin_kind(sub)} | "
                              f"{'yes' if name in required else ''} | "
                              f"{'' if default is None else f'`{default}`'} | "
-                             f"{sub.get('description', '')} |")
+                             f"{range_text(sub)} | {sub.get('description', '')} |")
             lines.append("")
     return "\n".join(lines)
 

@@ -12,7 +12,7 @@ from typing import Any
 
 from alligatr.mission.codes import CODES
 from alligatr.mission.guards import FUNCTIONS, MAX_AST_NODES, MAX_GUARD_CHARS, MAX_NESTING
-from alligatr.mission.schema import mission_schema
+from alligatr.mission.schema import mission_schema, range_text
 from alligatr.mission.signals import (
     CONSTANT_DOCS,
     DRONE_SIGNALS,
@@ -201,6 +201,16 @@ def _kind(node: Mapping[str, Any]) -> str:
     return _word(t) if t else "plugin"
 
 
+def _range(node: Mapping[str, Any], root: Mapping[str, Any]) -> str:
+    """A quantity's range, or its items' (``each ...`` when they share one)."""
+    if "x-quantity" in node:
+        return range_text(node)
+    items = [range_text(_resolve(i, root)) for i in node.get("prefixItems", [])]
+    if items and len(set(items)) == 1:
+        return f"each {items[0]}" if items[0] else ""
+    return "; ".join(i for i in items if i)
+
+
 def _word(t: Any) -> str:
     return {"object": "mapping", "array": "list", "string": "text", "integer": "integer",
             "boolean": "boolean", "number": "number", "null": "empty"}.get(str(t), str(t))
@@ -216,7 +226,8 @@ def _walk(node: Mapping[str, Any], path: str, rows: list[str], required: set[str
         default = sub.get("default")
         req = "yes" if key in required else ""
         rows.append(f"| `{name}` | {_kind(sub)} | {req} | "
-                    f"{'' if default is None else f'`{default}`'} | {sub.get('description', '')} |")
+                    f"{'' if default is None else f'`{default}`'} | {_range(sub, root)} | "
+                    f"{sub.get('description', '')} |")
         _walk(sub, name, rows, set(sub.get("required", [])), root)
         extra = sub.get("additionalProperties")
         if isinstance(extra, Mapping):
@@ -225,7 +236,7 @@ def _walk(node: Mapping[str, Any], path: str, rows: list[str], required: set[str
             rule = names.get("description") if isinstance(names, Mapping) else None
             per = f"one entry per name: {rule[:1].lower()}{rule[1:]}" if rule else (
                 "one entry per name")
-            rows.append(f"| `{name}.<name>` | {_kind(extra)} | | | {per} |")
+            rows.append(f"| `{name}.<name>` | {_kind(extra)} | | | | {per} |")
             _walk(extra, f"{name}.<name>", rows, set(extra.get("required", [])), root)
         items = sub.get("items")
         if isinstance(items, Mapping) and items.get("properties"):
@@ -235,7 +246,8 @@ def _walk(node: Mapping[str, Any], path: str, rows: list[str], required: set[str
 def mission_markdown() -> str:
     """``docs/mission-file.md``: every key of the mission file, its kind, default and meaning."""
     root = mission_schema()
-    rows = ["| key | kind | required | default | meaning |", "|---|---|---|---|---|"]
+    rows = ["| key | kind | required | default | range | meaning |",
+            "|---|---|---|---|---|---|"]
     _walk(root, "", rows, set(root.get("required", [])), root)
     lines = [
         GENERATED.rstrip(),

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import difflib
 import json
+import math
 import operator
 import re
 from collections.abc import Callable, Iterator, Mapping
@@ -130,6 +131,37 @@ def _ecma_pattern(pattern: str) -> re.Pattern[str]:
         out.append("\\Z" if ch == "$" and not in_class else ch)
         i += 1
     return re.compile("".join(out))
+
+
+def range_text(schema: Schema) -> str:
+    """A quantity's bounds in words, for the reference pages; "" for a schema without any.
+
+    ``"0.2 Hz to 100 Hz (usually from 1 Hz)"``; angles in degrees, as missions write them.
+    """
+    dimension = schema.get("x-quantity")
+    dim = DIMENSIONS_BY_NAME.get(dimension) if isinstance(dimension, str) else None
+    if dim is None:
+        return ""
+
+    def show(value: float) -> str:
+        if dim.name in ("angle", "angular rate"):
+            return f"{math.degrees(value):g} deg" + ("/s" if dim.name == "angular rate" else "")
+        return f"{value:g} {dim.si_unit}".strip()
+
+    def span(low: Any, high: Any, above: Any = None) -> str:
+        if low is not None and high is not None:
+            return f"{show(low)} to {show(high)}"
+        if above is not None:
+            return f"more than {show(above)}" + (f", up to {show(high)}" if high is not None
+                                                 else "")
+        if low is not None:
+            return f"from {show(low)}"
+        return f"up to {show(high)}" if high is not None else ""
+    hard = span(schema.get("x-min"), schema.get("x-max"), schema.get("x-exclusive-min"))
+    usual = span(schema.get("x-usual-min"), schema.get("x-usual-max"))
+    if usual:
+        return f"{hard} (usually {usual})" if hard else f"usually {usual}"
+    return hard
 
 
 def _example(dimension: str) -> str:
