@@ -336,14 +336,20 @@ def _stamp_is_fresh(stamp: object, now: float, bound: float) -> bool:
     """Whether ``stamp`` is at most ``bound`` before ``now`` (false for NaN, text, None)."""
     if isinstance(stamp, bool) or not isinstance(stamp, numbers.Real):
         return False
-    return now - float(stamp) <= bound
+    try:
+        return now - float(stamp) <= bound
+    except OverflowError:  # an integer beyond any float: no time a clock could give
+        return False
 
 
 def _as_number(v: object) -> Value:
     """The slow path of a numeric read: anything but a finite float."""
     if isinstance(v, bool) or not isinstance(v, numbers.Real):
         return None
-    f = float(v)
+    try:
+        f = float(v)
+    except OverflowError:  # an integer beyond any float (10**400), as unknown as an infinity
+        return None
     return f if math.isfinite(f) else None
 
 
@@ -1307,6 +1313,12 @@ def _fmt(value: Value) -> str:
 
 
 def _syntax_hint(text: str, msg: str) -> str:
+    percent = re.search(r"((?<![\w.])(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+))\s*%", text)
+    if percent:
+        written = percent.group(1)
+        value = float(written)
+        return (f"fractions are numbers from 0 to 1: write {value / 100:g} for {written} % "
+                "(drone.battery < 0.2)")
     for m in re.finditer(r"[0-9](?:\s*)([A-Za-z%°][A-Za-z%°/]*)", text):
         word = m.group(1)
         if word not in UNITS and word not in ("and", "or", "not"):

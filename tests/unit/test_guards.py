@@ -63,9 +63,13 @@ def test_a_signal_that_can_go_stale_is_unknown_without_a_stamp():
     assert g("phase.elapsed > 1 s")(unstamped) is True  # the engine's own timers never age
     assert g("drone.altitude > 1 m")(Snapshot(1.0, {"drone.altitude": 10.0},
                                               {"drone.altitude": "now"})) is None
+    # A stamp no float can hold (a plugin's integer) is no time: unknown, not an OverflowError.
+    assert g("drone.altitude > 1 m")(Snapshot(1.0, {"drone.altitude": 10.0},
+                                              {"drone.altitude": 10**400})) is None
 
 
-@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, "3", b"3", [3.0], None, True])
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, "3", b"3", [3.0], None, True,
+                                   10**400, -(10**400)])
 def test_a_number_signal_of_the_wrong_kind_is_unknown(value):
     assert g("drone.x < 3 m")(snap(drone__x=value)) is None
     assert g("not (drone.x >= 3 m)")(snap(drone__x=value)) is None
