@@ -73,3 +73,24 @@ def test_the_fields_heading_and_the_operator_modes_are_read_with_their_defaults(
     line = text.replace("abort: LAND", "abort: HOVER").splitlines()[d.span.line - 1]
     assert line[d.span.col - 1:].startswith("HOVER")
     assert "RTL" in d.message or "RTL" in (d.hint or "")
+
+
+def test_an_unusual_value_is_a_warning_and_the_mission_still_loads():
+    text = REFERENCE.read_text(encoding="utf-8")
+    slow = text.replace("  rate: 2 Hz ", "  rate: 0.5 Hz ", 1).replace(
+        "speed: 2 m/s, altitude: 40 ft}", "speed: 15 m/s, altitude: 40 ft}", 1)
+    assert slow != text
+    result = validate_text(slow, "slow.yaml")
+    assert [(d.code, d.severity) for d in result.diagnostics] == [("W103", "warning")] * 2
+    assert result.mission is not None
+    assert result.mission.planner.rate_hz == 0.5
+    assert result.mission.phases["coarse"].motion.params["speed"] == 15.0  # a plugin's too
+
+
+def test_an_impossible_value_beside_an_unusual_one_is_told_once_as_the_error():
+    text = REFERENCE.read_text(encoding="utf-8").replace("mission_time: 8 min",
+                                                         "mission_time: 1.2 s", 1)
+    result = validate_text(text, "short.yaml")
+    at = [(d.code, d.span.line) for d in result.diagnostics if "mission_time" in d.message]
+    assert [code for code, _ in at] == ["E103"]  # not also W103 ("less than 60 s")
+    assert result.mission is None
