@@ -18,38 +18,62 @@ Plugin failures are sensor failures, not crashes: a detector or localizer that r
 still stops a run: :func:`alligatr.errors.plugins_fault`), or that
 returns something that is not a list of detections or observations, or values that are not
 finite, costs that output (the plugin's good detections or observations are kept) and is
-reported as a :class:`Fault` with the plugin's name; the other plugins still run. The pipeline
-holds no mutable state, so one may serve worker threads.
+reported as a :class:`Fault` with the plugin's name; the other plugins still run. Every call
+is timed on the pipeline's clock: one that took longer than its budget
+(:class:`~alligatr.budgets.Budgets`: a planner tick) is a fault too, an overrun, and what it
+returned is kept. The pipeline holds no mutable state, so one may serve worker threads.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from alligatr.api import Detection, Frame, Observation, VehicleAttitude
+from alligatr.budgets import Budgets, format_s
 from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception, plugins_fault
 
 __all__ = ["Fault", "SensorPipeline", "SensorResult", "merge_detections"]
 
+_FAILED: Any = object()  # what a contained call gave when it raised
+
 
 @dataclass(frozen=True)
 class Fault:
-    """A plugin that failed on one frame.
+    """A plugin that failed on one frame, or one of its calls that overran its budget.
 
     Attributes:
         plugin: The plugin's name, as the mission names it.
-        stage: ``"detect"`` or ``"locate"``.
+        stage: ``"detect"`` or ``"locate"``; for an overrun, the call that overran
+            (``detect``, ``locate``, ``locate_frames``, ``accepts``; a motion's ``start``,
+            ``step``, ``stop``).
         message: What went wrong, one line.
         time_s: The frame's time.
+        took_s: An overrun's duration, wall seconds; None for any other fault.
+        budget_s: The budget it overran, wall seconds; None for any other fault.
     """
 
     plugin: str
     stage: str
     message: str
     time_s: float
+    took_s: float | None = None
+    budget_s: float | None = None
+
+    @property
+    def overran(self) -> bool:
+        """The call returned, but took longer than its budget."""
+        return self.took_s is not None
+
+    @classmethod
+    def overrun(cls, plugin: str, stage: str, time_s: float, took_s: float,
+                budget_s: float) -> Fault:
+        """``plugin``'s call ``stage`` took ``took_s``, over its ``budget_s``."""
+        return cls(plugin, stage, f"took {format_s(took_s)} s, over its {budget_s:g} s budget",
+                   time_s, took_s, budget_s)
 
 
 @dataclass(frozen=True)
@@ -147,31 +171,56 @@ class SensorPipeline:
             a camera).
         detectors: ``(name, plugin)`` pairs in the mission's order.
         localizers: ``(name, plugin)`` pairs in the mission's order.
+        budgets: How long each call may take (the run gives its planner's tick).
+        clock: What the calls are timed on, seconds (a test hands in a clock its plugins
+            move).
     """
 
     def __init__(self, sensor: str, camera: Any, detectors: Sequence[tuple[str, Any]],
-                 localizers: Sequence[tuple[str, Any]]) -> None:
+                 localizers: Sequence[tuple[str, Any]], *, budgets: Budgets | None = None,
+                 clock: Callable[[], float] = time.perf_counter) -> None:
         self.sensor = sensor
         self.camera = camera
         self.detectors = tuple(detectors)
         self.localizers = tuple(localizers)
+        self.budgets = budgets or Budgets()
+        self.clock = clock
         self._accepts: tuple[Callable[[Detection], bool] | None, ...] = tuple(
             getattr(plugin, "accepts", None) for _, plugin in self.localizers)
+
+    def _timed(self, name: str, stage: str, budget_s: float, time_s: float,
+               faults: list[Fault], plugin: Any, method: str, *args: Any) -> Any:
+        """``plugin.method(*args)``, timed; :data:`_FAILED` if it raised (in ``faults``).
+
+        An exception's fault is named for the ``stage`` (``locate`` for both of a localizer's
+        calls); an overrun, which goes to ``faults`` whether the call returned or raised, for
+        the ``method``. Only the run's own interrupt goes through (``faults`` is then dropped
+        with the frame).
+        """
+        began = self.clock()
+        try:
+            return getattr(plugin, method)(*args)
+        except BaseException as exc:  # a plugin's sys.exit too
+            if not plugins_fault(exc):
+                raise
+            faults.append(Fault(name, stage, describe_exception(exc, FAULT_TEXT_LIMIT), time_s))
+            return _FAILED
+        finally:
+            took_s = self.clock() - began
+            if took_s > budget_s:
+                faults.append(Fault.overrun(name, method, time_s, took_s, budget_s))
 
     def detect(self, frame: Frame, windows: Sequence[Sequence[float]] | None = None
                ) -> tuple[list[Detection], list[Fault]]:
         """Every detector on ``frame`` (or its ``windows``), merged; and the failures."""
         groups: list[list[Detection]] = []
         faults: list[Fault] = []
+        budget_s = self.budgets.detect_s
+        args = (frame,) if windows is None else (frame, windows)
         for name, plugin in self.detectors:
-            try:
-                found = (plugin.detect(frame) if windows is None
-                         else plugin.detect(frame, windows))
-            except BaseException as exc:  # a plugin's sys.exit too
-                if not plugins_fault(exc):
-                    raise
-                faults.append(Fault(name, "detect", describe_exception(exc, FAULT_TEXT_LIMIT),
-                                    frame.time_s))
+            found = self._timed(name, "detect", budget_s, frame.time_s, faults, plugin,
+                                "detect", *args)
+            if found is _FAILED:
                 continue
             if not isinstance(found, list):
                 faults.append(Fault(name, "detect", f"returned {type(found).__name__}, not a "
@@ -187,15 +236,34 @@ class SensorPipeline:
 
     def route(self, detections: Sequence[Detection]) -> list[list[Detection]]:
         """The detections each localizer gets: each to the first that accepts it."""
+        return self._route(detections, 0.0, [])
+
+    def _route(self, detections: Sequence[Detection], time_s: float, faults: list[Fault]
+               ) -> list[list[Detection]]:
+        """:meth:`route`, with the overruns of ``accepts`` in ``faults``.
+
+        An ``accepts`` that raises declines (no fault: it is a question, not a result).
+        """
         out: list[list[Detection]] = [[] for _ in self.localizers]
+        budget_s = self.budgets.locate_s
+        clock = self.clock
         for d in detections:
             for i, accepts in enumerate(self._accepts):
+                if accepts is None:
+                    out[i].append(d)
+                    break
+                began = clock()
                 try:
-                    ok = accepts is None or bool(accepts(d))
+                    ok = bool(accepts(d))
                 except BaseException as exc:  # sys.exit too: a plugin cannot end the run
                     if not plugins_fault(exc):
                         raise
                     ok = False
+                finally:
+                    took_s = clock() - began
+                    if took_s > budget_s:
+                        faults.append(Fault.overrun(self.localizers[i][0], "accepts", time_s,
+                                                    took_s, budget_s))
                 if ok:
                     out[i].append(d)
                     break
@@ -206,7 +274,8 @@ class SensorPipeline:
         """The detections on the ground from ``pose``; and the failures."""
         observations: list[Observation] = []
         faults: list[Fault] = []
-        for (name, plugin), batch in zip(self.localizers, self.route(detections), strict=True):
+        routed = self._route(detections, time_s, faults)
+        for (name, plugin), batch in zip(self.localizers, routed, strict=True):
             if batch:
                 placed, more = self._call(name, plugin, batch, pose, time_s)
                 observations.extend(placed)
@@ -224,26 +293,22 @@ class SensorPipeline:
         """
         per_frame: list[list[Observation]] = [[] for _ in frames]
         faults: list[Fault] = []
-        routed = [self.route(detections) for detections, _, _ in frames]
+        routed = [self._route(detections, time_s, faults) for detections, _, time_s in frames]
         for i, (name, plugin) in enumerate(self.localizers):
             batch = [(j, routed[j][i]) for j in range(len(frames)) if routed[j][i]]
             if not batch:
                 continue
-            many = getattr(plugin, "locate_frames", None)
-            if many is None:
+            if getattr(plugin, "locate_frames", None) is None:
                 for j, dets in batch:
                     placed, more = self._call(name, plugin, dets, frames[j][1], frames[j][2])
                     per_frame[j].extend(placed)
                     faults.extend(more)
                 continue
             time_s = frames[batch[-1][0]][2]
-            try:
-                results = many([(dets, frames[j][1]) for j, dets in batch], self.camera)
-            except BaseException as exc:  # sys.exit too: a plugin cannot end the run
-                if not plugins_fault(exc):
-                    raise
-                faults.append(Fault(name, "locate", describe_exception(exc, FAULT_TEXT_LIMIT),
-                                    time_s))
+            results = self._timed(name, "locate", self.budgets.locate_s, time_s, faults,
+                                  plugin, "locate_frames",
+                                  [(dets, frames[j][1]) for j, dets in batch], self.camera)
+            if results is _FAILED:
                 continue
             if not isinstance(results, list) or len(results) != len(batch):
                 faults.append(Fault(name, "locate", "locate_frames returned "
@@ -257,13 +322,13 @@ class SensorPipeline:
 
     def _call(self, name: str, plugin: Any, detections: Sequence[Detection],
               pose: VehicleAttitude, time_s: float) -> tuple[list[Observation], list[Fault]]:
-        try:
-            placed = plugin.locate(detections, pose, self.camera)
-        except BaseException as exc:  # a plugin's sys.exit too
-            if not plugins_fault(exc):
-                raise
-            return [], [Fault(name, "locate", describe_exception(exc, FAULT_TEXT_LIMIT), time_s)]
-        return self._checked(name, placed, time_s)
+        faults: list[Fault] = []
+        placed = self._timed(name, "locate", self.budgets.locate_s, time_s, faults, plugin,
+                             "locate", detections, pose, self.camera)
+        if placed is _FAILED:
+            return [], faults
+        good, more = self._checked(name, placed, time_s)
+        return good, faults + more
 
     @staticmethod
     def _checked(name: str, placed: Any, time_s: float) -> tuple[list[Observation], list[Fault]]:

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 from alligatr.api import Detection, Frame, Observation, VehicleAttitude
+from alligatr.budgets import MIN_BUDGET_S, Budgets
 from alligatr.camera import PRESETS
+from alligatr.clock import ManualClock
 from alligatr.detectors.aruco import ArucoDetector
 from alligatr.detectors.blob import BlobDetector, area_limits_px
 from alligatr.localizers import ArucoScaleLocalizer, PinholeLocalizer
-from alligatr.sensing import SensorPipeline, merge_detections
+from alligatr.sensing import Fault, SensorPipeline, merge_detections
 from alligatr.sim.render import Renderer, camera_rotation
 from alligatr.sim.scene import Scene, Vehicle, scatter_clutter
 
@@ -195,6 +197,112 @@ def test_ctrl_c_in_a_plugin_gets_through(where):
     pipe = SensorPipeline("cam", CAMERA, [("d", detector)], [("l", localizer)])
     with pytest.raises(KeyboardInterrupt):
         pipe.process(FRAME, POSE)
+
+
+# --- overruns (issue 13) ------------------------------------------------------------------------
+
+
+class _Slow:
+    """A detector and localizer whose calls each move the pipeline's clock on ``took_s``."""
+
+    def __init__(self, clock: ManualClock, took_s: float, result: object,
+                 accepts_s: float | None = None) -> None:
+        self.clock, self.took_s, self.result = clock, took_s, result
+        if accepts_s is not None:
+            def accepts(d: Detection) -> bool:
+                clock.advance(accepts_s)
+                return True
+            self.accepts = accepts
+
+    def _give(self):
+        self.clock.advance(self.took_s)
+        if isinstance(self.result, BaseException):
+            raise self.result
+        return self.result
+
+    def detect(self, frame, windows=None):
+        return self._give()
+
+    def locate(self, detections, pose, camera):
+        return self._give()
+
+
+class _SlowBatch(_Slow):
+    def locate_frames(self, frames, camera):
+        self.clock.advance(self.took_s)
+        return [list(self.result) for _ in frames]
+
+
+def _clocked(detectors, localizers, clock: ManualClock,
+             budgets: Budgets | None = None) -> SensorPipeline:
+    return SensorPipeline("cam", CAMERA, detectors, localizers, clock=clock.now,
+                          budgets=budgets or Budgets(0.5, 0.5, 0.5))
+
+
+def test_a_detector_that_takes_longer_than_its_budget_is_a_fault_and_its_detections_are_kept():
+    clock = ManualClock()
+    pipe = _clocked([("first", _Fake(GOOD)), ("slow", _Slow(clock, 10.0, [LATE]))], [], clock)
+    detections, faults = pipe.detect(FRAME)
+    assert detections == [*GOOD, LATE]  # late, not wrong
+    assert faults == [Fault("slow", "detect", "took 10.0 s, over its 0.5 s budget", FRAME.time_s,
+                            10.0, 0.5)]
+    assert faults[0].overran
+
+
+def test_a_call_within_its_budget_and_one_at_it_are_no_fault():
+    clock = ManualClock()
+    pipe = _clocked([("quick", _Slow(clock, 0.1, [LATE])), ("just", _Slow(clock, 0.5, GOOD))],
+                    [], clock)
+    assert pipe.detect(FRAME) == ([LATE, *GOOD], [])
+
+
+def test_a_detector_that_raises_after_its_budget_is_two_faults():
+    clock = ManualClock()
+    pipe = _clocked([("slow", _Slow(clock, 2.0, ValueError("late and wrong")))], [], clock)
+    _, faults = pipe.detect(FRAME)
+    assert [(f.stage, f.message, f.overran) for f in faults] == [
+        ("detect", "ValueError: late and wrong", False),
+        ("detect", "took 2.0 s, over its 0.5 s budget", True)]
+
+
+def test_each_kind_of_localizer_call_is_timed_against_the_localizers_budget():
+    clock = ManualClock()
+    budgets = Budgets(detect_s=10.0, locate_s=0.25, motion_s=10.0)
+    picky = _Slow(clock, 0.0, [_obs(1, 2)], accepts_s=0.3)  # accepts: once per detection
+    batch = _SlowBatch(clock, 1.5, [_obs(3, 4)])
+    pipe = _clocked([], [("picky", picky), ("rest", batch)], clock, budgets)
+    frames = [([MARKER], POSE, 1.0), ([BLOB], POSE, 2.0)]
+    observations, faults = pipe.locate_frames(frames)
+    assert len(observations) == 2  # picky placed one a frame; rest got nothing
+    assert [(f.plugin, f.stage, f.time_s, f.took_s, f.budget_s) for f in faults] == [
+        ("picky", "accepts", 1.0, pytest.approx(0.3), 0.25),
+        ("picky", "accepts", 2.0, pytest.approx(0.3), 0.25)]
+    one = _clocked([], [("rest", _SlowBatch(clock, 1.5, [_obs(3, 4)]))], clock, budgets)
+    observations, faults = one.locate_frames(frames)
+    assert len(observations) == 2
+    assert [(f.plugin, f.stage, f.time_s, f.took_s) for f in faults] == [
+        ("rest", "locate_frames", 2.0, 1.5)]  # one call for the tick, stamped with its last
+    by_frame = _clocked([], [("slow", _Slow(clock, 0.75, [_obs(3, 4)]))], clock, budgets)
+    _, faults = by_frame.locate([BLOB], POSE, 7.5)
+    assert [(f.plugin, f.stage, f.message) for f in faults] == [
+        ("slow", "locate", "took 0.75 s, over its 0.25 s budget")]
+
+
+def test_an_interrupted_call_is_not_an_overrun():
+    clock = ManualClock()
+    pipe = _clocked([("slow", _Slow(clock, 10.0, KeyboardInterrupt()))], [], clock)
+    with pytest.raises(KeyboardInterrupt):
+        pipe.detect(FRAME)
+
+
+def test_the_budgets_are_a_planner_tick_and_never_under_a_tenth_of_a_second():
+    assert Budgets.per_tick(2.0) == Budgets(0.5, 0.5, 0.5) == Budgets()
+    assert Budgets.per_tick(100.0) == Budgets(MIN_BUDGET_S, MIN_BUDGET_S, MIN_BUDGET_S)
+    assert MIN_BUDGET_S == 0.1
+    with pytest.raises(ValueError, match="above 0"):
+        Budgets(detect_s=math.nan)
+    with pytest.raises(ValueError, match="above 0"):
+        Budgets(motion_s=0.0)
 
 
 # --- bugs ---------------------------------------------------------------------------------------
