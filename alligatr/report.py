@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, TextIO
 
+from alligatr.budgets import format_s
+
 if TYPE_CHECKING:
     from alligatr.engine.core import Change, Decision
     from alligatr.engine.runner import RunResult, SimulatedRun
@@ -150,8 +152,20 @@ def format_summary(result: RunResult, run: SimulatedRun) -> str:
         lines.append(f"operator: {r.time_s:.1f} s {r.command} ({r.source}) in {r.phase}: "
                      f"{'done' if r.accepted else 'refused'}: {r.outcome}")
     if result.faults:
-        lines.append("faults: " + ", ".join(f"{p} x{n}" for p, n in sorted(
+        lines.append("faults: " + ", ".join(_fault_count(result, p, n) for p, n in sorted(
             result.faults.items())))
     else:
         lines.append("faults: none")
     return "\n".join(lines)
+
+
+def _fault_count(result: RunResult, plugin: str, count: int) -> str:
+    """``blob x3``; with an overrun ``orbit x1 (step took 10.0 s, over the 0.5 s budget)``."""
+    over = result.overruns.get(plugin)
+    if over is None:
+        return f"{plugin} x{count}"
+    took = f"{over.call} took {format_s(over.longest_s)} s"
+    if over.count == 1:
+        return f"{plugin} x{count} ({took}, over the {over.budget_s:g} s budget)"
+    return (f"{plugin} x{count} ({over.count} over the {over.budget_s:g} s budget; the "
+            f"longest: {took})")

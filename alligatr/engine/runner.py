@@ -24,11 +24,20 @@ from the vehicle from ground stations; each is carried out on the next tick and 
 vehicle that can talk to ground stations gets a STATUSTEXT for every phase change, fault and
 operator command, and the mission's state as named values once a second.
 
+Every call into a plugin (detectors, localizers, motion primitives) is timed against its
+budget, one planner tick (:mod:`alligatr.budgets`): a call that returns but overran it is a
+fault of the plugin, counted with its other faults, told once and then as a count at most
+every :data:`FAULT_TEXT_PERIOD_S`, and in the summary with the longest. A live vehicle that
+left GUIDED while the planner waited for such a call (the MAVLink vehicle's watchdog hands
+the copter to ``operator.on_crash`` when setpoints stop) is told so, and the summary of a run
+that ended without the copter names that overrun as the cause.
+
 Randomness comes from the run's seed only: the world, each camera and the vehicle draw from
 their own generators seeded from it, so a run is reproducible bit for bit, and changing the
 camera's error rates does not change how the vehicles drive. Nothing here reads the wall
-clock except the pacing of ``speed`` (real time or a multiple of it), which never affects
-what happens.
+clock except the pacing of ``speed`` (real time or a multiple of it) and the timing of plugin
+calls, neither of which affects what happens: an overrun is told and counted, and what the
+call returned is used as if it had been quick.
 """
 
 from __future__ import annotations
@@ -38,10 +47,11 @@ import math
 import random
 import time
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
-from alligatr.api import Detection, Frame, Observation, VehicleAttitude
+from alligatr.api import Detection, Frame, MotionContext, Observation, VehicleAttitude
+from alligatr.budgets import Budgets, format_s
 from alligatr.engine.core import Change, Decision, Engine
 from alligatr.errors import PluginError, VehicleError, describe_exception, plugins_fault
 from alligatr.mission.model import Mission, PluginRef
@@ -50,7 +60,7 @@ from alligatr.registry import Registry
 from alligatr.sensing import Fault, SensorPipeline
 from alligatr.tracking import KINDS, Tracker
 
-__all__ = ["RunOptions", "RunResult", "SimulatedRun", "TargetReport"]
+__all__ = ["Overruns", "RunOptions", "RunResult", "SimulatedRun", "TargetReport"]
 
 CameraMode = Literal["detections", "render", "capture"]
 _US = 1_000_000
@@ -95,6 +105,8 @@ class RunOptions:
             (terminal or ground station) before launching.
         sources: With ``camera="capture"``: each sensor's OpenCV source (a device index, a
             ``/dev/videoN``, a video file or a GStreamer pipeline, :mod:`alligatr.capture`).
+        budgets: How long each plugin call may take, wall seconds; None: one tick of the
+            mission's planner (:meth:`alligatr.budgets.Budgets.per_tick`).
     """
 
     seed: int = 0
@@ -108,6 +120,24 @@ class RunOptions:
         default_factory=dict)
     wait_start: bool = False
     sources: Mapping[str, str] = field(default_factory=dict)
+    budgets: Budgets | None = None
+
+
+@dataclass(frozen=True)
+class Overruns:
+    """A plugin's calls that overran their budget, over a run.
+
+    Attributes:
+        count: How many.
+        longest_s: The longest, wall seconds.
+        call: The call that took longest (``detect``, ``locate_frames``, ``step``, ...).
+        budget_s: Its budget, wall seconds.
+    """
+
+    count: int
+    longest_s: float
+    call: str
+    budget_s: float
 
 
 @dataclass(frozen=True)
@@ -144,11 +174,12 @@ class RunResult:
         phases: Each phase visited, in order, with its entry and exit times.
         changes: Every phase change.
         targets: Each target's report.
-        faults: Faults by plugin.
+        faults: Faults by plugin, overruns included.
         wall_s: Wall-clock seconds the run took.
         interrupted: Stopped by Ctrl-C.
         operator: Every operator command and what came of it.
         aborted: The operator aborted the mission.
+        overruns: The plugins whose calls overran their budget (counted in ``faults`` too).
     """
 
     success: bool
@@ -164,6 +195,7 @@ class RunResult:
     interrupted: bool = False
     operator: tuple[Record, ...] = ()
     aborted: bool = False
+    overruns: Mapping[str, Overruns] = field(default_factory=dict)
 
 
 def _seeded(seed: int, what: str) -> random.Random:
@@ -190,8 +222,11 @@ class SimulatedRun:
         on_tick: Called after every planner tick with the engine's decision.
         on_event: Called with each line the vehicle reports (mode changes, refusals, link).
         on_operator: Called with each operator command once it is carried out or refused.
+        plugin_clock: What plugin calls are timed on, seconds (:func:`time.perf_counter`; a
+            test hands in a clock its plugins move, so an overrun is certain and instant).
 
     Attributes:
+        budgets: How long each plugin call may take (``RunOptions.budgets``, or a tick).
         inbox: Where operator commands go (:class:`~alligatr.operator.Inbox`, thread-safe):
             the terminal's; a vehicle's own (a ground station's) come from the vehicle.
 
@@ -205,7 +240,8 @@ class SimulatedRun:
                  on_fault: Callable[[str], None] | None = None,
                  on_tick: Callable[[Decision, SimulatedRun], None] | None = None,
                  on_event: Callable[[str], None] | None = None,
-                 on_operator: Callable[[Record], None] | None = None) -> None:
+                 on_operator: Callable[[Record], None] | None = None,
+                 plugin_clock: Callable[[], float] = time.perf_counter) -> None:
         from alligatr.camera import CameraModel
         from alligatr.sim.detections import DetectionsCamera
 
@@ -238,7 +274,17 @@ class SimulatedRun:
         self._failure = ""  # the vehicle's word that the flight cannot go on
         self._stopped = ""  # why the loop stopped: home, landed, limit, aborted, failure
         self.world = self._world()
-        motions = {name: self._build(p.motion) for name, p in mission.phases.items()}
+        self.budgets = o.budgets or Budgets.per_tick(mission.planner.rate_hz)
+        self.overruns: dict[str, Overruns] = {}
+        self._untold: list[Fault] = []  # overruns since the last tick, told at the tick
+        # each call's overruns not yet told: (when the last was told, how many since, longest)
+        self._overrun_texts: dict[str, tuple[float, int, float]] = {}
+        self._suspect: tuple[Fault, int] | None = None  # an overrun while the mission flew
+        self._stall = ""  # the overrun the copter left GUIDED during, for the summary
+        self._was_guided = False  # the vehicle took the engine's setpoints at the last tick
+        motions = {name: _TimedMotion(p.motion.name, self._build(p.motion),
+                                      self.budgets.motion_s, plugin_clock, self._motion_overran)
+                   for name, p in mission.phases.items()}
         self.tracker = Tracker(mission)
         self.engine = Engine(mission, motions, self.tracker)
         self.cameras: dict[str, CameraModel] = {}
@@ -251,7 +297,8 @@ class SimulatedRun:
             self.cameras[name] = model
             detectors = [(r.name, self._build(r)) for r in sensor.detectors]
             localizers = [(r.name, self._build(r)) for r in mission.localizers_for(name)]
-            self.pipelines[name] = SensorPipeline(name, model, detectors, localizers)
+            self.pipelines[name] = SensorPipeline(name, model, detectors, localizers,
+                                                  budgets=self.budgets, clock=plugin_clock)
             kinds = {r.name for r in sensor.detectors}
             self.sim_cameras[name] = DetectionsCamera(
                 name, model, _seeded(o.seed, f"camera:{name}"),
@@ -701,6 +748,11 @@ class SimulatedRun:
         if self._operate(now, state):
             state = self.vehicle.state()  # a hand-over changes the mode
         decision = self.engine.tick(now, state)
+        if self._untold:  # before the vehicle's events: what a stall made it do comes after
+            self._tell_overruns()
+        if self._suspect is not None:
+            self._left_during_stall(state)
+        self._was_guided = state is not None and state.guided
         if decision.setpoint is not None and self._aborted_at is None:
             self.vehicle.command(decision.setpoint)
         self._drain_events()
@@ -733,9 +785,72 @@ class SimulatedRun:
         return now - self._disarmed_at >= LANDED_FOR_S
 
     def _faults(self, faults: Sequence[Fault]) -> None:
+        """Count ``faults`` and tell them; overruns are told at the next tick."""
         for f in faults:
             self.faults[f.plugin] = self.faults.get(f.plugin, 0) + 1
-            self._fault_line(f"{f.plugin}.{f.stage}: {f.message}")
+            if f.took_s is None or f.budget_s is None:
+                self._fault_line(f"{f.plugin}.{f.stage}: {f.message}")
+                continue
+            seen = self.overruns.get(f.plugin)
+            if seen is None or f.took_s > seen.longest_s:
+                self.overruns[f.plugin] = Overruns((seen.count if seen else 0) + 1, f.took_s,
+                                                   f.stage, f.budget_s)
+            else:
+                self.overruns[f.plugin] = replace(seen, count=seen.count + 1)
+            self._untold.append(f)
+
+    def _motion_overran(self, plugin: str, call: str, took_s: float, budget_s: float) -> None:
+        self._faults([Fault.overrun(plugin, call, self.time_us / _US, took_s, budget_s)])
+
+    def _tell_overruns(self) -> None:
+        """The overruns since the last tick: each call's first, then a count every 10 s.
+
+        One while the mission had the copter is watched until the next tick: a live vehicle
+        that leaves GUIDED meanwhile (its watchdog, when the planner's setpoints stop) left
+        during the stall (:meth:`_left_during_stall`).
+        """
+        untold, self._untold = self._untold, []
+        now = self.time_us / _US
+        for f in untold:
+            key = f"{f.plugin}.{f.stage}"
+            last, count, longest = self._overrun_texts.get(key, (-math.inf, 0, 0.0))
+            if now - last >= FAULT_TEXT_PERIOD_S:
+                more = (f" ({count} more since the last, the longest {format_s(longest)} s)"
+                        if count else "")
+                self._fault_line(f"{key}: {f.message}{more}")
+                self._overrun_texts[key] = (now, 0, 0.0)
+            else:
+                self._overrun_texts[key] = (last, count + 1, max(longest, f.took_s or 0.0))
+        if self._was_guided and not self._stall:
+            worst = max(untold, key=lambda f: f.took_s or 0.0)
+            if self._suspect is None or (worst.took_s or 0.0) > (self._suspect[0].took_s or 0.0):
+                self._suspect = (worst, 0)
+
+    def _left_during_stall(self, state: Any) -> None:
+        """The copter left GUIDED within a tick of an overrun: say so, keep it for the summary.
+
+        ``state`` is the one the tick read: the next tick's shows a hand-over made while the
+        tick's motion stalled. (Never one read for this alone: a simulated vehicle's
+        reports draw from its generator, and the run would no longer be the seed's.) The
+        overrun is the cause when the vehicle's watchdog took the copter (its own event and
+        :meth:`cause` say so); if the pilot did, it is what they saw.
+        """
+        assert self._suspect is not None
+        f, ticks = self._suspect
+        if state is None or state.guided:
+            self._suspect = None if ticks >= 1 else (f, ticks + 1)
+            return
+        self._suspect = None
+        took_s, budget_s = f.took_s or 0.0, f.budget_s or 0.0  # (an overrun has both)
+        kind = _KINDS.get(f.stage, "plugin")
+        self._stall = (f"the {kind} {f.plugin!r} overran its {budget_s:g} s budget by "
+                       f"{format_s(took_s - budget_s)} s ({f.stage} took {format_s(took_s)} s)")
+        line = (f"{f.plugin}.{f.stage}: the planner waited {format_s(took_s)} s for it, and "
+                f"the copter left GUIDED for {state.mode} meanwhile: switch it back to GUIDED "
+                "and resume to give it back to the mission")
+        if self.on_fault is not None:
+            self.on_fault(line)
+        self._status(f"fault {line}", "warning")  # never held back by the count of faults
 
     def _fault_line(self, line: str) -> None:
         if self.on_fault is not None:
@@ -753,10 +868,17 @@ class SimulatedRun:
 
     def _fault_counts(self) -> None:
         """At the end: the faults the ground stations have not been told of, counted."""
+        if self._untold:
+            self._tell_overruns()
         for plugin, (_, count) in self._fault_texts.items():
             if count:
                 self._status(f"fault {plugin}: {count} more since the last", "warning")
         self._fault_texts.clear()
+        for call, (_, count, longest) in self._overrun_texts.items():
+            if count:
+                self._status(f"fault {call}: {count} more overruns since the last, the "
+                             f"longest {format_s(longest)} s", "warning")
+        self._overrun_texts.clear()
 
     # -- the result
 
@@ -779,6 +901,8 @@ class SimulatedRun:
         gathered = self.tracker.all_localized() and (
             self.tracker.joint_s >= mission.collection.joint_s)
         cause = self._vehicle_cause() if self._vehicle_cause is not None else ""
+        if cause and self._stall:  # the copter is still not the mission's
+            cause = f"{self._stall}; then {cause}"
         besides = f"; {cause}" if cause else ""
         if interrupted:
             success, reason = False, f"interrupted in {engine.phase}"
@@ -806,7 +930,8 @@ class SimulatedRun:
             finished_at -= start
         return RunResult(success, reason, engine.phase, end - start, finished_at, tuple(phases),
                          tuple(engine.changes), reports, faults, wall_s, interrupted,
-                         tuple(self.operator_log), self._aborted_at is not None)
+                         tuple(self.operator_log), self._aborted_at is not None,
+                         dict(self.overruns))
 
     def _target_report(self, name: str) -> TargetReport:
         from alligatr.estimation import estimate_moving, estimate_stationary
@@ -834,6 +959,54 @@ class SimulatedRun:
                 errors[kind] = math.hypot(est.x_m - at[0], est.y_m - at[1])
         return TargetReport(name, dict(track.data_s), estimates, errors,
                             {k: len(track.collected[k]) for k in KINDS})
+
+
+#: The kind of plugin each call belongs to, for a person.
+_KINDS = {"detect": "detector", "locate": "localizer", "locate_frames": "localizer",
+          "accepts": "localizer", "start": "motion", "step": "motion", "stop": "motion"}
+
+
+class _TimedMotion:
+    """A phase's motion primitive as the engine sees it: each call timed against its budget.
+
+    The engine reads no clock, so the runner times the primitive here, around each call the
+    engine makes; what the call returns or raises passes through to the engine as it came
+    (the engine contains it). An overrun goes to ``overran(plugin, call, took_s, budget_s)``.
+    Anything else is the primitive's own (its attributes, as a test reads them).
+    """
+
+    def __init__(self, name: str, plugin: Any, budget_s: float, clock: Callable[[], float],
+                 overran: Callable[[str, str, float, float], None]) -> None:
+        self._name, self._plugin, self._budget_s = name, plugin, budget_s
+        self._clock, self._overran = clock, overran
+
+    def __getattr__(self, attribute: str) -> Any:
+        plugin = self.__dict__.get("_plugin")  # (none yet in a copy being made)
+        if plugin is None:
+            raise AttributeError(attribute)
+        return getattr(plugin, attribute)
+
+    def _timed(self, call: str, *args: Any) -> Any:
+        began = self._clock()
+        interrupted = False
+        try:
+            return getattr(self._plugin, call)(*args)
+        except BaseException as exc:
+            interrupted = not plugins_fault(exc)  # the run's own: the call did not end
+            raise
+        finally:
+            took_s = self._clock() - began
+            if took_s > self._budget_s and not interrupted:
+                self._overran(self._name, call, took_s, self._budget_s)
+
+    def start(self, ctx: MotionContext) -> Any:
+        return self._timed("start", ctx)
+
+    def step(self, ctx: MotionContext) -> Any:
+        return self._timed("step", ctx)
+
+    def stop(self) -> Any:
+        return self._timed("stop")
 
 
 #: Collected observations more than this far apart in time are separate episodes.

@@ -67,7 +67,8 @@ What it does:
   ``setpoint_rate`` (2 to 20 Hz) between the planner's ticks. A setpoint's speed limit is not
   sent (ArduCopter flies GUIDED targets at WPNAV_SPEED). A planner silent for
   ``planner_timeout`` while it has the copter has stopped: the copter is left in the
-  mission's ``operator.on_crash`` mode.
+  mission's ``operator.on_crash`` mode, and :meth:`MavlinkVehicle.cause` says the watchdog
+  took it (until GUIDED and :meth:`MavlinkVehicle.resume` give it back).
 - **On a crash.** A run that ends on an error, Ctrl-C or a signal while the copter is still in
   GUIDED leaves it in ``operator.on_crash`` (LOITER by default; RTL or LAND): ArduCopter never
   times out a GUIDED target, so a companion computer that stops would leave it hovering until
@@ -447,6 +448,7 @@ class MavlinkVehicle:
         # A disarm seen after the launch: when, the mode, during the take-off, the height.
         self._disarmed: tuple[float, str, bool, float] | None = None
         self._left_guided: tuple[float, str] | None = None  # a mode change not ours
+        self._watchdog = ""  # the planner's watchdog handed the copter over: why
 
     # -- the link ---------------------------------------------------------------------------
 
@@ -1353,9 +1355,11 @@ class MavlinkVehicle:
                     self._send("set_position_target_local_ned_send", *message)
             finally:
                 self._mode_lock.release()
-            if stalled:
-                self._hand_over(self.on_crash, f"no setpoint from the planner for "
-                                f"{silent:.1f} s", retries=0, wait=False)
+            if stalled and self._hand_over(self.on_crash, f"no setpoint from the planner for "
+                                           f"{silent:.1f} s", retries=0, wait=False) == "":
+                with self._lock:  # for cause(): the summary of a run that ends so says it
+                    self._watchdog = (f"the watchdog left the copter in {self.on_crash} (no "
+                                      f"setpoint from the planner for {silent:.1f} s)")
 
     def hold(self) -> None:
         """Hold where the drone is: a position target at its current estimate (if allowed)."""
@@ -1376,6 +1380,7 @@ class MavlinkVehicle:
                 self._taken_over = False
                 self._handed_to = ""
                 self._left_guided = None  # the mission has the copter again
+                self._watchdog = ""
                 self._events.append("resumed in GUIDED")
             return True
 
@@ -1556,14 +1561,15 @@ class MavlinkVehicle:
     def cause(self) -> str:
         """What took the copter from the mission, in a sentence with the autopilot's words.
 
-        "" when nothing did. For the summary of a run that ended early: a failsafe or the
-        pilot that took it out of GUIDED (and has it still), the autopilot disarming it, a
+        "" when nothing did. For the summary of a run that ended early: the watchdog that
+        handed it to ``operator.on_crash`` when the planner's setpoints stopped, a failsafe or
+        the pilot that took it out of GUIDED (and has it still), the autopilot disarming it, a
         failed take-off, the link lost.
         """
         with self._lock:
             if self._failure:
                 return self._failure
-            parts = []
+            parts = [self._watchdog] if self._watchdog else []
             if self._left_guided is not None:
                 at, mode = self._left_guided
                 words = self._failsafe_texts(at)

@@ -23,13 +23,15 @@ import pytest
 from children import default_signals, stop
 from integration.autopilots import Lockstep, Recording, wait_for
 
-from alligatr.api import Setpoint
+from alligatr.api import MotionContext, Setpoint
 from alligatr.clock import ManualClock
 from alligatr.engine.core import Decision
 from alligatr.engine.runner import RunOptions, RunResult, SimulatedRun
 from alligatr.errors import VehicleError
 from alligatr.mission.model import Operator
 from alligatr.mission.schema import resolve_params
+from alligatr.motions.builtin import Lawnmower
+from alligatr.report import format_summary
 from alligatr.sim.autopilot import SimAutopilot
 from alligatr.sim.link import LossyLink
 from alligatr.validation import load
@@ -461,6 +463,56 @@ def test_a_run_that_ends_badly_leaves_the_copter_in_its_on_crash_mode(
             run.run()
     _wait_for(lambda: autopilot.ap.mode == "LOITER")
     assert any(e.endswith(": left in LOITER") for e in events), events
+
+
+def test_a_motion_stalled_past_the_watchdog_is_the_named_cause_of_the_suspended_end(
+        autopilot: Recording, monkeypatch: pytest.MonkeyPatch) -> None:
+    # Search's first step stalls the planner until the watchdog has handed the copter to
+    # LOITER (2 s of wall time without a setpoint), and on the run's plugin clock it took
+    # 10 s: an overrun is certain however loaded the machine. The mission then stays
+    # suspended (the copter is the pilot's) to the run's limit, 90 s after its own 20 s.
+    ap = autopilot.ap
+    clock = ManualClock()
+    plain = Lawnmower.step
+    stalled: list[str] = []
+
+    def step(self: Lawnmower, ctx: MotionContext) -> Setpoint:
+        if not stalled:
+            _wait_for(lambda: ap.mode == "LOITER", 20.0)
+            stalled.append(ap.mode)
+            clock.advance(10.0)
+        return plain(self, ctx)
+
+    monkeypatch.setattr(Lawnmower, "step", step)
+    faults: list[str] = []
+    events: list[str] = []
+    decisions: list[Decision] = []
+    short = dataclasses.replace(MISSION, mission_time_s=20.0)
+    run = SimulatedRun(short, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
+        "connect": autopilot.url}), on_fault=faults.append, on_event=events.append,
+        on_tick=lambda decision, _: decisions.append(decision), plugin_clock=clock.now)
+    result = run.run()
+
+    assert stalled == ["LOITER"]
+    assert "no setpoint from the planner for 2.0 s: left in LOITER" in [
+        re.sub(r"for \d+\.\d s", "for 2.0 s", e) for e in events], events
+    assert faults == [
+        "lawnmower.step: took 10.0 s, over its 0.5 s budget",
+        "lawnmower.step: the planner waited 10.0 s for it, and the copter left GUIDED for "
+        "LOITER meanwhile: switch it back to GUIDED and resume to give it back to the mission"]
+    # Suspended from the stall to the end: the pilot's, by design, until GUIDED and resume.
+    after = decisions[[d.phase for d in decisions].index("search") + 1:]
+    assert after
+    assert all(d.suspended.startswith("the vehicle is in LOITER") for d in after)
+    assert result.final_phase == "search"
+    assert re.fullmatch(
+        r"out of time in search: the run's limit passed \(the mission's 20 s and 90 s to fly "
+        r"home\); the motion 'lawnmower' overran its 0\.5 s budget by 9\.5 s \(step took "
+        r"10\.0 s\); then the watchdog left the copter in LOITER \(no setpoint from the "
+        r"planner for \d+\.\d s\)", result.reason), result.reason
+    assert result.faults == {"lawnmower": 1}
+    assert format_summary(result, run).splitlines()[-1] == (
+        "faults: lawnmower x1 (step took 10.0 s, over the 0.5 s budget)")
 
 
 def test_on_a_crash_a_pilot_who_has_taken_over_keeps_their_mode(autopilot: Recording) -> None:

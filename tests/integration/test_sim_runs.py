@@ -1,11 +1,19 @@
-"""Runs end to end: on rendered frames, and with a plugin that fails on every call."""
+"""Runs end to end: on rendered frames, with a plugin that fails on every call, with slow ones."""
 
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
-from alligatr.engine.runner import RunOptions, SimulatedRun
+import pytest
+
+from alligatr.api import Detection, MotionContext, Setpoint
+from alligatr.clock import ManualClock
+from alligatr.engine.runner import Overruns, RunOptions, RunResult, SimulatedRun
+from alligatr.localizers import ArucoScaleLocalizer
+from alligatr.motions.builtin import Lawnmower
+from alligatr.report import format_summary
 from alligatr.validation import load
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -74,3 +82,99 @@ def test_a_localizer_that_always_fails_is_counted_and_the_run_goes_on() -> None:
     assert all(line.startswith("aruco_scale.locate: RuntimeError: lens cap on") for line in faults)
     # the primary camera alone still finds and trails a vehicle
     assert any(c.dest == "trail" for c in result.changes)
+
+
+# -- plugin calls that overrun their budget (issue 13) ------------------------------------------
+
+
+class _Slowed:
+    """The real aruco_scale localizer, each call moving the run's plugin clock on ``took_s``."""
+
+    def __init__(self, clock: ManualClock, took_s: float) -> None:
+        self.inner = ArucoScaleLocalizer({"marker_size": 0.3})
+        self.clock, self.took_s, self.calls = clock, took_s, 0
+
+    def accepts(self, detection: Detection) -> bool:
+        return self.inner.accepts(detection)
+
+    def locate(self, detections: object, pose: object, camera: object) -> list[object]:
+        self.calls += 1
+        self.clock.advance(self.took_s)
+        return self.inner.locate(detections, pose, camera)
+
+
+def _slowed_run(took_s: float, ticks: int) -> tuple[SimulatedRun, RunResult, list[str], _Slowed]:
+    clock = ManualClock()
+    run = SimulatedRun(load(ROOT / "missions" / "alligatr.yaml"), RunOptions(seed=3),
+                       plugin_clock=clock.now)
+    slowed = _Slowed(clock, took_s)
+    pipeline = run.pipelines["secondary"]
+    pipeline.localizers = (("aruco_scale", slowed),)
+    pipeline._accepts = (slowed.accepts,)
+    told: list[str] = []
+    run.on_fault = told.append
+    count = [0]
+
+    def stop(decision: object, _: object) -> None:
+        count[0] += 1
+        if count[0] >= ticks:
+            raise KeyboardInterrupt
+
+    run.on_tick = stop
+    return run, run.run(), told, slowed
+
+
+def test_a_localizer_that_overruns_every_call_is_counted_told_once_then_every_10_s() -> None:
+    run, result, told, slowed = _slowed_run(0.75, 120)  # 0.75 s a call against 0.5 s; 60 s
+    assert slowed.calls > 20
+    assert result.faults == {"aruco_scale": slowed.calls}
+    assert result.overruns == {"aruco_scale": Overruns(slowed.calls, 0.75, "locate", 0.5)}
+    assert told[0] == "aruco_scale.locate: took 0.75 s, over its 0.5 s budget"
+    counted = [re.fullmatch(r"aruco_scale\.locate: took 0\.75 s, over its 0\.5 s budget "
+                            r"\((\d+) more since the last, the longest 0\.75 s\)", line)
+               for line in told[1:]]
+    assert all(counted), told
+    assert 1 <= len(counted) <= 6  # at most every 10 s of the run's 60
+    # the first, each count and its own told line: every overrun, once
+    assert 1 + sum(int(m.group(1)) + 1 for m in counted if m) <= slowed.calls
+    n = slowed.calls
+    assert (f"faults: aruco_scale x{n} ({n} over the 0.5 s budget; the longest: locate took "
+            "0.75 s)") in format_summary(result, run).splitlines()
+
+
+def test_an_overrun_changes_nothing_but_the_faults() -> None:
+    # Timing plugin calls reads a clock: what the run does must not depend on it.
+    _, quick, quick_told, _ = _slowed_run(0.0, 120)
+    _, slow, _, _ = _slowed_run(10.0, 120)
+    assert quick.faults == {}
+    assert quick_told == []
+    assert slow.overruns["aruco_scale"].longest_s == 10.0
+    assert slow.changes == quick.changes
+    assert slow.targets == quick.targets
+    assert (slow.reason, slow.duration_s) == (quick.reason, quick.duration_s)
+
+
+def test_a_motion_step_that_overruns_is_a_fault_of_the_motion_and_the_mission_goes_on(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    clock = ManualClock()
+    plain = Lawnmower.step
+    stalled: list[float] = []
+
+    def step(self: Lawnmower, ctx: MotionContext) -> Setpoint:
+        if not stalled:  # its first step takes 10 s
+            stalled.append(ctx.time_s)
+            clock.advance(10.0)
+        return plain(self, ctx)
+
+    monkeypatch.setattr(Lawnmower, "step", step)
+    run = SimulatedRun(load(ROOT / "missions" / "alligatr.yaml"), RunOptions(seed=0),
+                       plugin_clock=clock.now)
+    told: list[str] = []
+    run.on_fault = told.append
+    result = run.run()
+    assert result.success, result.reason  # the mock has no watchdog: the mission flew on
+    assert told == ["lawnmower.step: took 10.0 s, over its 0.5 s budget"]
+    assert result.faults == {"lawnmower": 1}
+    assert result.overruns == {"lawnmower": Overruns(1, 10.0, "step", 0.5)}
+    assert format_summary(result, run).splitlines()[-1] == (
+        "faults: lawnmower x1 (step took 10.0 s, over the 0.5 s budget)")

@@ -998,3 +998,48 @@ def test_the_run_s_own_interrupt_goes_through_a_plugin() -> None:
     finally:
         interrupt_off(saved)
     assert not plugins_fault(KeyboardInterrupt())  # no handler of alligatr's: maybe Ctrl-C
+
+
+# -- a plugin call that overruns its budget is a fault, counted and told (issue 13) -----------
+
+SLOW_FIRST_STEP = '''
+import time
+
+from alligatr.motions.builtin import Hold
+
+
+class Plugin(Hold):
+    description = "hold, whose first step takes 0.6 s"
+    slept = False
+
+    def step(self, ctx):
+        if not Plugin.slept:
+            Plugin.slept = True
+            time.sleep(0.6)
+        return super().step(ctx)
+'''
+
+
+def test_a_motion_step_longer_than_a_planner_tick_is_told_and_counted_by_the_cli(
+        site: Site, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        tmp_path: Path) -> None:
+    # Through the command as it is run, on the wall clock: the sleep makes the overrun
+    # certain (0.6 s against the reference mission's tick, 0.5 s) and costs 0.6 s once.
+    mod = site.module("slow", SLOW_FIRST_STEP)
+    site.dist("sluggish", motions={"slow_hold": f"{mod}:Plugin"})
+    dists = [ALLIGATR, *site.distributions()]
+    path = tmp_path / "m.yaml"
+    path.write_text(with_fine_motion("slow_hold"), encoding="utf-8")
+    monkeypatch.setattr(importlib.metadata, "distributions", lambda **kwargs: iter(dists))
+
+    code = cli.main(["run", str(path)])
+
+    out, err = capsys.readouterr()
+    assert code == 0, out + err  # late, not wrong: the mission completed
+    told = [line for line in out.splitlines() if line.startswith("  fault: ")]
+    assert len(told) == 1, out
+    assert re.fullmatch(r"  fault: slow_hold\.step: took [0-9.]+ s, over its 0\.5 s budget",
+                        told[0]), told
+    assert re.search(r"^faults: slow_hold x1 \(step took [0-9.]+ s, over the 0\.5 s budget\)$",
+                     out, re.M), out
+    assert err == ""
