@@ -160,12 +160,14 @@ def format_summary(result: RunResult, run: SimulatedRun) -> str:
 
 
 def _fault_count(result: RunResult, plugin: str, count: int) -> str:
-    """``blob x3``; with an overrun ``orbit x1 (step took 10.0 s, over the 0.5 s budget)``."""
+    """``blob x3``; with an overrun ``orbit x1 (step ran 10.0 s, over the 0.5 s budget)``."""
     over = result.overruns.get(plugin)
     if over is None:
         return f"{plugin} x{count}"
-    took = f"{over.call} took {format_s(over.longest_s)} s"
-    if over.count == 1:
-        return f"{plugin} x{count} ({took}, over the {over.budget_s:g} s budget)"
-    return (f"{plugin} x{count} ({over.count} over the {over.budget_s:g} s budget; the "
-            f"longest: {took})")
+    ran = f"{over.call} ran {format_s(over.longest_s)} s"
+    budget = f"over the {over.budget_s:g} s budget"
+    if over.count == count == 1:
+        return f"{plugin} x1 ({ran}, {budget})"
+    if over.count == 1:  # and other faults
+        return f"{plugin} x{count} (1 {budget}: {ran})"
+    return f"{plugin} x{count} ({over.count} {budget}; the longest: {ran})"

@@ -36,7 +36,8 @@ from alligatr.api import Detection, Frame, Observation, VehicleAttitude
 from alligatr.budgets import Budgets, format_s
 from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception, plugins_fault
 
-__all__ = ["Fault", "SensorPipeline", "SensorResult", "merge_detections"]
+__all__ = ["Fault", "SensorPipeline", "SensorResult", "call_timed", "merge_detections",
+           "overruns_cut_short"]
 
 _FAILED: Any = object()  # what a contained call gave when it raised
 
@@ -65,15 +66,53 @@ class Fault:
 
     @property
     def overran(self) -> bool:
-        """The call returned, but took longer than its budget."""
+        """One of the plugin's calls took longer than its budget (returned, or cut short)."""
         return self.took_s is not None
 
     @classmethod
-    def overrun(cls, plugin: str, stage: str, time_s: float, took_s: float,
-                budget_s: float) -> Fault:
-        """``plugin``'s call ``stage`` took ``took_s``, over its ``budget_s``."""
-        return cls(plugin, stage, f"took {format_s(took_s)} s, over its {budget_s:g} s budget",
-                   time_s, took_s, budget_s)
+    def overrun(cls, plugin: str, stage: str, time_s: float, took_s: float, budget_s: float,
+                *, interrupted: bool = False) -> Fault:
+        """``plugin``'s call ``stage`` took ``took_s``, over its ``budget_s``.
+
+        ``interrupted``: the run's own interrupt cut the call short after ``took_s``.
+        """
+        took = (f"ran {format_s(took_s)} s until the run was interrupted" if interrupted
+                else f"took {format_s(took_s)} s")
+        return cls(plugin, stage, f"{took}, over its {budget_s:g} s budget", time_s, took_s,
+                   budget_s)
+
+
+def call_timed(clock: Callable[[], float], budget_s: float, plugin: str, call: str,
+               time_s: float, function: Callable[..., Any], *args: Any
+               ) -> tuple[Any, BaseException | None, Fault | None]:
+    """``function(*args)``, a call into ``plugin``, timed on ``clock`` against ``budget_s``.
+
+    Returns its result (None if it raised), what it raised (the plugin's fault, to contain),
+    and its overrun, if it took longer than ``budget_s``. The run's own interrupt
+    (:func:`~alligatr.errors.plugins_fault`) goes through, carrying the overrun of a call it
+    cut short past its budget for the run to count (:func:`overruns_cut_short`).
+    """
+    began = clock()
+    try:
+        result, error = function(*args), None
+    except BaseException as exc:
+        if not plugins_fault(exc):
+            ran_s = clock() - began
+            if ran_s > budget_s:
+                exc._alligatr_cut_short = [  # type: ignore[attr-defined]
+                    *overruns_cut_short(exc),
+                    Fault.overrun(plugin, call, time_s, ran_s, budget_s, interrupted=True)]
+            raise
+        result, error = None, exc
+    took_s = clock() - began
+    overrun = (Fault.overrun(plugin, call, time_s, took_s, budget_s) if took_s > budget_s
+               else None)
+    return result, error, overrun
+
+
+def overruns_cut_short(exc: BaseException) -> list[Fault]:
+    """The overruns of the plugin calls that the run's own interrupt ``exc`` cut short."""
+    return list(getattr(exc, "_alligatr_cut_short", ()))
 
 
 @dataclass(frozen=True)
@@ -194,21 +233,16 @@ class SensorPipeline:
 
         An exception's fault is named for the ``stage`` (``locate`` for both of a localizer's
         calls); an overrun, which goes to ``faults`` whether the call returned or raised, for
-        the ``method``. Only the run's own interrupt goes through (``faults`` is then dropped
-        with the frame).
+        the ``method``.
         """
-        began = self.clock()
-        try:
-            return getattr(plugin, method)(*args)
-        except BaseException as exc:  # a plugin's sys.exit too
-            if not plugins_fault(exc):
-                raise
-            faults.append(Fault(name, stage, describe_exception(exc, FAULT_TEXT_LIMIT), time_s))
-            return _FAILED
-        finally:
-            took_s = self.clock() - began
-            if took_s > budget_s:
-                faults.append(Fault.overrun(name, method, time_s, took_s, budget_s))
+        result, error, overrun = call_timed(self.clock, budget_s, name, method, time_s,
+                                            lambda: getattr(plugin, method)(*args))
+        if error is not None:
+            faults.append(Fault(name, stage, describe_exception(error, FAULT_TEXT_LIMIT),
+                                time_s))
+        if overrun is not None:
+            faults.append(overrun)
+        return _FAILED if error is not None else result
 
     def detect(self, frame: Frame, windows: Sequence[Sequence[float]] | None = None
                ) -> tuple[list[Detection], list[Fault]]:
@@ -252,19 +286,13 @@ class SensorPipeline:
                 if accepts is None:
                     out[i].append(d)
                     break
-                began = clock()
-                try:
-                    ok = bool(accepts(d))
-                except BaseException as exc:  # sys.exit too: a plugin cannot end the run
-                    if not plugins_fault(exc):
-                        raise
-                    ok = False
-                finally:
-                    took_s = clock() - began
-                    if took_s > budget_s:
-                        faults.append(Fault.overrun(self.localizers[i][0], "accepts", time_s,
-                                                    took_s, budget_s))
-                if ok:
+                # what it raises (sys.exit too) is a no: a plugin cannot end the run
+                ok, error, overrun = call_timed(clock, budget_s, self.localizers[i][0],
+                                                "accepts", time_s,
+                                                lambda d=d, accepts=accepts: bool(accepts(d)))
+                if overrun is not None:
+                    faults.append(overrun)
+                if ok and error is None:
                     out[i].append(d)
                     break
         return out

@@ -57,7 +57,7 @@ from alligatr.errors import PluginError, VehicleError, describe_exception, plugi
 from alligatr.mission.model import Mission, PluginRef
 from alligatr.operator import Inbox, Record, Request
 from alligatr.registry import Registry
-from alligatr.sensing import Fault, SensorPipeline
+from alligatr.sensing import Fault, SensorPipeline, call_timed, overruns_cut_short
 from alligatr.tracking import KINDS, Tracker
 
 __all__ = ["Overruns", "RunOptions", "RunResult", "SimulatedRun", "TargetReport"]
@@ -283,7 +283,8 @@ class SimulatedRun:
         self._stall = ""  # the overrun the copter left GUIDED during, for the summary
         self._was_guided = False  # the vehicle took the engine's setpoints at the last tick
         motions = {name: _TimedMotion(p.motion.name, self._build(p.motion),
-                                      self.budgets.motion_s, plugin_clock, self._motion_overran)
+                                      self.budgets.motion_s, plugin_clock,
+                                      lambda: self.time_us / _US, lambda f: self._faults([f]))
                    for name, p in mission.phases.items()}
         self.tracker = Tracker(mission)
         self.engine = Engine(mission, motions, self.tracker)
@@ -430,6 +431,10 @@ class SimulatedRun:
             if isinstance(exc, KeyboardInterrupt) and not plugins_fault(exc):
                 interrupted = True  # the operator's Ctrl-C, or a termination signal
                 self._emergency("interrupted")
+                # A plugin call it cut short had run past its budget: the stall it ended.
+                self._faults(overruns_cut_short(exc))
+                if self._untold:
+                    self._tell_overruns()
             else:
                 self._emergency(f"the run failed ({type(exc).__name__})")
                 if isinstance(exc, (SystemExit, KeyboardInterrupt)):
@@ -799,9 +804,6 @@ class SimulatedRun:
                 self.overruns[f.plugin] = replace(seen, count=seen.count + 1)
             self._untold.append(f)
 
-    def _motion_overran(self, plugin: str, call: str, took_s: float, budget_s: float) -> None:
-        self._faults([Fault.overrun(plugin, call, self.time_us / _US, took_s, budget_s)])
-
     def _tell_overruns(self) -> None:
         """The overruns since the last tick: each call's first, then a count every 10 s.
 
@@ -971,14 +973,14 @@ class _TimedMotion:
 
     The engine reads no clock, so the runner times the primitive here, around each call the
     engine makes; what the call returns or raises passes through to the engine as it came
-    (the engine contains it). An overrun goes to ``overran(plugin, call, took_s, budget_s)``.
+    (the engine contains it). An overrun goes to ``overran``, stamped with the run's ``now``.
     Anything else is the primitive's own (its attributes, as a test reads them).
     """
 
     def __init__(self, name: str, plugin: Any, budget_s: float, clock: Callable[[], float],
-                 overran: Callable[[str, str, float, float], None]) -> None:
+                 now: Callable[[], float], overran: Callable[[Fault], None]) -> None:
         self._name, self._plugin, self._budget_s = name, plugin, budget_s
-        self._clock, self._overran = clock, overran
+        self._clock, self._now, self._overran = clock, now, overran
 
     def __getattr__(self, attribute: str) -> Any:
         plugin = self.__dict__.get("_plugin")  # (none yet in a copy being made)
@@ -987,17 +989,14 @@ class _TimedMotion:
         return getattr(plugin, attribute)
 
     def _timed(self, call: str, *args: Any) -> Any:
-        began = self._clock()
-        interrupted = False
-        try:
-            return getattr(self._plugin, call)(*args)
-        except BaseException as exc:
-            interrupted = not plugins_fault(exc)  # the run's own: the call did not end
-            raise
-        finally:
-            took_s = self._clock() - began
-            if took_s > self._budget_s and not interrupted:
-                self._overran(self._name, call, took_s, self._budget_s)
+        result, error, overrun = call_timed(self._clock, self._budget_s, self._name, call,
+                                            self._now(),
+                                            lambda: getattr(self._plugin, call)(*args))
+        if overrun is not None:
+            self._overran(overrun)
+        if error is not None:
+            raise error
+        return result
 
     def start(self, ctx: MotionContext) -> Any:
         return self._timed("start", ctx)

@@ -512,7 +512,7 @@ def test_a_motion_stalled_past_the_watchdog_is_the_named_cause_of_the_suspended_
         r"planner for \d+\.\d s\)", result.reason), result.reason
     assert result.faults == {"lawnmower": 1}
     assert format_summary(result, run).splitlines()[-1] == (
-        "faults: lawnmower x1 (step took 10.0 s, over the 0.5 s budget)")
+        "faults: lawnmower x1 (step ran 10.0 s, over the 0.5 s budget)")
 
 
 def test_on_a_crash_a_pilot_who_has_taken_over_keeps_their_mode(autopilot: Recording) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -11,6 +12,7 @@ import pytest
 from alligatr.api import Detection, MotionContext, Setpoint
 from alligatr.clock import ManualClock
 from alligatr.engine.runner import Overruns, RunOptions, RunResult, SimulatedRun
+from alligatr.errors import Interrupted
 from alligatr.localizers import ArucoScaleLocalizer
 from alligatr.motions.builtin import Lawnmower
 from alligatr.report import format_summary
@@ -138,7 +140,7 @@ def test_a_localizer_that_overruns_every_call_is_counted_told_once_then_every_10
     # the first, each count and its own told line: every overrun, once
     assert 1 + sum(int(m.group(1)) + 1 for m in counted if m) <= slowed.calls
     n = slowed.calls
-    assert (f"faults: aruco_scale x{n} ({n} over the 0.5 s budget; the longest: locate took "
+    assert (f"faults: aruco_scale x{n} ({n} over the 0.5 s budget; the longest: locate ran "
             "0.75 s)") in format_summary(result, run).splitlines()
 
 
@@ -154,6 +156,20 @@ def test_an_overrun_changes_nothing_but_the_faults() -> None:
     assert (slow.reason, slow.duration_s) == (quick.reason, quick.duration_s)
 
 
+Step = Callable[[Lawnmower, MotionContext], Setpoint]
+
+
+def _flown_with(monkeypatch: pytest.MonkeyPatch, step: Step, clock: ManualClock
+                ) -> tuple[SimulatedRun, RunResult, list[str]]:
+    """The reference mission, search flying ``step``, its plugin calls timed on ``clock``."""
+    monkeypatch.setattr(Lawnmower, "step", step)
+    run = SimulatedRun(load(ROOT / "missions" / "alligatr.yaml"), RunOptions(seed=0),
+                       plugin_clock=clock.now)
+    told: list[str] = []
+    run.on_fault = told.append
+    return run, run.run(), told
+
+
 def test_a_motion_step_that_overruns_is_a_fault_of_the_motion_and_the_mission_goes_on(
         monkeypatch: pytest.MonkeyPatch) -> None:
     clock = ManualClock()
@@ -166,15 +182,27 @@ def test_a_motion_step_that_overruns_is_a_fault_of_the_motion_and_the_mission_go
             clock.advance(10.0)
         return plain(self, ctx)
 
-    monkeypatch.setattr(Lawnmower, "step", step)
-    run = SimulatedRun(load(ROOT / "missions" / "alligatr.yaml"), RunOptions(seed=0),
-                       plugin_clock=clock.now)
-    told: list[str] = []
-    run.on_fault = told.append
-    result = run.run()
+    run, result, told = _flown_with(monkeypatch, step, clock)
     assert result.success, result.reason  # the mock has no watchdog: the mission flew on
     assert told == ["lawnmower.step: took 10.0 s, over its 0.5 s budget"]
     assert result.faults == {"lawnmower": 1}
     assert result.overruns == {"lawnmower": Overruns(1, 10.0, "step", 0.5)}
     assert format_summary(result, run).splitlines()[-1] == (
-        "faults: lawnmower x1 (step took 10.0 s, over the 0.5 s budget)")
+        "faults: lawnmower x1 (step ran 10.0 s, over the 0.5 s budget)")
+
+
+def test_a_stall_the_operator_interrupts_is_counted_as_the_overrun_it_was(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # A step that never returns is ended by Ctrl-C: the 10 s it had run are its fault.
+    clock = ManualClock()
+
+    def step(self: Lawnmower, ctx: MotionContext) -> Setpoint:
+        clock.advance(10.0)
+        raise Interrupted("SIGINT")  # as alligatr's handler raises it, mid-call
+
+    _, result, told = _flown_with(monkeypatch, step, clock)
+    assert result.interrupted
+    assert result.final_phase == "search"
+    assert told == ["lawnmower.step: ran 10.0 s until the run was interrupted, over its 0.5 s "
+                    "budget"]
+    assert result.faults == {"lawnmower": 1}

@@ -1040,6 +1040,6 @@ def test_a_motion_step_longer_than_a_planner_tick_is_told_and_counted_by_the_cli
     assert len(told) == 1, out
     assert re.fullmatch(r"  fault: slow_hold\.step: took [0-9.]+ s, over its 0\.5 s budget",
                         told[0]), told
-    assert re.search(r"^faults: slow_hold x1 \(step took [0-9.]+ s, over the 0\.5 s budget\)$",
+    assert re.search(r"^faults: slow_hold x1 \(step ran [0-9.]+ s, over the 0\.5 s budget\)$",
                      out, re.M), out
     assert err == ""

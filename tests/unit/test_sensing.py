@@ -15,8 +15,9 @@ from alligatr.camera import PRESETS
 from alligatr.clock import ManualClock
 from alligatr.detectors.aruco import ArucoDetector
 from alligatr.detectors.blob import BlobDetector, area_limits_px
+from alligatr.errors import Interrupted
 from alligatr.localizers import ArucoScaleLocalizer, PinholeLocalizer
-from alligatr.sensing import Fault, SensorPipeline, merge_detections
+from alligatr.sensing import Fault, SensorPipeline, merge_detections, overruns_cut_short
 from alligatr.sim.render import Renderer, camera_rotation
 from alligatr.sim.scene import Scene, Vehicle, scatter_clutter
 
@@ -288,11 +289,15 @@ def test_each_kind_of_localizer_call_is_timed_against_the_localizers_budget():
         ("slow", "locate", "took 0.75 s, over its 0.25 s budget")]
 
 
-def test_an_interrupted_call_is_not_an_overrun():
+@pytest.mark.parametrize(("ran_s", "cut"), [(10.0, True), (0.25, False)])
+def test_the_run_s_interrupt_goes_through_with_the_overrun_of_the_call_it_cut_short(ran_s, cut):
     clock = ManualClock()
-    pipe = _clocked([("slow", _Slow(clock, 10.0, KeyboardInterrupt()))], [], clock)
-    with pytest.raises(KeyboardInterrupt):
+    pipe = _clocked([("stuck", _Slow(clock, ran_s, Interrupted("SIGINT")))], [], clock)
+    with pytest.raises(Interrupted) as raised:
         pipe.detect(FRAME)
+    assert overruns_cut_short(raised.value) == ([Fault(
+        "stuck", "detect", "ran 10.0 s until the run was interrupted, over its 0.5 s budget",
+        FRAME.time_s, 10.0, 0.5)] if cut else [])
 
 
 def test_the_budgets_are_a_planner_tick_and_never_under_a_tenth_of_a_second():
