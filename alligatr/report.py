@@ -7,6 +7,7 @@ the same run can be printed, recorded or shown on a dashboard.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, TextIO
 
 from alligatr.budgets import format_s
@@ -125,6 +126,13 @@ class RunPrinter:
         print(format_summary(result, run), file=self.out, flush=True)
 
 
+def _suspended(kinds: Mapping[str, float]) -> str:
+    """What of a phase's time the mission did not fly: " (of it 428.0 s with no telemetry)"."""
+    parts = [f"{seconds:.1f} s {'with ' if kind == 'no telemetry' else ''}{kind}"
+             for kind, seconds in sorted(kinds.items()) if seconds >= 0.05]
+    return f" (of it {', '.join(parts)})" if parts else ""
+
+
 def format_summary(result: RunResult, run: SimulatedRun) -> str:
     """The run's summary: outcome, phases, data and errors per target, faults."""
     m = run.mission
@@ -137,7 +145,8 @@ def format_summary(result: RunResult, run: SimulatedRun) -> str:
         spent[phase] = spent.get(phase, 0.0) + (t1 - t0)
     order = [p for p, _, _ in result.phases]
     lines.append("phases: " + " -> ".join(order))
-    lines.append("time in phase: " + ", ".join(f"{p} {s:.1f} s" for p, s in spent.items()))
+    lines.append("time in phase: " + ", ".join(
+        f"{p} {s:.1f} s{_suspended(result.suspended.get(p, {}))}" for p, s in spent.items()))
     need = {"coarse": m.collection.coarse_s, "fine": m.collection.fine_s,
             "joint": m.collection.joint_s}
     head = f"{'target':<8} " + " ".join(f"{k + ' s':>12}" for k in KIND_LABELS) + \

@@ -180,6 +180,8 @@ class RunResult:
         operator: Every operator command and what came of it.
         aborted: The operator aborted the mission.
         overruns: The plugins whose calls overran their budget (counted in ``faults`` too).
+        suspended: Per phase, the seconds of it the mission did not fly, by why (see
+            :func:`suspension`): the link lost, the pilot flying, the operator's hover.
     """
 
     success: bool
@@ -196,6 +198,20 @@ class RunResult:
     operator: tuple[Record, ...] = ()
     aborted: bool = False
     overruns: Mapping[str, Overruns] = field(default_factory=dict)
+    suspended: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+
+
+def suspension(why: str) -> str:
+    """What kind of suspension the engine's ``why`` is, as the summary counts it.
+
+    ``"no telemetry"`` (none yet, or stale: the link is lost), ``"with the pilot"`` (out of
+    the guided mode) or ``"hovering"`` (the operator's hover).
+    """
+    if why.startswith("hovering"):
+        return "hovering"
+    if "the pilot has it" in why:
+        return "with the pilot"
+    return "no telemetry"
 
 
 def _seeded(seed: int, what: str) -> random.Random:
@@ -276,6 +292,9 @@ class SimulatedRun:
         self.world = self._world()
         self.budgets = o.budgets or Budgets.per_tick(mission.planner.rate_hz)
         self.overruns: dict[str, Overruns] = {}
+        # Per phase, suspended seconds by kind (RunResult.suspended), and the last tick's time.
+        self._suspended: dict[str, dict[str, float]] = {}
+        self._last_tick_s: float | None = None
         self._untold: list[Fault] = []  # overruns since the last tick, told at the tick
         # each call's overruns not yet told: (when the last was told, how many since, longest)
         self._overrun_texts: dict[str, tuple[float, int, float]] = {}
@@ -753,6 +772,11 @@ class SimulatedRun:
         if self._operate(now, state):
             state = self.vehicle.state()  # a hand-over changes the mode
         decision = self.engine.tick(now, state)
+        since, self._last_tick_s = self._last_tick_s, now
+        if decision.suspended and since is not None:
+            kinds = self._suspended.setdefault(decision.phase, {})
+            kind = suspension(decision.suspended)
+            kinds[kind] = kinds.get(kind, 0.0) + (now - since)
         if self._untold:  # before the vehicle's events: what a stall made it do comes after
             self._tell_overruns()
         if self._suspect is not None:
@@ -933,7 +957,8 @@ class SimulatedRun:
         return RunResult(success, reason, engine.phase, end - start, finished_at, tuple(phases),
                          tuple(engine.changes), reports, faults, wall_s, interrupted,
                          tuple(self.operator_log), self._aborted_at is not None,
-                         dict(self.overruns))
+                         dict(self.overruns),
+                         {phase: dict(kinds) for phase, kinds in self._suspended.items()})
 
     def _target_report(self, name: str) -> TargetReport:
         from alligatr.estimation import estimate_moving, estimate_stationary

@@ -885,6 +885,13 @@ def test_an_autopilot_that_goes_away_is_a_lost_link_quietly_not_a_stall(
     assert result.interrupted
     assert any(e.startswith("link lost") for e in events), events
     assert max(gaps) < 1.0  # the loop was never held up by the dead link
+    # The time in the last phase without a link is told apart from the time the mission
+    # flew it (the link went in search, which may have handed over to boundary by then).
+    last, entered, left = result.phases[-1]
+    dead = result.suspended[last]["no telemetry"]
+    assert 3.0 < dead <= left - entered, (dead, result.phases)
+    assert f"{last} {left - entered:.1f} s (of it {dead:.1f} s with no telemetry)" in \
+        format_summary(result, run)
     out, _ = capfd.readouterr()
     assert "reconnect" not in out
     assert "EOF on TCP" not in out

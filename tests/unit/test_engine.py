@@ -234,3 +234,19 @@ def test_a_hover_holds_one_setpoint_and_sends_nothing_when_the_pilot_has_it() ->
     assert engine.resume()
     assert not engine.resume()
     assert engine.tick(5.5, _state(5.5)).setpoint != hold
+
+
+def test_the_summary_counts_each_kind_of_suspension_apart() -> None:
+    from alligatr.engine.runner import suspension
+    from alligatr.report import _suspended
+
+    engine = _engine()
+    now = 100.0
+    kinds = [suspension(engine.suspended(now, state)) for state in (
+        None, _state(now - 5.0), _state(now, guided=False, mode="LOITER"))]
+    assert kinds == ["no telemetry", "no telemetry", "with the pilot"]
+    assert suspension("hovering: the operator paused the mission") == "hovering"
+    assert engine.suspended(now, _state(now)) == ""
+    assert _suspended({"no telemetry": 428.04, "with the pilot": 12.0, "hovering": 0.01}) == (
+        " (of it 428.0 s with no telemetry, 12.0 s with the pilot)")
+    assert _suspended({}) == ""
