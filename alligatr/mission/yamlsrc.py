@@ -13,7 +13,7 @@ import bisect
 import os
 import re
 import stat
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,6 +29,31 @@ MAX_NODES = 20_000
 MAX_DEPTH = 64
 
 Path_ = tuple[str | int, ...]
+
+# What libyaml reads otherwise than PyYAML: a text holding any of these is composed by PyYAML
+# alone (see _compose_all).
+_LIBYAML_DIFFERS = ("\t", "\ufeff", "?")
+
+_Loader = Callable[[str], Any]  # a composing loader of one text (check_node, get_node, ...)
+
+
+def _libyaml() -> _Loader | None:
+    """PyYAML's composer and resolver over libyaml's parser; None without libyaml."""
+    try:
+        from yaml._yaml import CParser
+    except ImportError:
+        return None
+
+    class LibyamlLoader(yaml.composer.Composer, CParser, yaml.resolver.Resolver):
+        def __init__(self, stream: str) -> None:
+            CParser.__init__(self, stream)
+            yaml.composer.Composer.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+
+    return LibyamlLoader
+
+
+_LIBYAML = _libyaml()
 
 _CORE_TAGS = {
     "tag:yaml.org,2002:str",
@@ -127,6 +152,15 @@ class SourceMap:
             return None
         value, style, parent = self.scalars[path]
         start, end = self.ranges[path]
+        # Most guards are written on one line as they read, with no escape or doubled quote:
+        # then each character stands where it is read (the scanner's steps are followed only
+        # where that is not so).
+        quoted = 1 if style in ("'", '"') else 0
+        if (style in ("", "'", '"') and end - start == len(value) + 2 * quoted
+                and self.text.startswith(value, start + quoted)
+                and (not quoted or self.text[start] == style == self.text[end - 1])
+                and not any(b in value for b in _BREAKS)):
+            return list(range(start + quoted, end - quoted)), end - quoted
         try:
             chars, after = _scalar_chars(self.text, start, end, style, parent)
         except (IndexError, ValueError):
@@ -329,15 +363,58 @@ def parse(text: str, file: str) -> Document:
     return Document(data, source, diags)
 
 
-def _compose_all(text: str) -> Iterator[yaml.Node]:
-    loader = yaml.SafeLoader(text)
+def _compose_all(text: str) -> list[yaml.Node]:
+    """The documents of ``text`` as PyYAML composes them, with libyaml's speed where it can.
+
+    PyYAML's own scanner is Python and reads a mebibyte in about two seconds; libyaml (when
+    PyYAML was built with it) scans the same in a tenth of that. Its events are composed by
+    PyYAML's composer, so anchors, aliases and recursion are treated alike. libyaml reads a
+    few things otherwise than PyYAML: tabs as separators, ``?`` inside a flow scalar, a byte
+    order mark, the place of an empty value (``{use: , ...}``). A text with any of these, and
+    any text libyaml refuses, is read by PyYAML alone: every message and every position stays
+    PyYAML's.
+    """
+    if _LIBYAML is not None and not any(c in text for c in _LIBYAML_DIFFERS):
+        try:
+            nodes = _compose_with(_LIBYAML, text)
+        except (yaml.YAMLError, RecursionError):
+            pass  # PyYAML says what is wrong, in its own words
+        else:
+            if not any(_has_empty_plain(node) for node in nodes):
+                return nodes
+    return _compose_with(yaml.SafeLoader, text)
+
+
+def _compose_with(loader_class: _Loader, text: str) -> list[yaml.Node]:
+    loader = loader_class(text)
+    nodes: list[yaml.Node] = []
     try:
         while loader.check_node():
             node = loader.get_node()
             if node is not None:
-                yield node
+                nodes.append(node)
     finally:
         loader.dispose()
+    return nodes
+
+
+def _has_empty_plain(root: yaml.Node) -> bool:
+    """Whether an empty plain scalar (a value left out) is in the node graph."""
+    stack, seen = [root], set()
+    while stack:
+        node = stack.pop()
+        if id(node) in seen:
+            continue
+        seen.add(id(node))
+        if isinstance(node, yaml.ScalarNode):
+            if node.value == "" and not node.style:
+                return True
+        elif isinstance(node, yaml.SequenceNode):
+            stack.extend(node.value)
+        elif isinstance(node, yaml.MappingNode):
+            for key, value in node.value:
+                stack += (key, value)
+    return False
 
 
 def _syntax_hint(problem: str) -> str:
@@ -504,7 +581,10 @@ class _Cursor:
     def __init__(self, text: str, index: int) -> None:
         self.text = text
         self.i = index
-        line_start = max(text.rfind(c, 0, index) for c in _BREAKS) + 1
+        # (The rarer breaks are looked for only on the line: the text may be a mebibyte.)
+        line_start = max(text.rfind("\n", 0, index), text.rfind("\r", 0, index)) + 1
+        line_start = max(line_start, *(text.rfind(c, line_start, index) + 1
+                                       for c in "\x85\u2028\u2029"))
         self.column = sum(1 for c in text[line_start:index] if c != "\ufeff")
 
     def peek(self, ahead: int = 0) -> str:

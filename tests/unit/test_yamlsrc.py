@@ -1,3 +1,6 @@
+from pathlib import Path
+
+import pytest
 import yaml
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
@@ -315,3 +318,88 @@ def test_an_empty_path_is_said_to_be_empty_not_a_directory():
     text, diags = yamlsrc.read_file("")
     assert text is None
     assert [(d.code, d.message) for d in diags] == [("E001", "the path is empty")]
+
+
+# -- libyaml where it reads as PyYAML does (issue 13, item 7) ---------------------------------
+
+REPO = Path(__file__).resolve().parents[2]
+YAML_FILES = sorted([*REPO.glob("missions/*.yaml"), *REPO.glob("tests/missions/*/*.yaml"),
+                     *REPO.glob("docs/examples/*.yaml")])
+
+
+def _shape(node, seen=None):
+    """What the builder takes of a node graph: kinds, tags, values, styles and indices."""
+    seen = {} if seen is None else seen
+    if id(node) in seen:
+        return ("alias", seen[id(node)])
+    seen[id(node)] = len(seen)
+    marks = (node.start_mark.index, node.end_mark.index)
+    if isinstance(node, yaml.ScalarNode):
+        return ("scalar", node.tag, node.value, node.style or "", marks)
+    if isinstance(node, yaml.SequenceNode):
+        return ("seq", node.tag, marks, tuple(_shape(v, seen) for v in node.value))
+    return ("map", node.tag, marks,
+            tuple((_shape(k, seen), _shape(v, seen)) for k, v in node.value))
+
+
+def _composed(compose, text):
+    try:
+        return [_shape(n) for n in compose(text)]
+    except (yaml.YAMLError, RecursionError) as exc:
+        return (type(exc), str(exc))
+
+
+def _pyyaml(text):
+    return yamlsrc._compose_with(yaml.SafeLoader, text)
+
+
+def test_every_mission_of_the_repository_is_composed_as_pyyaml_composes_it():
+    for path in YAML_FILES:
+        text = path.read_text(encoding="utf-8")
+        assert _composed(yamlsrc._compose_all, text) == _composed(_pyyaml, text), path
+
+
+# What libyaml reads otherwise than PyYAML (and so is left to PyYAML), and what it refuses.
+DIFFERENT = ["\t", "?", "\ufeff", "{use: , altitude: 30 ft}", "[a, , b]", "key:\n", ": ",
+             "\x00", "\x85", "\u2028", "\r", "- - ", "&a ", "*a", "<<: ", "!!str ", "'", '"',
+             "\\", "|\n  x\n", ">-\n", "%YAML 1.1\n---\n", "...\n", "\n  ", "# c\n"]
+
+
+@settings(max_examples=150, deadline=None)
+@given(file=st.sampled_from(YAML_FILES),
+       edits=st.lists(st.tuples(st.floats(0, 1), st.sampled_from(DIFFERENT),
+                                st.integers(0, 6)), min_size=1, max_size=4))
+def test_any_text_is_composed_as_pyyaml_composes_it(file, edits):
+    text = file.read_text(encoding="utf-8")
+    for where, piece, cut in edits:
+        at = int(where * len(text))
+        text = text[:at] + piece + text[at + cut:]
+    assert _composed(yamlsrc._compose_all, text) == _composed(_pyyaml, text)
+
+
+def test_without_libyaml_a_mission_reads_the_same(monkeypatch):
+    text = (REPO / "missions" / "alligatr.yaml").read_text(encoding="utf-8")
+    fast = parse(text)
+    monkeypatch.setattr(yamlsrc, "_LIBYAML", None)
+    slow = parse(text)
+    assert (slow.data, slow.diagnostics) == (fast.data, fast.diagnostics)
+    assert slow.source.values == fast.source.values
+    assert slow.source.ranges == fast.source.ranges
+    assert slow.source.scalars == fast.source.scalars
+
+
+def test_libyaml_composes_what_it_reads_as_pyyaml_does_and_pyyaml_the_rest(monkeypatch):
+    if yamlsrc._LIBYAML is None:
+        pytest.skip("PyYAML was built without libyaml")
+    used = []
+    compose = yamlsrc._compose_with
+    monkeypatch.setattr(yamlsrc, "_compose_with",
+                        lambda loader, text: used.append(loader) or compose(loader, text))
+    parse((REPO / "missions" / "alligatr.yaml").read_text(encoding="utf-8"))
+    assert used == [yamlsrc._LIBYAML]
+    used.clear()
+    parse("a: {use: , b: 1}\n")  # an empty value, whose place libyaml puts a column early
+    assert used == [yamlsrc._LIBYAML, yaml.SafeLoader]
+    used.clear()
+    parse("a:\tb\n")  # a tab, which only libyaml takes as a separator
+    assert used == [yaml.SafeLoader]
