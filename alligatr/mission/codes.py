@@ -48,6 +48,8 @@ CODES: dict[str, tuple[str, str]] = {
     "E209": ("bad vote", "The vote's majority must be more than half its window and no more "
              "than the window."),
     "E210": ("duplicate marker", "Two targets carry the same marker id."),
+    "E211": ("too many safety transitions", "Each safety rule (and the time limit) is a "
+             "transition of every phase it covers; together they may make at most 100,000."),
     "W201": ("unreachable phase", "No transition leads to this phase from the initial phase."),
     "W202": ("only safety exits", "A non-final phase with no transitions of its own: only a "
              "safety rule or the time limit can leave it."),

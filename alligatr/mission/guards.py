@@ -305,6 +305,17 @@ class Guard:
         """Forget the private state's history (see :meth:`GuardState.reset`)."""
         self._default.reset()
 
+    def copy(self) -> Guard:
+        """The same guard with a private history of its own, compiled no more.
+
+        What a safety rule's guard is in each phase it covers: a guard of its own there, as if
+        compiled anew, for the price of one object.
+        """
+        twin = Guard(self.source, self.reads, self.logic, self.constant, self._fn,
+                     self._updaters, self._cell)
+        twin._code = self._code
+        return twin
+
 
 @dataclass(frozen=True)
 class _Code:
@@ -545,6 +556,9 @@ _FORBIDDEN_CHARS = {
 }
 
 
+_FORBIDDEN_RE = re.compile("[" + re.escape("".join(_FORBIDDEN_CHARS)) + "]")
+
+
 def _placeholder(index: int, width: int) -> str:
     digits = "0123456789abcdefghijklmnopqrstuvwxyz"
     text = ""
@@ -571,12 +585,13 @@ def _prepare(text: str) -> tuple[str, dict[str, tuple[float, Dimension, int]]]:
     if len(text) > MAX_GUARD_CHARS:
         raise GuardError("E305", f"guard is {len(text)} characters long; the limit is "
                          f"{MAX_GUARD_CHARS}", "split the logic across phases or transitions")
-    for i, ch in enumerate(text):
-        if ch in _FORBIDDEN_CHARS:
-            raise GuardError("E304", f"character {ch!r} is not allowed here",
-                             _FORBIDDEN_CHARS[ch], i)
+    forbidden = _FORBIDDEN_RE.search(text)
+    if forbidden:
+        ch = forbidden.group(0)
+        raise GuardError("E304", f"character {ch!r} is not allowed here", _FORBIDDEN_CHARS[ch],
+                         forbidden.start())
     depth = 0
-    for i, ch in enumerate(text):
+    for i, ch in enumerate(text if text.count("(") > MAX_NESTING else ""):
         if ch == "(":
             depth += 1
             if depth > MAX_NESTING:
@@ -614,12 +629,28 @@ def _prepare(text: str) -> tuple[str, dict[str, tuple[float, Dimension, int]]]:
         pos = span_end
     out.append(text[pos:])
     prepared = "".join(out)
-    for i, ch in enumerate(prepared):
+    for i, ch in enumerate("" if prepared.isascii() else prepared):
         if ord(ch) > 127:
             raise GuardError("E304", f"character {ch!r} is not allowed here",
                              "guards are written in plain ASCII, apart from units such as m/s²",
                              i)
     return prepared.replace("\n", " ").replace("\r", " ").replace("\t", " "), quantities
+
+
+def _count_nodes(tree: ast.AST) -> int:
+    """The nodes of ``tree``, as :func:`ast.walk` finds them (and nearly twice as fast)."""
+    count = 0
+    stack = [tree]
+    while stack:
+        node = stack.pop()
+        count += 1
+        for name in node._fields:
+            value = getattr(node, name, None)
+            if isinstance(value, ast.AST):
+                stack.append(value)
+            elif isinstance(value, list):
+                stack.extend(item for item in value if isinstance(item, ast.AST))
+    return count
 
 
 def compile_guard(text: str, table: SignalTable) -> Guard:
@@ -697,7 +728,8 @@ class _Compiler:
                 offset = exc.offset - 1
             raise GuardError("E300", f"guard syntax: {msg}", _syntax_hint(self.text, msg),
                              min(offset, len(self.src))) from None
-        count = sum(1 for _ in ast.walk(tree))
+        # No character makes more than two nodes (`-a`, `a<b`), so only a long guard is counted.
+        count = 0 if 2 * len(prepared) + 1 <= MAX_AST_NODES else _count_nodes(tree)
         if count > MAX_AST_NODES:
             raise GuardError("E305", f"guard has {count} parts; the limit is {MAX_AST_NODES}",
                              "split the logic across phases or transitions")
@@ -720,11 +752,11 @@ class _Compiler:
         if depth > MAX_NESTING:
             raise GuardError("E305", f"expression nests deeper than {MAX_NESTING} levels",
                              "simplify the expression", node.col_offset)
-        for kind, what in _FORBIDDEN_NODES.items():
-            if isinstance(node, kind):
-                raise GuardError("E304", f"{what} is not allowed in a guard",
-                                 "guards are comparisons, and/or/not and the functions in "
-                                 "docs/guards.md", node.col_offset)
+        what = _FORBIDDEN_NODES.get(type(node))  # (ast.parse makes no subclasses of them)
+        if what is not None:
+            raise GuardError("E304", f"{what} is not allowed in a guard",
+                             "guards are comparisons, and/or/not and the functions in "
+                             "docs/guards.md", node.col_offset)
         if isinstance(node, ast.BoolOp):
             return self.bool_op(node, depth)
         if isinstance(node, ast.UnaryOp):

@@ -11,9 +11,10 @@ and convert each plugin's parameters (the registry is one).
 
 from __future__ import annotations
 
-import difflib
+import contextlib
+import gc
 import keyword
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -37,9 +38,14 @@ from alligatr.mission.model import (
     Transition,
 )
 from alligatr.mission.signals import RESERVED_ROOTS, TARGET_ALIASES, SignalTable
+from alligatr.mission.suggest import Suggestions
 from alligatr.mission.yamlsrc import Path_, SourceMap
 
 TIME_LIMIT_RULE = "time_limit"
+# Each safety rule becomes a transition of every phase it covers: a mission's rules may make
+# this many at the most (the reference mission makes 13; a thousand rules over a thousand
+# phases would be a million, too many to check or to fly).
+MAX_SAFETY_TRANSITIONS = 100_000
 # The mission settings a guard may read, as the schema's defaults give them: enough to check a
 # guard's names and units when the mission itself could not be read.
 _DEFAULT_CONSTANTS = {
@@ -113,6 +119,29 @@ def check_path(path: str | Path, resolver: PluginResolver | None = None) -> Load
 def check_text(text: str, file: str = "<mission>",
                resolver: PluginResolver | None = None) -> LoadResult:
     """Load a mission from ``text``, named ``file`` in diagnostics; never raises for bad input."""
+    with _collector_paused():
+        return _check_text(text, file, resolver)
+
+
+@contextlib.contextmanager
+def _collector_paused() -> Iterator[None]:
+    """Pause Python's cyclic garbage collector while a mission loads.
+
+    Loading a large mission makes hundreds of thousands of small objects (nodes, closures,
+    spans) and frees few; the collector would walk the growing heap again and again, for
+    about half the time of loading a mebibyte. What little is cyclic garbage waits until the
+    load is done.
+    """
+    paused = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if paused:
+            gc.enable()
+
+
+def _check_text(text: str, file: str, resolver: PluginResolver | None) -> LoadResult:
     doc = yamlsrc.parse(text, file)
     result = LoadResult(file, None, list(doc.diagnostics), doc.source)
     if doc.data is None or any(d.severity == "error" for d in doc.diagnostics):
@@ -202,10 +231,16 @@ def guard_span(source: SourceMap, path: Path_, offset: int) -> Span:
     return source.char_span(path, offset)
 
 
-def _suggest(name: str, options: list[str]) -> str:
-    close = difflib.get_close_matches(name, options, n=1, cutoff=0.6)
-    listed = ", ".join(options)
-    return f"did you mean {close[0]!r}? known: {listed}" if close else f"known: {listed}"
+# Names a hint lists at the most: a thousand phases are not a hint.
+MAX_LISTED = 12
+
+
+def _suggest(name: str, options: list[str], suggestions: Suggestions) -> str:
+    close = suggestions.closest(name, options)
+    listed = ", ".join(options[:MAX_LISTED])
+    if len(options) > MAX_LISTED:
+        listed += f", ... ({len(options)} in all)"
+    return f"did you mean {close!r}? known: {listed}" if close else f"known: {listed}"
 
 
 class _Builder:
@@ -219,6 +254,13 @@ class _Builder:
         self.source = source
         self.resolver = resolver
         self.diags: list[Diagnostic] = []
+        self.suggestions = Suggestions()
+        # Each guard text compiled once: a text written again is a copy (a guard of its own).
+        self.compiled: dict[str, Guard | GuardError] = {}
+
+    def suggest(self, name: str, options: list[str]) -> str:
+        """A hint for a misspelt ``name``: the closest of ``options``, and some of them."""
+        return _suggest(name, options, self.suggestions)
 
     @property
     def errors(self) -> list[Diagnostic]:
@@ -259,7 +301,7 @@ class _Builder:
         initial = d["initial"]
         if initial not in phase_names:
             self.error("E201", f"initial phase {initial!r} is not a phase", ("initial",),
-                       _suggest(initial, phase_names))
+                       self.suggest(initial, phase_names))
         elif initial in finals:
             self.error("E202", f"initial phase {initial!r} is also final", ("initial",),
                        "start in a phase that does something, such as takeoff")
@@ -365,7 +407,7 @@ class _Builder:
                 good.append(name)
             else:
                 self.error("E201", f"{name!r} is not a phase", (*path, i),
-                           _suggest(name, phases))
+                           self.suggest(name, phases))
         return good
 
     # -- phases ----------------------------------------------------------------------
@@ -385,10 +427,10 @@ class _Builder:
             target = c.get("target", "focus")
             if target not in ("focus", "all") and target not in targets:
                 self.error("E205", f"collect.target {target!r} is not a target",
-                           (*cpath, "target"), _suggest(target, ["focus", "all", *targets]))
+                           (*cpath, "target"), self.suggest(target, ["focus", "all", *targets]))
             if c["sensor"] not in sensors:
                 self.error("E204", f"sensor {c['sensor']!r} is not declared", (*cpath, "sensor"),
-                           _suggest(c["sensor"], list(sensors)))
+                           self.suggest(c["sensor"], list(sensors)))
             collect = Collect(c["kind"], target, c["sensor"], self.source.key(cpath))
         transitions: list[Transition] = []
         for i, t in enumerate(spec.get("transitions") or []):
@@ -397,12 +439,12 @@ class _Builder:
             ok = True
             if dest not in phase_names:
                 self.error("E203", f"transition target {dest!r} is not a phase", (*tpath, "to"),
-                           _suggest(dest, phase_names))
+                           self.suggest(dest, phase_names))
                 ok = False
             focus = t.get("focus")
             if focus is not None and focus not in targets and focus not in TARGET_ALIASES[1:]:
                 self.error("E205", f"focus {focus!r} is not a target", (*tpath, "focus"),
-                           _suggest(focus, [*targets, "next_target"]))
+                           self.suggest(focus, [*targets, "next_target"]))
                 ok = False
             guard = self.guard(t["when"], (*tpath, "when"))
             if guard is None or not ok:
@@ -419,21 +461,27 @@ class _Builder:
 
     def guard(self, when: Any, path: Path_) -> Guard | None:
         text = "true" if when is True else "false" if when is False else str(when)
-        try:
-            return compile_guard(text, self.table)
-        except GuardError as exc:
-            offset = exc.offset if isinstance(when, str) else 0
-            self.diags.append(Diagnostic(exc.code, "error", exc.message,
-                                         guard_span(self.source, path, offset), exc.hint))
-            return None
+        compiled = self.compiled.get(text)
+        if compiled is None:
+            try:
+                compiled = self.compiled[text] = compile_guard(text, self.table)
+                return compiled
+            except GuardError as exc:
+                compiled = self.compiled[text] = exc
+        if isinstance(compiled, Guard):
+            return compiled.copy()
+        offset = compiled.offset if isinstance(when, str) else 0
+        self.diags.append(Diagnostic(compiled.code, "error", compiled.message,
+                                     guard_span(self.source, path, offset), compiled.hint))
+        return None
 
     # -- safety rules and the time limit -------------------------------------------------
 
     def safety(self, rules: list[dict[str, Any]], limits: dict[str, Any],
                phase_names: list[str], finals: list[str]
                ) -> tuple[list[SafetyRule], dict[str, tuple[Transition, ...]]]:
-        expanded: dict[str, list[Transition]] = {p: [] for p in phase_names}
         out: list[SafetyRule] = []
+        guards: list[Guard] = []  # each rule's, compiled once for all the phases it covers
         names: set[str] = set()
         # The time limit comes first: when the mission's time is up, it ends, whatever else.
         then = limits["then"]
@@ -441,7 +489,7 @@ class _Builder:
             self.raw.get("limits") or {}) else ("limits",)
         if then not in phase_names:
             self.error("E201", f"the time limit leads to {then!r}, which is not a phase", lpath,
-                       _suggest(then, phase_names))
+                       self.suggest(then, phase_names))
         elif then not in finals:
             self.error("E208", f"the time limit leads to {then!r}, which is not final", lpath,
                        f"add {then} to final:, or name a final phase")
@@ -451,9 +499,7 @@ class _Builder:
             rule = SafetyRule(TIME_LIMIT_RULE, then, "mission.elapsed >= limits.mission_time",
                               frozenset(set(phase_names) - set(finals)), span, span)
             out.append(rule)
-            for p in phase_names:
-                if p in rule.applies_to:
-                    expanded[p].append(self._safety_transition(rule, p, len(expanded[p])))
+            guards.append(compile_guard(rule.when, self.table))
         for i, r in enumerate(rules):
             rpath: Path_ = ("safety", i)
             if r["name"] in names or r["name"] == TIME_LIMIT_RULE:
@@ -463,7 +509,7 @@ class _Builder:
             names.add(r["name"])
             if r["to"] not in phase_names:
                 self.error("E203", f"safety rule target {r['to']!r} is not a phase",
-                           (*rpath, "to"), _suggest(r["to"], phase_names))
+                           (*rpath, "to"), self.suggest(r["to"], phase_names))
                 continue
             if "only" in r and "except" in r:
                 self.error("E103", f"safety rule {r['name']!r} has both only: and except:",
@@ -482,16 +528,24 @@ class _Builder:
                               self.source.value(rpath), guard_span(self.source, (*rpath, "when"),
                                                                    0))
             out.append(rule)
+            guards.append(guard)
+        count = sum(len(rule.applies_to) for rule in out)
+        if count > MAX_SAFETY_TRANSITIONS:
+            self.error("E211", f"the {len(rules)} safety rules and the time limit make "
+                       f"{count:,} transitions over {len(phase_names)} phases; the limit is "
+                       f"{MAX_SAFETY_TRANSITIONS:,}", ("safety",) if "safety" in self.raw
+                       else (), "merge rules that lead to one phase into one with 'or', or "
+                       "give rules only: lists", key="safety" in self.raw)
+            return out, {}
+        expanded: dict[str, list[Transition]] = {p: [] for p in phase_names}
+        for rule, guard in zip(out, guards, strict=True):
             for p in phase_names:
-                if p in applies:
-                    expanded[p].append(self._safety_transition(rule, p, len(expanded[p])))
+                if p in rule.applies_to:
+                    ts = expanded[p]
+                    # Each phase gets a guard of its own, so no history is ever shared.
+                    ts.append(Transition(p, rule.dest, guard.copy(), None, len(ts), True,
+                                         rule.name, rule.span, rule.guard_span))
         return out, {p: tuple(ts) for p, ts in expanded.items() if ts}
-
-    def _safety_transition(self, rule: SafetyRule, phase: str, index: int) -> Transition:
-        # Each phase gets its own compiled guard, so temporal state is never shared.
-        guard = compile_guard(rule.when, self.table)
-        return Transition(phase, rule.dest, guard, None, index, True, rule.name, rule.span,
-                          rule.guard_span)
 
     # -- plugins ---------------------------------------------------------------------
 

@@ -14,10 +14,10 @@ or no next target, their signals are unknown, and so is any comparison that read
 from __future__ import annotations
 
 import dataclasses
-import difflib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 
+from alligatr.mission.suggest import Suggestions
 from alligatr.units import LENGTH, NUMBER, SPEED, TIME, Dimension
 
 ANGLE_DIM = Dimension(angle=1)
@@ -213,28 +213,47 @@ class SignalTable:
             if name in constants:
                 entries[name] = Entry(name, gtype, None, float(constants[name]))
         self.entries = entries
+        self.suggestions = Suggestions()
+        # Looked up by the validator's messages, built the first time one needs them: each
+        # prefix (drone, field.altitude) with the names under it, and each last part
+        # (in_view) with the first name that ends in it.
+        self._under: dict[str, list[str]] = {}
+        self._ending: dict[str, str] = {}
+        self._suggested: dict[str, str | None] = {}
 
     def get(self, name: str) -> Entry | None:
         """The entry for ``name``, or None."""
         return self.entries.get(name)
 
     def suggest(self, name: str) -> str | None:
-        """The closest known name to a misspelt ``name``."""
-        found = difflib.get_close_matches(name, list(self.entries), n=1, cutoff=0.7)
-        if found:
-            return found[0]
-        # A right field on a wrong owner ("rgv_c.in_view"): suggest the field on a real owner.
-        head, _, tail = name.rpartition(".")
-        if head and tail:
-            for candidate in self.entries:
-                if candidate.endswith("." + tail):
-                    return candidate
-        return None
+        """The closest known name to a misspelt ``name``.
+
+        The closest by spelling (within the budget of :class:`Suggestions`), else the same
+        field of a real owner.
+        """
+        if name not in self._suggested:
+            found = self.suggestions.closest(name, list(self.entries), cutoff=0.7)
+            if not found:
+                # A right field on a wrong owner ("rgv_c.in_view"): the field on a real owner.
+                head, _, tail = name.rpartition(".")
+                found = self._index()[1].get(tail) if head and tail else None
+            self._suggested[name] = found
+        return self._suggested[name]
 
     def fields_of(self, owner: str) -> list[str]:
         """The names under a prefix such as ``drone`` or ``rgv_a``."""
-        return [n for n in self.entries if n.startswith(owner + ".")]
+        return list(self._index()[0].get(owner, ()))
 
     def is_prefix(self, name: str) -> bool:
         """True if ``name`` is an owner such as ``drone`` or ``field.altitude``, not a signal."""
-        return any(n.startswith(name + ".") for n in self.entries)
+        return name in self._index()[0]
+
+    def _index(self) -> tuple[dict[str, list[str]], dict[str, str]]:
+        if not self._under:
+            for n in self.entries:
+                parts = n.split(".")
+                for k in range(1, len(parts)):
+                    self._under.setdefault(".".join(parts[:k]), []).append(n)
+                if len(parts) > 1:
+                    self._ending.setdefault(parts[-1], n)
+        return self._under, self._ending

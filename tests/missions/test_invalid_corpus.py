@@ -28,6 +28,7 @@ from functools import cache
 from pathlib import Path
 
 import pytest
+from support import DONE, PREAMBLE
 
 from alligatr import cli
 from alligatr.errors import Diagnostic
@@ -60,6 +61,9 @@ TESTED_ELSEWHERE = {
              "a file over 1 MiB is written in tmp_path rather than kept in the repository"),
     "E003": ("test_e003_invalid_utf8",
              "invalid UTF-8 bytes could not hold a readable header; written in tmp_path"),
+    "E211": ("test_e211_too_many_safety_transitions",
+             "needs more than 100,000 safety transitions: 320 rules over 321 phases, written in "
+             "tmp_path"),
     "E402": ("test_e402_plugin_fails_to_import",
              "needs a broken plugin installed; built from a fake distribution"),
     "E403": ("test_e403_ambiguous_plugin_and_pin",
@@ -459,6 +463,29 @@ def test_e003_invalid_utf8(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     code, out = _cli_codes(bad, capsys)
     assert code == 1
     assert f"{bad}:{line}:{col}: error[E003]: " in out
+
+
+def test_e211_too_many_safety_transitions(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    rules = "".join(f"  - {{name: r{i}, to: done, when: drone.altitude > {i + 100} m}}\n"
+                    for i in range(320))
+    phases = "".join(f"  p{i}:\n    motion: goto_center\n    transitions:\n"
+                     f"      - {{to: {f'p{i + 1}' if i < 319 else 'done'}, when: drone.in_band}}\n"
+                     for i in range(320))
+    path = tmp_path / "rules.yaml"
+    path.write_text(PREAMBLE + "safety:\n" + rules + "phases:\n  start:\n    motion: goto_center"
+                    "\n    transitions:\n      - {to: p0, when: drone.in_band}\n" + phases + DONE,
+                    encoding="utf-8")
+    result = validate_path(path)
+    [d] = result.diagnostics
+    assert where(d) == ("E211", 8, 1)  # the safety: key
+    assert d.message == ("the 320 safety rules and the time limit make 103,041 transitions over "
+                         "322 phases; the limit is 100,000")
+    assert d.hint
+    assert result.mission is None
+    code, out = _cli_codes(path, capsys)
+    assert code == 1
+    assert f"{path}:8:1: error[E211]: " in out
 
 
 def test_e003_column_counts_characters(tmp_path: Path) -> None:

@@ -308,3 +308,25 @@ def test_comparing_a_condition_with_a_constant_is_the_condition_itself():
     assert g("focus.lost == true").logic == g("focus.lost").logic
     assert g("focus.lost == false").logic == g("not focus.lost").logic
     assert g("focus.lost != true").logic == g("not focus.lost").logic
+
+
+def test_a_copy_is_the_same_guard_with_a_history_of_its_own():
+    guard = g("held(drone.in_band, 2 s)")
+    twin = guard.copy()
+    assert twin is not guard
+    assert (twin.source, twin.reads, twin.logic, twin.temporal) == (
+        guard.source, guard.reads, guard.logic, guard.temporal)
+    assert guard(snap(0.0, drone__in_band=True)) is False
+    assert guard(snap(3.0, drone__in_band=True)) is True
+    assert twin(snap(3.0, drone__in_band=True)) is False  # held only from now on
+    assert twin(snap(5.0, drone__in_band=True)) is True
+
+
+def test_a_long_guard_is_counted_and_a_short_one_need_not_be():
+    import ast
+
+    text = " or ".join(["rgv_a.lost"] * 60)
+    parts = sum(1 for _ in ast.walk(ast.parse(text, mode="eval")))
+    assert error(text).message == f"guard has {parts} parts; the limit is 200"
+    # The densest short guards: two nodes a character, so 99 characters stay within 200.
+    assert g(" or ".join(["-drone.x<-drone.y"] * 4) + " or drone.in_bounds").reads

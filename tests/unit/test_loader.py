@@ -73,3 +73,58 @@ def test_the_fields_heading_and_the_operator_modes_are_read_with_their_defaults(
     line = text.replace("abort: LAND", "abort: HOVER").splitlines()[d.span.line - 1]
     assert line[d.span.col - 1:].startswith("HOVER")
     assert "RTL" in d.message or "RTL" in (d.hint or "")
+
+
+def test_each_guard_text_is_compiled_once_and_each_transition_has_a_guard_of_its_own(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from alligatr.mission import loader
+
+    compiled: list[str] = []
+    compile_guard = loader.compile_guard
+    monkeypatch.setattr(loader, "compile_guard",
+                        lambda text, table: compiled.append(text) or compile_guard(text, table))
+    mission = load(REFERENCE)
+    # The boundary rule stands in five phases and the time limit in seven: each compiled once.
+    assert sorted(compiled) == sorted(set(compiled))
+    transitions = [t for p in mission.phases for t in mission.transitions_from(p)]
+    assert len({t.when for t in transitions}) == len(compiled)
+    assert len({id(t.guard) for t in transitions}) == len(transitions)
+
+
+def test_a_hint_names_a_dozen_phases_at_the_most() -> None:
+    from support import DONE, PREAMBLE
+
+    phases = "".join(f"  p{i}: {{motion: goto_center, transitions: [{{to: done, when: "
+                     f"joint_done}}]}}\n" for i in range(40))
+    text = (PREAMBLE + "phases:\n  start: {motion: goto_center, transitions: [{to: p39x, "
+            "when: joint_done}]}\n" + phases + DONE)
+    [d] = [d for d in validate_text(text, "t.yaml").diagnostics if d.code == "E203"]
+    assert d.hint == ("did you mean 'p39'? known: start, p0, p1, p2, p3, p4, p5, p6, p7, p8, "
+                      "p9, p10, ... (42 in all)")
+
+
+def test_suggestions_stop_at_their_budget_and_answer_a_name_once() -> None:
+    from alligatr.mission.suggest import Suggestions
+
+    suggestions = Suggestions(comparisons=10)
+    options = ["search", "trail", "coarse", "fine", "joint", "complete"]
+    assert suggestions.closest("serch", options) == "search"
+    assert suggestions.closest("serch", options) == "search"  # known: no comparison
+    assert suggestions.left == 4
+    assert suggestions.closest("trial", options) is None  # 6 more than the 4 left
+    assert suggestions.closest("coarse", options[:2]) is None  # and nothing after
+
+
+def test_loading_pauses_the_garbage_collector_and_restores_it() -> None:
+    import gc
+
+    text = REFERENCE.read_text(encoding="utf-8")
+    assert gc.isenabled()
+    validate_text(text, "m.yaml")
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        validate_text(text, "m.yaml")
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
