@@ -57,6 +57,9 @@ class Diagnostic:
         hint: How to fix it, in one line.
         related: Other places worth showing.
         details: A traceback behind the problem (a plugin that failed), shown with --debug.
+        phase: The phase it is about, where repeats of it are counted per phase (W302): the
+            command line shows a few of each code, and of each code and phase, and counts the
+            rest.
     """
 
     code: str
@@ -66,6 +69,7 @@ class Diagnostic:
     hint: str | None = None
     related: tuple[Related, ...] = field(default=())
     details: str | None = field(default=None, compare=False)
+    phase: str | None = field(default=None, compare=False)
 
     def format(self, *, debug: bool = False) -> str:
         """The diagnostic as a compiler prints it: ``FILE:LINE:COL: error[CODE]: message``.

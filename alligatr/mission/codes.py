@@ -80,6 +80,10 @@ CODES: dict[str, tuple[str, str]] = {
              "known, so every phase it covers would leave at once."),
     "W305": ("safety rule leaves its own destination", "The rule covers the phase it leads to, "
              "so while it holds that phase is entered again on every tick."),
+    "W306": ("guard analysis incomplete", "A phase has more than ten pairs of overlapping "
+             "guards, and the search for more stopped there; or the analysis of a phase's "
+             "guards, or of the whole mission's, stopped at its limit of steps. The message says "
+             "what was left unchecked."),
     # Plugins
     "E400": ("unknown plugin", "No installed distribution offers a plugin of that name."),
     "E401": ("bad plugin parameters", "The parameters do not match the plugin's schema."),

@@ -64,6 +64,9 @@ TESTED_ELSEWHERE = {
     "E211": ("test_e211_too_many_safety_transitions",
              "needs more than 100,000 safety transitions: 320 rules over 321 phases, written in "
              "tmp_path"),
+    "W306": ("test_w306_guard_analysis_incomplete",
+             "more than ten overlapping pairs, all of which a corpus file would have to declare "
+             "while the command line shows five"),
     "E402": ("test_e402_plugin_fails_to_import",
              "needs a broken plugin installed; built from a fake distribution"),
     "E403": ("test_e403_ambiguous_plugin_and_pin",
@@ -486,6 +489,27 @@ def test_e211_too_many_safety_transitions(tmp_path: Path,
     code, out = _cli_codes(path, capsys)
     assert code == 1
     assert f"{path}:8:1: error[E211]: " in out
+
+
+def test_w306_guard_analysis_incomplete(monkeypatch: pytest.MonkeyPatch) -> None:
+    from alligatr.mission import check
+
+    lines = [f"      - {{to: {'ab'[i % 2]}, when: 'drone.x < {i + 1} m'}}" for i in range(12)]
+    text = (PREAMBLE + "phases:\n  start:\n    motion: goto_center\n    transitions:\n"
+            + "\n".join(lines) + "\n  a: {motion: goto_center, transitions: [{to: done, when: "
+            "joint_done}]}\n  b: {motion: goto_center, transitions: [{to: done, when: "
+            "joint_done}]}\n" + DONE)
+    found = validate_text(text, "t.yaml").diagnostics
+    assert [d.code for d in found].count("W302") == check.MAX_OVERLAPS
+    [stop] = [d for d in found if d.code == "W306"]
+    assert where(stop) == ("W306", 9, 3)  # the phase whose overlaps were not all looked for
+    assert stop.hint
+    # Where the analysis runs out of steps, the W306 stands at the transition it stopped at.
+    monkeypatch.setattr(check, "PHASE_STEPS", 200)
+    [stop] = [d for d in validate_text(text, "t.yaml").diagnostics if d.code == "W306"]
+    assert stop.message.startswith("the guard analysis of phase 'start' stopped at its limit "
+                                   "of 200 steps, at its transition to ")
+    assert stop.span.line > 12
 
 
 def test_e003_column_counts_characters(tmp_path: Path) -> None:

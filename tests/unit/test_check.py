@@ -262,3 +262,178 @@ def test_a_schema_error_does_not_hide_guard_and_plugin_mistakes():
     e301 = next(d for d in result.diagnostics if d.code == "E301")
     assert e301.hint == "did you mean 'focus.lost'?"
     assert result.mission is None
+
+
+# -- the analysis of large phases: exact where it runs, bounded, and says where it stops -------
+
+def widening(n, dests=("b", "c")):
+    """Phase `a` with n transitions whose guards all overlap: drone.x < 1 m, < 2 m, ..."""
+    return phase_with(*(f"drone.x < {i + 1} m" for i in range(n)),
+                      dests=[dests[i % len(dests)] for i in range(n)])
+
+
+def counting_analyses(monkeypatch):
+    """Count the analyses made and the assignments they enumerate."""
+    from alligatr.mission import check
+
+    counts = {"analyses": 0, "assignments": 0}
+
+    class Counting(check._Analysis):
+        def __init__(self, *args, **kwargs):
+            counts["analyses"] += 1
+            super().__init__(*args, **kwargs)
+
+        def assignments(self, **kwargs):
+            for values in super().assignments(**kwargs):
+                counts["assignments"] += 1
+                yield values
+
+    monkeypatch.setattr(check, "_Analysis", Counting)
+    return counts
+
+
+def test_a_phase_of_400_overlapping_transitions_is_analysed_with_bounded_work(monkeypatch):
+    from alligatr.mission.check import MAX_OVERLAPS
+
+    counts = counting_analyses(monkeypatch)
+    found = validate_text(widening(400), "t.yaml").diagnostics
+    # Every pair overlaps: 40,000 analyses of pairs alone, each with its enumeration, before.
+    assert counts["analyses"] < 2_000
+    assert counts["assignments"] < 200_000
+    assert [d.code for d in found].count("W302") == MAX_OVERLAPS
+    [stop] = [d for d in found if d.code == "W306" and "overlapping" in d.message]
+    assert stop.message.startswith(f"phase 'a' has more than {MAX_OVERLAPS} pairs of "
+                                   "overlapping guards")
+    assert (stop.span.line, stop.span.col) == (13, 3)  # the phase
+
+
+def test_where_a_phase_uses_its_steps_the_analysis_says_so_and_goes_on_with_the_next(
+        monkeypatch):
+    from alligatr.mission import check
+
+    monkeypatch.setattr(check, "PHASE_STEPS", 3_000)
+    # Mutually exclusive ranges of one signal: no overlap stops the search early.
+    text = phase_with(*(f"drone.x > {i} m and drone.x < {i + 1} m" for i in range(60)),
+                      dests=["b", "c"] * 30)
+    found = validate_text(text, "t.yaml").diagnostics
+    [stop] = [d for d in found if d.code == "W306"]
+    assert stop.message.startswith("the guard analysis of phase 'a' stopped at its limit of "
+                                   "3,000 steps, at its transition to ")
+    assert "it and the ones after it were not checked for shadowing or overlaps" in stop.message
+    place, total = map(int, stop.message.split("(")[1].split(")")[0].split(" of "))
+    assert total == 61  # the time limit first, then the phase's own
+    assert 1 < place < total
+    assert stop.span.line == 17 + 3 * (place - 2)  # at that transition's guard
+    # Phases after it are still analysed: one of them overlaps here.
+    text = text.replace("      - {to: done, when: mission.elapsed > 1 s}\n",
+                        "      - {to: done, when: mission.elapsed > 1 s}\n"
+                        "      - {to: a, when: drone.in_band}\n", 1)
+    assert "W302" in [d.code for d in validate_text(text, "t.yaml").diagnostics]
+
+
+def test_where_the_mission_uses_its_steps_the_phases_after_it_are_named(monkeypatch):
+    from alligatr.mission import check
+
+    monkeypatch.setattr(check, "ANALYSIS_STEPS", 3_000)
+    text = phase_with(*(f"drone.x > {i} m and drone.x < {i + 1} m" for i in range(60)),
+                      dests=["b", "c"] * 30)
+    [stop] = [d for d in validate_text(text, "t.yaml").diagnostics if d.code == "W306"]
+    assert stop.message.startswith("the guard analysis stopped at the mission's limit of 3,000 "
+                                   "steps, in phase 'a' at its transition to ")
+    assert stop.message.endswith(", nor the 3 phases after it")  # b, c and done
+
+
+def test_guards_on_unrelated_signals_overlap_even_where_together_they_are_too_large():
+    # Each is small enough to enumerate alone; together, 3^12 combinations: no longer left out.
+    first = " and ".join(f"not rgv_a.{s}" for s in ("lost", "moving", "stopped", "in_view",
+                                                   "seen", "coarse_done"))
+    second = " and ".join(f"drone.{s}" for s in ("in_band", "in_bounds", "in_field", "armed",
+                                                "guided")) + " and joint_done"
+    assert codes(phase_with(first, second)) == ["W302"]
+
+
+def test_an_interval_narrower_than_a_millionth_is_not_taken_for_empty():
+    assert codes(phase_with("drone.x > 1 m and drone.x < 1.0000005 m")) == []
+    assert codes(phase_with("drone.x > 1 m and drone.x < 1 m")) == ["W303"]
+
+
+ATOMS = ["focus.lost", "focus.moving", "focus.coarse_done", "drone.in_band", "all_localized",
+         "next_target.in_view", "rgv_a.localized", "rgv_b.lost", "drone.x < 3 m",
+         "drone.x >= 3 m", "drone.x > 5 m", "focus.speed < 0.2 m/s", "held(focus.moving, 2 s)",
+         "true", "false"]
+
+
+def _guards():
+    from hypothesis import strategies as st
+
+    leaf = st.sampled_from(ATOMS)
+    return st.recursive(leaf, lambda inner: st.one_of(
+        st.builds(lambda a: f"not ({a})", inner),
+        st.builds(lambda a, b, op: f"({a}) {op} ({b})", inner, inner,
+                  st.sampled_from(["and", "or"]))), max_leaves=3)
+
+
+def _reference(mission):
+    """The analysis as it was: each guard enumerated with every earlier one, pair by pair."""
+    from alligatr.mission.check import _Analysis
+    from alligatr.mission.signals import SignalTable
+
+    table = SignalTable(mission.targets, {})
+    found = set()
+    for rule in mission.safety:
+        sample = next(t for ts in mission.safety_transitions.values() for t in ts
+                      if t.name == rule.name)
+        if _Analysis(table, sample.guard.logic).never_true():
+            found.add(("W303", rule.guard_span))
+    for phase in mission.phases.values():
+        ordered = mission.transitions_from(phase.name)
+        dead = set()
+        for j, t in enumerate(ordered):
+            if t.safety:
+                continue
+            alone = _Analysis(table, t.guard.logic)
+            if alone.decided and alone.never_true():
+                found.add(("W303", t.guard_span))
+                dead.add(j)
+                continue
+            together = _Analysis(table, t.guard.logic, *(e.guard.logic for e in ordered[:j]))
+            if j and together.decided and not together.first_alone():
+                found.add(("W301", t.guard_span))
+                dead.add(j)
+        own = [(j, t) for j, t in enumerate(ordered) if not t.safety]
+        for k, (i, first) in enumerate(own):
+            for j, second in own[k + 1:]:
+                if first.dest == second.dest or i in dead or j in dead:
+                    continue
+                if _Analysis(table, first.guard.logic, second.guard.logic).both_true():
+                    found.add(("W302", second.guard_span))
+    return found
+
+
+def test_the_analysis_finds_what_enumerating_every_guard_together_finds():
+    from hypothesis import HealthCheck, assume, given, settings
+    from hypothesis import strategies as st
+
+    from alligatr.mission.check import _Analysis
+    from alligatr.mission.signals import SignalTable
+
+    @settings(max_examples=150, deadline=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+    @given(guards=st.lists(_guards(), min_size=2, max_size=4),
+           dests=st.lists(st.sampled_from(["b", "c"]), min_size=4, max_size=4),
+           rule=st.one_of(st.none(), _guards()))
+    def check(guards, dests, rule):
+        extra = "" if rule is None else (
+            f"safety:\n  - {{name: r, to: done, when: '{rule}', only: [a]}}\n")
+        result = validate_text(phase_with(*guards, dests=dests[:len(guards)], extra=extra),
+                               "t.yaml")
+        assume(result.mission is not None)
+        mission = result.mission
+        table = SignalTable(mission.targets, {})
+        logics = [t.guard.logic for t in mission.transitions_from("a")]
+        assume(_Analysis(table, *logics).decided)  # the old way could decide every question
+        found = {(d.code, d.span) for d in result.diagnostics if d.code in ("W301", "W302",
+                                                                           "W303")}
+        assert found == _reference(mission)
+
+    check()
