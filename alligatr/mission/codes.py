@@ -59,6 +59,8 @@ CODES: dict[str, tuple[str, str]] = {
     "E209": ("bad vote", "The vote's majority must be more than half its window and no more "
              "than the window."),
     "E210": ("duplicate marker", "Two targets carry the same marker id."),
+    "E211": ("too many safety transitions", "Each safety rule (and the time limit) is a "
+             "transition of every phase it covers; together they may make at most 100,000."),
     "W201": ("unreachable phase", "No transition leads to this phase from the initial phase."),
     "W202": ("only safety exits", "A non-final phase with no transitions of its own: only a "
              "safety rule or the time limit can leave it."),
@@ -95,6 +97,10 @@ CODES: dict[str, tuple[str, str]] = {
              "known, so every phase it covers would leave at once."),
     "W305": ("safety rule leaves its own destination", "The rule covers the phase it leads to, "
              "so while it holds that phase is entered again on every tick."),
+    "W307": ("guard analysis incomplete", "A phase has more than ten pairs of overlapping "
+             "guards, and the search for more stopped there; or the analysis of a phase's "
+             "guards, or of the whole mission's, stopped at its limit of steps. The message says "
+             "what was left unchecked."),
     # Plugins
     "E400": ("unknown plugin", "No installed distribution offers a plugin of that name."),
     "E401": ("bad plugin parameters", "The parameters do not match the plugin's schema."),

@@ -28,6 +28,7 @@ from functools import cache
 from pathlib import Path
 
 import pytest
+from support import DONE, PREAMBLE
 
 from alligatr import cli
 from alligatr.errors import Diagnostic
@@ -60,6 +61,12 @@ TESTED_ELSEWHERE = {
              "a file over 1 MiB is written in tmp_path rather than kept in the repository"),
     "E003": ("test_e003_invalid_utf8",
              "invalid UTF-8 bytes could not hold a readable header; written in tmp_path"),
+    "E211": ("test_e211_too_many_safety_transitions",
+             "needs more than 100,000 safety transitions: 320 rules over 321 phases, written in "
+             "tmp_path"),
+    "W307": ("test_w307_guard_analysis_incomplete",
+             "more than ten overlapping pairs, all of which a corpus file would have to declare "
+             "while the command line shows five"),
     "E402": ("test_e402_plugin_fails_to_import",
              "needs a broken plugin installed; built from a fake distribution"),
     "E403": ("test_e403_ambiguous_plugin_and_pin",
@@ -459,6 +466,50 @@ def test_e003_invalid_utf8(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     code, out = _cli_codes(bad, capsys)
     assert code == 1
     assert f"{bad}:{line}:{col}: error[E003]: " in out
+
+
+def test_e211_too_many_safety_transitions(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    rules = "".join(f"  - {{name: r{i}, to: done, when: drone.altitude > {i + 100} m}}\n"
+                    for i in range(320))
+    phases = "".join(f"  p{i}:\n    motion: goto_center\n    transitions:\n"
+                     f"      - {{to: {f'p{i + 1}' if i < 319 else 'done'}, when: drone.in_band}}\n"
+                     for i in range(320))
+    path = tmp_path / "rules.yaml"
+    path.write_text(PREAMBLE + "safety:\n" + rules + "phases:\n  start:\n    motion: goto_center"
+                    "\n    transitions:\n      - {to: p0, when: drone.in_band}\n" + phases + DONE,
+                    encoding="utf-8")
+    result = validate_path(path)
+    [d] = result.diagnostics
+    assert where(d) == ("E211", 8, 1)  # the safety: key
+    assert d.message == ("the 320 safety rules and the time limit make 103,041 transitions over "
+                         "322 phases; the limit is 100,000")
+    assert d.hint
+    assert result.mission is None
+    code, out = _cli_codes(path, capsys)
+    assert code == 1
+    assert f"{path}:8:1: error[E211]: " in out
+
+
+def test_w307_guard_analysis_incomplete(monkeypatch: pytest.MonkeyPatch) -> None:
+    from alligatr.mission import check
+
+    lines = [f"      - {{to: {'ab'[i % 2]}, when: 'drone.x < {i + 1} m'}}" for i in range(12)]
+    text = (PREAMBLE + "phases:\n  start:\n    motion: goto_center\n    transitions:\n"
+            + "\n".join(lines) + "\n  a: {motion: goto_center, transitions: [{to: done, when: "
+            "joint_done}]}\n  b: {motion: goto_center, transitions: [{to: done, when: "
+            "joint_done}]}\n" + DONE)
+    found = validate_text(text, "t.yaml").diagnostics
+    assert [d.code for d in found].count("W302") == check.MAX_OVERLAPS
+    [stop] = [d for d in found if d.code == "W307"]
+    assert where(stop) == ("W307", 9, 3)  # the phase whose overlaps were not all looked for
+    assert stop.hint
+    # Where the analysis runs out of steps, the W307 stands at the transition it stopped at.
+    monkeypatch.setattr(check, "PHASE_STEPS", 200)
+    [stop] = [d for d in validate_text(text, "t.yaml").diagnostics if d.code == "W307"]
+    assert stop.message.startswith("the guard analysis of phase 'start' stopped at its limit "
+                                   "of 200 steps, at its transition to ")
+    assert stop.span.line > 12
 
 
 def test_e003_column_counts_characters(tmp_path: Path) -> None:
