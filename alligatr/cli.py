@@ -14,14 +14,23 @@ import signal
 import sys
 import threading
 import traceback
+from collections import Counter
 from collections.abc import Iterator, Sequence
 from typing import TextIO
 
 from alligatr import __version__
-from alligatr.errors import Interrupted, handling_interrupts, interrupt_off, interrupt_on
+from alligatr.errors import (
+    Diagnostic,
+    Interrupted,
+    handling_interrupts,
+    interrupt_off,
+    interrupt_on,
+)
 
 EXIT_OK, EXIT_INVALID, EXIT_USAGE, EXIT_INTERNAL = 0, 1, 2, 3
 EXIT_INTERRUPTED = 130  # Ctrl-C, as shells report SIGINT
+# Diagnostics printed of one code, or for W302 of one code and phase (and then of one code).
+SHOWN_PER_KIND, SHOWN_PER_CODE = 5, 20
 GRAPH_FORMATS = ("dot", "svg", "png", "pdf", "mermaid")
 _SUFFIXES = {".dot": "dot", ".gv": "dot", ".svg": "svg", ".png": "png", ".pdf": "pdf",
              ".mmd": "mermaid", ".mermaid": "mermaid"}
@@ -504,8 +513,7 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         return EXIT_USAGE
     registry = Registry()
     r = validate_path(args.file, registry)
-    for d in r.diagnostics:
-        print(d.format(debug=args.debug), file=err)
+    _print_diagnostics(r.file, r.diagnostics, err, debug=args.debug)
     if r.mission is None:
         e = len(r.errors)
         print(f"{r.file}: invalid: {e} error{'s' * (e != 1)}; nothing flown", file=err)
@@ -579,11 +587,7 @@ def _validate(args: argparse.Namespace, out: TextIO) -> int:
         out.write("\n")
         return EXIT_INVALID if invalid else EXIT_OK
     for r, ok in reports:
-        for d in r.diagnostics:
-            text = d.format(debug=args.debug)
-            if args.strict and d.severity == "warning":
-                text = text.replace(f"warning[{d.code}]", f"error[{d.code}]", 1)
-            print(text, file=out)
+        _print_diagnostics(r.file, r.diagnostics, out, debug=args.debug, strict=args.strict)
         if ok and not args.quiet:
             print(_summary_line(r), file=out)
         elif not ok:
@@ -594,6 +598,39 @@ def _validate(args: argparse.Namespace, out: TextIO) -> int:
                                                      else [])
             print(f"{r.file}: invalid: {', '.join(parts)}", file=out)
     return EXIT_INVALID if invalid else EXIT_OK
+
+
+def _print_diagnostics(file: str, diagnostics: Sequence[Diagnostic], out: TextIO, *,
+                       debug: bool, strict: bool = False) -> None:
+    """Print one file's diagnostics as a compiler does: a few of each code, the rest counted.
+
+    A generated mission can hold thousands of one mistake. So :data:`SHOWN_PER_KIND` of each
+    code are printed, or of each code and phase for the diagnostics counted per phase (W302,
+    and then :data:`SHOWN_PER_CODE` in all); one line at the end counts the rest of each code.
+    The file's summary, the exit code and ``--format json`` still count every one. With
+    ``strict``, warnings are printed as the errors they count as.
+    """
+    per_kind: Counter[tuple[str, str | None]] = Counter()
+    per_code: Counter[str] = Counter()
+    hidden: dict[str, Counter[str | None]] = {}
+    severity: dict[str, str] = {}
+    for d in diagnostics:
+        per_kind[d.code, d.phase] += 1
+        if per_kind[d.code, d.phase] > SHOWN_PER_KIND or per_code[d.code] == SHOWN_PER_CODE:
+            hidden.setdefault(d.code, Counter())[d.phase] += 1
+            severity.setdefault(d.code, "error" if strict else d.severity)
+            continue
+        per_code[d.code] += 1
+        text = d.format(debug=debug)
+        if strict and d.severity == "warning":
+            text = text.replace(f"warning[{d.code}]", f"error[{d.code}]", 1)
+        print(text, file=out)
+    for code, phases in hidden.items():
+        named = [p for p in phases if p is not None]
+        where = (f", in phase {named[0]!r}" if len(phases) == 1 and named
+                 else f", in {len(named)} phases" if named else "")
+        print(f"{file}: {sum(phases.values())} more {severity[code]}[{code}] not shown{where} "
+              "(validate --format json lists every one)", file=out)
 
 
 def _shown(text: str) -> str:
@@ -631,8 +668,7 @@ def _show(args: argparse.Namespace, out: TextIO) -> int:
 
     registry = Registry()
     r = validate_path(args.file, registry)
-    for d in r.diagnostics:
-        print(d.format(debug=args.debug), file=out)
+    _print_diagnostics(r.file, r.diagnostics, out, debug=args.debug)
     m = r.mission
     if m is None:
         e = len(r.errors)
@@ -683,8 +719,7 @@ def _graph(args: argparse.Namespace, out: TextIO) -> int:
 
     result = validate_path(args.file, Registry())
     if result.mission is None:
-        for d in result.diagnostics:
-            print(d.format(debug=args.debug), file=sys.stderr)
+        _print_diagnostics(result.file, result.diagnostics, sys.stderr, debug=args.debug)
         e = len(result.errors)
         print(f"{result.file}: invalid: {e} error{'s' * (e != 1)}", file=sys.stderr)
         return EXIT_INVALID

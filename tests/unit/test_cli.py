@@ -16,9 +16,10 @@ from pathlib import Path
 
 import pytest
 import yaml
+from support import DONE, PREAMBLE
 
 import alligatr
-from alligatr.cli import main
+from alligatr.cli import SHOWN_PER_KIND, main
 from alligatr.validation import load
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -247,6 +248,78 @@ def test_strict_changes_nothing_for_a_mission_without_warnings(
 
     assert code == 0
     assert ": ok: " in out
+
+
+def widening(n: int) -> str:
+    """A mission whose phase `a` has n transitions, to b and c in turn, all overlapping."""
+    lines = ["phases:", "  start:", "    motion: goto_center", "    transitions:",
+             "      - {to: a, when: drone.in_bounds, focus: rgv_a}",
+             "  a:", "    motion: goto_center", "    transitions:"]
+    lines += [f"      - {{to: {'bc'[i % 2]}, when: 'drone.x < {i + 1} m'}}" for i in range(n)]
+    for dest in "bc":
+        lines += [f"  {dest}:", "    motion: goto_center", "    transitions:",
+                  "      - {to: done, when: mission.elapsed > 1 s}"]
+    return PREAMBLE + "\n".join(lines) + "\n" + DONE
+
+
+@pytest.fixture
+def overlapping_file(tmp_path: Path) -> Path:
+    path = tmp_path / "overlapping.yaml"
+    path.write_text(widening(400), encoding="utf-8")
+    return path
+
+
+def test_validate_prints_a_few_of_many_overlapping_guards_and_counts_the_rest(
+        capsys: pytest.CaptureFixture[str], overlapping_file: Path) -> None:
+    code, out, err = run(capsys, "validate", "--format", "json", str(overlapping_file))
+    every = json.loads(out)["diagnostics"]
+    w302 = sum(d["code"] == "W302" for d in every)
+    assert w302 > SHOWN_PER_KIND
+
+    code, out, err = run(capsys, "validate", str(overlapping_file))
+
+    assert (code, err) == (0, "")
+    lines = out.splitlines()
+    assert len(lines) < 50  # before: three for each of its 40,000 overlapping pairs
+    shown = [line for line in lines if line.startswith(f"{overlapping_file}:")
+             and "warning[W302]" in line and "not shown" not in line]
+    assert len(shown) == SHOWN_PER_KIND
+    assert (f"{overlapping_file}: {w302 - SHOWN_PER_KIND} more warning[W302] not shown, in "
+            "phase 'a' (validate --format json lists every one)") in lines
+    assert lines[-1].startswith(f"{overlapping_file}: ok: ")
+    assert lines[-1].endswith(f", {len(every)} warnings")  # every one is counted
+
+
+def test_strict_counts_every_one_of_many_overlapping_guards_as_an_error(
+        capsys: pytest.CaptureFixture[str], overlapping_file: Path) -> None:
+    _, out, _ = run(capsys, "validate", "--format", "json", str(overlapping_file))
+    every = json.loads(out)["diagnostics"]
+
+    code, out, _ = run(capsys, "validate", "--strict", str(overlapping_file))
+
+    assert code == 1
+    assert "warning[" not in out
+    assert " more error[W302] not shown, in phase 'a' " in out
+    assert out.splitlines()[-1] == f"{overlapping_file}: invalid: {len(every)} errors"
+
+
+def test_many_errors_of_one_code_are_counted_after_the_first_few(
+        capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    path = tmp_path / "misspelt.yaml"
+    guards = "".join(f"      - {{to: done, when: rgv_a.lots and drone.x > {i} m}}\n"
+                     for i in range(30))
+    path.write_text(PREAMBLE + "phases:\n  start:\n    motion: goto_center\n"
+                    "    transitions:\n" + guards + DONE, encoding="utf-8")
+
+    code, out, _ = run(capsys, "validate", str(path))
+
+    assert code == 1
+    assert out.count(": error[E301]: ") == SHOWN_PER_KIND
+    assert f"{path}: {30 - SHOWN_PER_KIND} more error[E301] not shown (validate --format json " \
+           "lists every one)" in out.splitlines()
+    assert out.splitlines()[-1] == f"{path}: invalid: 30 errors"
+    _, out, _ = run(capsys, "validate", "--format", "json", str(path))
+    assert [d["code"] for d in json.loads(out)["diagnostics"]] == ["E301"] * 30
 
 
 def test_a_missing_file_is_an_e001_diagnostic_and_exit_1(
