@@ -30,9 +30,9 @@ MAX_DEPTH = 64
 
 Path_ = tuple[str | int, ...]
 
-# What libyaml reads otherwise than PyYAML: a text holding any of these is composed by PyYAML
-# alone (see _compose_all).
-_LIBYAML_DIFFERS = ("\t", "\ufeff", "?")
+# What libyaml reads otherwise than PyYAML, in the text (see _compose_all): a tab, a byte
+# order mark, a comment right after a block scalar's indicators (`>-#`).
+_LIBYAML_DIFFERS = re.compile(r"[\t\ufeff]|[|>][-+0-9]*#")
 
 _Loader = Callable[[str], Any]  # a composing loader of one text (check_node, get_node, ...)
 
@@ -369,18 +369,19 @@ def _compose_all(text: str) -> list[yaml.Node]:
     PyYAML's own scanner is Python and reads a mebibyte in about two seconds; libyaml (when
     PyYAML was built with it) scans the same in a tenth of that. Its events are composed by
     PyYAML's composer, so anchors, aliases and recursion are treated alike. libyaml reads a
-    few things otherwise than PyYAML: tabs as separators, ``?`` inside a flow scalar, a byte
-    order mark, the place of an empty value (``{use: , ...}``). A text with any of these, and
+    few things otherwise than PyYAML: tabs as separators, a byte order mark, a comment right
+    after a block scalar's indicators, a ``?`` in a flow collection's scalar (which PyYAML
+    refuses), the place of an empty value (``{use: , ...}``). A text with any of these, and
     any text libyaml refuses, is read by PyYAML alone: every message and every position stays
-    PyYAML's.
+    PyYAML's (tests/unit/test_yamlsrc.py holds the two to that on edited missions).
     """
-    if _LIBYAML is not None and not any(c in text for c in _LIBYAML_DIFFERS):
+    if _LIBYAML is not None and not _LIBYAML_DIFFERS.search(text):
         try:
             nodes = _compose_with(_LIBYAML, text)
         except (yaml.YAMLError, RecursionError):
             pass  # PyYAML says what is wrong, in its own words
         else:
-            if not any(_has_empty_plain(node) for node in nodes):
+            if not any(_read_otherwise(node) for node in nodes):
                 return nodes
     return _compose_with(yaml.SafeLoader, text)
 
@@ -398,22 +399,29 @@ def _compose_with(loader_class: _Loader, text: str) -> list[yaml.Node]:
     return nodes
 
 
-def _has_empty_plain(root: yaml.Node) -> bool:
-    """Whether an empty plain scalar (a value left out) is in the node graph."""
-    stack, seen = [root], set()
+def _read_otherwise(root: yaml.Node) -> bool:
+    """Whether libyaml may have read the graph otherwise than PyYAML would.
+
+    It places an empty plain scalar (a value left out) elsewhere, and takes a ``?`` inside a
+    flow collection's plain scalar, which PyYAML refuses.
+    """
+    stack: list[tuple[yaml.Node, bool]] = [(root, False)]  # with: inside a flow collection
+    seen = set()
     while stack:
-        node = stack.pop()
+        node, in_flow = stack.pop()
         if id(node) in seen:
             continue
         seen.add(id(node))
         if isinstance(node, yaml.ScalarNode):
-            if node.value == "" and not node.style:
+            if not node.style and (node.value == "" or (in_flow and "?" in node.value)):
                 return True
         elif isinstance(node, yaml.SequenceNode):
-            stack.extend(node.value)
+            flow = in_flow or bool(node.flow_style)
+            stack += ((item, flow) for item in node.value)
         elif isinstance(node, yaml.MappingNode):
+            flow = in_flow or bool(node.flow_style)
             for key, value in node.value:
-                stack += (key, value)
+                stack += ((key, flow), (value, flow))
     return False
 
 

@@ -360,9 +360,10 @@ def test_every_mission_of_the_repository_is_composed_as_pyyaml_composes_it():
 
 
 # What libyaml reads otherwise than PyYAML (and so is left to PyYAML), and what it refuses.
-DIFFERENT = ["\t", "?", "\ufeff", "{use: , altitude: 30 ft}", "[a, , b]", "key:\n", ": ",
-             "\x00", "\x85", "\u2028", "\r", "- - ", "&a ", "*a", "<<: ", "!!str ", "'", '"',
-             "\\", "|\n  x\n", ">-\n", "%YAML 1.1\n---\n", "...\n", "\n  ", "# c\n"]
+DIFFERENT = ["\t", "?", "?x", "[? a]", "\ufeff", "{use: , altitude: 30 ft}", "[a, , b]",
+             ">-#", "|#", "key:\n", ": ", "\x00", "\x85", "\u2028", "\r", "- - ", "&a ", "*a",
+             "<<: ", "!!str ", "'", '"', "\\", "|\n  x\n", ">-\n", "%YAML 1.1\n---\n", "...\n",
+             "\n  ", "# c\n"]
 
 
 @settings(max_examples=150, deadline=None)
@@ -403,3 +404,9 @@ def test_libyaml_composes_what_it_reads_as_pyyaml_does_and_pyyaml_the_rest(monke
     used.clear()
     parse("a:\tb\n")  # a tab, which only libyaml takes as a separator
     assert used == [yaml.SafeLoader]
+    used.clear()
+    assert parse("a: {b: c?d}\n").diagnostics[0].code == "E004"  # PyYAML's word for it
+    assert used == [yamlsrc._LIBYAML, yaml.SafeLoader]
+    used.clear()
+    parse("description: what if it stops?\n")  # a ? where both read it alike
+    assert used == [yamlsrc._LIBYAML]
