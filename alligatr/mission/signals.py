@@ -213,6 +213,7 @@ class SignalTable:
             if name in constants:
                 entries[name] = Entry(name, gtype, None, float(constants[name]))
         self.entries = entries
+        self._names = tuple(entries)
         self.suggestions = Suggestions()
         # Looked up by the validator's messages, built the first time one needs them: each
         # prefix (drone, field.altitude) with the names under it, and each last part
@@ -232,7 +233,7 @@ class SignalTable:
         field of a real owner.
         """
         if name not in self._suggested:
-            found = self.suggestions.closest(name, list(self.entries), cutoff=0.7)
+            found = self.suggestions.closest(name, self._names, cutoff=0.7)
             if not found:
                 # A right field on a wrong owner ("rgv_c.in_view"): the field on a real owner.
                 head, _, tail = name.rpartition(".")

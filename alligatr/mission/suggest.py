@@ -12,8 +12,8 @@ from __future__ import annotations
 import difflib
 from collections.abc import Sequence
 
-# Options compared, one comparison each, per Suggestions: about half a second.
-MAX_COMPARISONS = 200_000
+# Options compared, one comparison each, per Suggestions: about a fifth of a second.
+MAX_COMPARISONS = 50_000
 
 
 class Suggestions:
@@ -25,7 +25,7 @@ class Suggestions:
 
     def closest(self, name: str, options: Sequence[str], cutoff: float = 0.6) -> str | None:
         """The option most like ``name``, None if none is close enough or the budget is spent."""
-        key = (name, cutoff, tuple(options))
+        key = (name, cutoff, options if isinstance(options, tuple) else tuple(options))
         if key not in self._known:
             if len(options) > self.left:
                 self.left = 0
