@@ -72,6 +72,76 @@ def bench_validate(repeats: int) -> tuple[float, float]:
     return measured, baseline
 
 
+def large_mission(limit_bytes: int = (1 << 20) - 4096, limit_nodes: int = 19_900) -> str:
+    """A mission as large as the file limits allow: about 1 MiB, near 20,000 YAML nodes.
+
+    Its phases have eight transitions each, whose guards read the drone, the targets and the
+    mission's time, some overlapping and some exclusive, and a comment that fills the file
+    the way real commentary does (text that makes no nodes).
+    """
+    head = (MISSION.read_text(encoding="utf-8").split("\nsafety:")[0]
+            + "\nsafety:\n  - {name: boundary, to: boundary, when: not drone.in_bounds, "
+            "except: [takeoff, boundary]}\n\ninitial: takeoff\nfinal: [complete]\n\nphases:\n"
+            "  takeoff:\n    motion: {use: climb, altitude: 30 ft}\n    transitions:\n"
+            "      - {to: p0, when: drone.in_band}\n"
+            "  boundary:\n    motion: {use: goto_center, altitude: 45 ft}\n    transitions:\n"
+            "      - {to: p0, when: drone.in_bounds}\n")
+    tail = "  complete:\n    motion: {use: return_home, altitude: 30 ft}\n"
+    guards = ["drone.x < {k} m and rgv_a.in_view", "rgv_b.lost or drone.y > {k} m",
+              "held(rgv_a.stopped, 3 s) and drone.altitude >= 10 m",
+              "rgv_a.coarse_done and not rgv_b.coarse_done and mission.elapsed > {k} s",
+              "drone.home_distance > {k} m and drone.home_distance < {j} m",
+              "all_localized or recently(rgv_b.in_view, 5 s)",
+              "drone.speed < 0.5 m/s and not drone.in_band", "mission.elapsed > {j} s"]
+
+    def phases(count: int, comment: str) -> str:
+        out = []
+        for i in range(count):
+            out += [f"  # Phase {i}. {comment}", f"  p{i}:",
+                    f"    description: phase {i} of a mission as large as allowed",
+                    "    motion: {use: hold, altitude: 30 ft}", "    transitions:"]
+            for k, guard in enumerate(guards):
+                dest = "complete" if k == 7 or i == count - 1 else f"p{(i + k + 1) % count}"
+                out.append(f"      - {{to: {dest}, when: '{guard.format(k=i + k, j=i + k + 9)}'}}")
+        return "\n".join(out) + "\n"
+
+    per_phase = 6 + 3 * len(guards)  # its nodes: mapping, description, motion (3), list
+    count = (limit_nodes - _nodes(head + tail)) // per_phase
+    room = limit_bytes - len((head + phases(count, "") + tail).encode())
+    return head + phases(count, "Commentary. " * (room // count // 12)) + tail
+
+
+def _nodes(text: str) -> int:
+    """The YAML nodes of ``text`` as the validator counts them (mapping keys are not nodes)."""
+    stack, count = [yaml.compose(text, Loader=yaml.SafeLoader)], 0
+    while stack:
+        node = stack.pop()
+        count += 1
+        if isinstance(node, yaml.SequenceNode):
+            stack += node.value
+        elif isinstance(node, yaml.MappingNode):
+            stack += [value for _, value in node.value]
+    return count
+
+
+def bench_validate_large(repeats: int) -> tuple[float, float]:
+    import tempfile
+
+    from alligatr.registry import Registry
+    from alligatr.validation import validate_path
+
+    path = Path(tempfile.mkdtemp()) / "large.yaml"
+    path.write_text(large_mission(), encoding="utf-8")
+    registry = Registry()
+    result = validate_path(path, registry)  # and warm the registry's import cache
+    assert result.mission is not None, [d.format() for d in result.errors]
+    text = path.read_text(encoding="utf-8")
+    repeats = max(2, repeats // 2)  # seconds each
+    measured = best_of(lambda: validate_path(path, registry), repeats, 1)
+    baseline = best_of(lambda: yaml.safe_load(text), repeats, 1)
+    return measured, baseline
+
+
 def _process(*args: str) -> Callable[[], object]:
     return lambda: subprocess.run([sys.executable, *args], check=True, cwd=ROOT,
                                   stdout=subprocess.DEVNULL)
@@ -94,7 +164,8 @@ def bench_graph_cli(repeats: int) -> tuple[float, float]:
 
 
 BENCHMARKS = {"guard_eval": bench_guard_eval, "validate": bench_validate,
-              "validate_cli": bench_validate_cli, "graph_cli": bench_graph_cli}
+              "validate_large": bench_validate_large, "validate_cli": bench_validate_cli,
+              "graph_cli": bench_graph_cli}
 
 
 def main() -> int:
