@@ -280,7 +280,7 @@ def test_validate_prints_a_few_of_many_overlapping_guards_and_counts_the_rest(
 
     assert (code, err) == (0, "")
     lines = out.splitlines()
-    assert len(lines) < 50  # 118,250 lines of W302 for a 400-transition phase, before
+    assert len(lines) < 50  # before: three for each of its 40,000 overlapping pairs
     shown = [line for line in lines if line.startswith(f"{overlapping_file}:")
              and "warning[W302]" in line and "not shown" not in line]
     assert len(shown) == SHOWN_PER_KIND
