@@ -404,3 +404,17 @@ def _heading(yaw_rad: float) -> float:
     """
     heading = (math.pi / 2.0 - yaw_rad) % _TAU
     return 0.0 if heading >= _TAU else heading
+
+
+def suspension(why: str) -> str:
+    """The kind of :meth:`Engine.suspended`'s ``why``, as a run's summary counts it.
+
+    Kept beside the words it reads. ``"no telemetry"`` (none yet, or stale: the link is
+    lost), ``"with the pilot"`` (out of the guided mode) or ``"hovering"`` (the operator's
+    hover).
+    """
+    if why.startswith("hovering"):
+        return "hovering"
+    if "the pilot has it" in why:
+        return "with the pilot"
+    return "no telemetry"

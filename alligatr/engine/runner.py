@@ -52,7 +52,7 @@ from typing import Any, Literal
 
 from alligatr.api import Detection, Frame, MotionContext, Observation, VehicleAttitude
 from alligatr.budgets import Budgets, format_s
-from alligatr.engine.core import Change, Decision, Engine
+from alligatr.engine.core import Change, Decision, Engine, suspension
 from alligatr.errors import PluginError, VehicleError, describe_exception, plugins_fault
 from alligatr.mission.model import Mission, PluginRef
 from alligatr.operator import Inbox, Record, Request
@@ -181,7 +181,8 @@ class RunResult:
         aborted: The operator aborted the mission.
         overruns: The plugins whose calls overran their budget (counted in ``faults`` too).
         suspended: Per phase, the seconds of it the mission did not fly, by why (see
-            :func:`suspension`): the link lost, the pilot flying, the operator's hover.
+            :func:`~alligatr.engine.core.suspension`): the link lost, the pilot flying, the
+            operator's hover.
     """
 
     success: bool
@@ -199,19 +200,6 @@ class RunResult:
     aborted: bool = False
     overruns: Mapping[str, Overruns] = field(default_factory=dict)
     suspended: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
-
-
-def suspension(why: str) -> str:
-    """What kind of suspension the engine's ``why`` is, as the summary counts it.
-
-    ``"no telemetry"`` (none yet, or stale: the link is lost), ``"with the pilot"`` (out of
-    the guided mode) or ``"hovering"`` (the operator's hover).
-    """
-    if why.startswith("hovering"):
-        return "hovering"
-    if "the pilot has it" in why:
-        return "with the pilot"
-    return "no telemetry"
 
 
 def _seeded(seed: int, what: str) -> random.Random:
@@ -1015,8 +1003,7 @@ class _TimedMotion:
 
     def _timed(self, call: str, *args: Any) -> Any:
         result, error, overrun = call_timed(self._clock, self._budget_s, self._name, call,
-                                            self._now(),
-                                            lambda: getattr(self._plugin, call)(*args))
+                                            self._now(), getattr(self._plugin, call), *args)
         if overrun is not None:
             self._overran(overrun)
         if error is not None:

@@ -22,13 +22,12 @@ from __future__ import annotations
 
 import itertools
 import math
-import operator
 import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 from alligatr.errors import Diagnostic, Related, Span
-from alligatr.mission.guards import Atom, Guard, Logic
+from alligatr.mission.guards import COMPARISONS, Atom, Guard, Logic
 from alligatr.mission.model import Mission, Phase, PluginRef, Transition
 from alligatr.mission.signals import MISSION_TIME, TARGET_ALIASES, Entry, NumType, SignalTable
 from alligatr.units import format_quantity
@@ -491,17 +490,13 @@ def _range_checks(mission: Mission, table: SignalTable) -> tuple[list[Diagnostic
             if atom.key in seen or atom.signal is None:
                 continue
             seen.add(atom.key)
-            verdict = _decided(atom, table.range(atom.signal))
+            bounds = table.range(atom.signal)
+            verdict = _decided(atom, bounds)
             if verdict is None:
                 continue
             explained.add(id(guard.logic))
-            out.append(_range_diagnostic(atom, verdict, table, span))
+            out.append(_range_diagnostic(atom, verdict, table, bounds[1], span))
     return out, explained
-
-
-_COMPARE: dict[str, Callable[[float, float], bool]] = {
-    "<": operator.lt, "<=": operator.le, ">": operator.gt, ">=": operator.ge,
-    "==": operator.eq, "!=": operator.ne}
 
 
 def _decided(atom: Atom, bounds: tuple[float | None, float | None]) -> bool | None:
@@ -513,18 +508,18 @@ def _decided(atom: Atom, bounds: tuple[float | None, float | None]) -> bool | No
     eps = 1e-6 * max(1.0, abs(b))
     points = [v for v in (low, high, b, b - eps, b + eps, b - 1.0, b + 1.0) if v is not None]
     inside = [v for v in points if (low is None or v >= low) and (high is None or v <= high)]
-    compare = _COMPARE[atom.op]
+    compare = COMPARISONS[atom.op]
     truths = {compare(v, b) for v in inside}
     return truths.pop() if len(truths) == 1 else None
 
 
-def _range_diagnostic(atom: Atom, verdict: bool, table: SignalTable, span: Span) -> Diagnostic:
+def _range_diagnostic(atom: Atom, verdict: bool, table: SignalTable, high: float | None,
+                      span: Span) -> Diagnostic:
     entry = table.get(atom.signal or "")
     assert entry is not None
     assert entry.signal is not None
     assert atom.bound is not None
     signal = entry.signal
-    _, high = table.range(entry.name)
     assert isinstance(signal.type, NumType)
     if atom.implied_by:  # held(c, d): d longer than the mission can last
         assert high is not None

@@ -175,6 +175,8 @@ _COMPARE_OPS: dict[type[ast.cmpop], tuple[str, Callable[[Any, Any], bool]]] = {
     ast.Eq: ("==", operator.eq),
     ast.NotEq: ("!=", operator.ne),
 }
+#: Each comparison of the guard language by its symbol, as the validator evaluates it.
+COMPARISONS: dict[str, Callable[[Any, Any], bool]] = dict(_COMPARE_OPS.values())
 _FLIPPED = {"<": ">", "<=": ">=", ">": "<", ">=": "<=", "==": "==", "!=": "!="}
 _FORBIDDEN_NODES: dict[type[ast.AST], str] = {
     ast.Lambda: "lambda",

@@ -237,7 +237,7 @@ def test_a_hover_holds_one_setpoint_and_sends_nothing_when_the_pilot_has_it() ->
 
 
 def test_the_summary_counts_each_kind_of_suspension_apart() -> None:
-    from alligatr.engine.runner import suspension
+    from alligatr.engine.core import suspension
     from alligatr.report import _suspended
 
     engine = _engine()
