@@ -26,6 +26,12 @@ if TYPE_CHECKING:  # numpy stays out of `validate` and `graph`, which never touc
     import numpy as np
     import numpy.typing as npt
 
+    # The run loop's events, named here for the observers' signatures only: the engine and
+    # the run are layers above this one and are never imported at run time.
+    from alligatr.engine.core import Change, Decision
+    from alligatr.operator import Record
+    from alligatr.run.result import RunResult
+
 
 @dataclass(frozen=True)
 class Setpoint:
@@ -396,10 +402,18 @@ class VehicleState:
 class Vehicle(Protocol):
     """A drone the engine flies. Entry-point group ``alligatr.vehicles``.
 
-    The engine calls :meth:`start` once, then on every planner tick reads :meth:`state` and
-    sends at most one :meth:`command`; :meth:`hold` stops the drone where it is and
-    :meth:`close` releases the vehicle. A vehicle never raises for what the drone does (a
-    refused command, a lost link): it reports it in its state and in :meth:`events`.
+    The run calls :meth:`start` once (a :class:`Launchable` vehicle's ``connect`` and later
+    ``launch`` instead), then on every planner tick reads :meth:`state` and sends at most one
+    :meth:`command`; :meth:`hold` stops the drone where it is and :meth:`close` releases the
+    vehicle. A vehicle never raises for what the drone does (a refused command, a lost link):
+    it reports it in its state and in :meth:`events`.
+
+    What else a vehicle can do is declared by the small protocols below, looked for once,
+    when the run is assembled: :class:`SimulatedVehicle` (the run steps its physics),
+    :class:`Launchable` (checked before it flies, launched after, left safe at the end),
+    :class:`Operated` (the operator's abort, manual and resume) and :class:`GroundLink`
+    (ground stations' commands, STATUSTEXT, named values). A vehicle that is not simulated
+    keeps its own clock, :attr:`time_s`, which the run follows.
     """
 
     description: ClassVar[str]
@@ -427,3 +441,226 @@ class Vehicle(Protocol):
 
     def close(self) -> None:
         """Release the vehicle."""
+
+    @property
+    def time_s(self) -> float:
+        """The vehicle's clock, seconds: the autopilot's, or the simulation's."""
+        ...
+
+
+@runtime_checkable
+class SimulatedVehicle(Protocol):
+    """A vehicle whose physics move only when the run steps them: a simulated drone.
+
+    The run's clock is then the simulation's (as fast as the CPU allows, or paced), and the
+    simulated cameras see the world from :meth:`truth`.
+    """
+
+    def advance(self, dt_s: float) -> None:
+        """Called before every event of the run (frame or tick): step the physics by ``dt_s``."""
+
+    def truth(self) -> tuple[float, float, float, float, float, float]:
+        """Where the drone really is: ``(x_m, y_m, z_m, roll_rad, pitch_rad, yaw_rad)``.
+
+        Called at each frame time, for the simulated cameras; the localizers only ever see
+        what :meth:`Vehicle.state` reports.
+        """
+        ...
+
+
+@runtime_checkable
+class Launchable(Protocol):
+    """A live vehicle: checked before it flies, launched after, and left safe at the end.
+
+    The run calls :meth:`connect` instead of :meth:`Vehicle.start`; nothing that can fail
+    before the flight (the cameras opening, the operator's start) happens with the
+    propellers turning, because :meth:`launch` comes after all of it.
+    """
+
+    def connect(self, mission: Mission) -> None:
+        """Before anything else: connect and check the vehicle for ``mission``.
+
+        Raises:
+            VehicleError: Nothing answers, or the vehicle refuses the mission.
+        """
+
+    def launch(self) -> None:
+        """Once the run is ready to fly (cameras open, the operator's start): take off.
+
+        Raises:
+            VehicleError: The launch was refused or failed.
+        """
+
+    def finish(self) -> str:
+        """After the run's last tick: leave the vehicle safe, since nobody commands it now.
+
+        Returns what was done, or "" for nothing.
+        """
+        ...
+
+    def emergency(self, why: str) -> bool:
+        """The run is ending on an error or a signal (``why``): leave the vehicle safe now."""
+        ...
+
+    def failure(self) -> str:
+        """Called at every tick: why the flight cannot go on, or "" (the run ends on it)."""
+        ...
+
+    def cause(self) -> str:
+        """At the end: what took the vehicle from the mission, in a sentence, or ""."""
+        ...
+
+
+@runtime_checkable
+class Operated(Protocol):
+    """A vehicle the operator's abort, manual and resume commands can act on."""
+
+    def abort(self) -> str:
+        """The operator's abort: hand the vehicle to the mission's abort mode.
+
+        Returns "" once done, else why not.
+        """
+        ...
+
+    def release(self) -> str:
+        """The operator's manual: hand the vehicle to the pilot. "" once done, else why not."""
+        ...
+
+    def resume(self) -> bool:
+        """After a hand-over: take the vehicle back if its mode allows; whether it did."""
+        ...
+
+
+@runtime_checkable
+class GroundLink(Protocol):
+    """A vehicle that talks to ground stations (a MAVLink vehicle, through its autopilot)."""
+
+    def operator_requests(self) -> list[Any]:
+        """Called at every tick: the ground stations' commands since the last call.
+
+        Each is an :class:`alligatr.operator.Request`, its ``reply`` acknowledging it.
+        """
+        ...
+
+    def status(self, text: str, severity: str = "info") -> None:
+        """Tell the ground stations ``text`` (a phase change, a fault, a command's outcome)."""
+
+    def telemetry(self, values: Mapping[str, float]) -> None:
+        """The mission's state as named values, about once a second."""
+
+
+# ---------------------------------------------------------------------------------------------
+# The run loop's parts: its clock, its frame sources and its observers
+
+
+@dataclass(frozen=True)
+class Sighting:
+    """What one camera saw at one moment, with the pose the vehicle reported for it.
+
+    A frame source yields either the detections (a simulated camera's, or a detector
+    worker's) or the frame itself, which the run then gives the sensor's detectors.
+
+    Attributes:
+        sensor: The sensor under ``sensors:`` that saw it.
+        time_s: The moment, on the run's clock.
+        pose: The pose the localizers place the detections with.
+        detections: What was found in it.
+        frame: The image still to be searched, or None when ``detections`` say it all.
+    """
+
+    sensor: str
+    time_s: float
+    pose: VehicleAttitude
+    detections: Sequence[Detection] = ()
+    frame: Frame | None = None
+
+
+class RunClock:
+    """The run's time, integer microseconds, and how it moves on.
+
+    A simulated run steps its simulation from one event to the next as fast as the CPU
+    allows (or paced to a multiple of real time); a live run follows the autopilot's clock,
+    waiting for it. The loop is the same either way: it asks its clock, never the wall
+    (Sismic's injected clock).
+
+    Attributes:
+        pace: How the run keeps time, for a person ("as fast as possible").
+    """
+
+    pace = ""
+
+    def start_us(self) -> int:
+        """Called once, after the launch: the time of the run's first tick."""
+        raise NotImplementedError
+
+    def advance_to(self, time_us: int) -> None:
+        """Called before each event (a frame time or a tick): return once it is ``time_us``."""
+        raise NotImplementedError
+
+
+class FrameSource:
+    """Where a run's camera frames come from: simulated, rendered, captured, recorded.
+
+    One source serves every sensor of the mission. Each hook does nothing by default.
+    """
+
+    def open(self) -> None:
+        """After the vehicle's checks and before the launch: open the cameras.
+
+        Raises:
+            CaptureError: A camera will not open (the copter has not armed yet).
+        """
+
+    def capture(self, time_s: float, state: VehicleState,
+                sensors: Sequence[str]) -> list[Sighting]:
+        """At each frame time: what the ``sensors`` due then see, the vehicle in ``state``.
+
+        Called once per frame time for all the sensors due together: the cameras are
+        triggered together and share one pose.
+        """
+        return []
+
+    def drain(self) -> list[Sighting]:
+        """At each planner tick, before localizing: the sightings that came on their own."""
+        return []
+
+    def close(self) -> None:
+        """When the run ends, whatever the reason."""
+
+
+class RunObserver:
+    """Told of everything a run does; the terminal's printer is one, a recorder another.
+
+    Each hook does nothing by default: override the ones you need. Hooks are called on the
+    run's thread, in the order things happen, and should return quickly.
+    """
+
+    def on_start(self, run: Any) -> None:
+        """Once, before the vehicle is connected: ``run`` is the run about to fly."""
+
+    def on_frame(self, sighting: Sighting) -> None:
+        """At each frame time, for every camera's sighting (a frame before its detection)."""
+
+    def on_observations(self, observations: Sequence[Observation], run: Any) -> None:
+        """At each tick: the observations placed from the tick's frames, in time order."""
+
+    def on_tick(self, decision: Decision, run: Any) -> None:
+        """After every planner tick, with the engine's decision."""
+
+    def on_change(self, change: Change, run: Any) -> None:
+        """At each phase change, as it happens (during its tick)."""
+
+    def on_setpoint(self, setpoint: Setpoint) -> None:
+        """Each setpoint sent to the vehicle (already clamped to the geofence)."""
+
+    def on_vehicle_event(self, line: str) -> None:
+        """Each line the vehicle reports: mode changes, refusals, the link."""
+
+    def on_operator(self, record: Record) -> None:
+        """Each operator command, once it is carried out or refused."""
+
+    def on_fault(self, line: str) -> None:
+        """Each plugin fault as it is told, one line (repeats are counted, not told)."""
+
+    def on_end(self, result: RunResult, run: Any) -> None:
+        """Once, with the run's result, before the vehicle is released."""

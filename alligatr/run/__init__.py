@@ -1,0 +1,1 @@
+"""A run: the mission flown, one loop over declared parts."""
