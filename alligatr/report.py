@@ -58,11 +58,9 @@ class RunPrinter:
         if not self.live:
             return
         o = run.options
-        speed = "as fast as possible" if o.speed is None else f"{o.speed:g}x real time"
-        if run.live:
-            speed = "at the autopilot's pace"
         print(f"flying {run.mission.name!r} on the {o.vehicle} vehicle, seed {o.seed}, "
-              f"{o.camera} camera, {speed}; starting in {run.mission.initial}", file=self.out,
+              f"{o.camera} camera, {run.clock.pace}; starting in {run.mission.initial}",
+              file=self.out,
               flush=True)
 
     def change(self, change: Change, run: SimulatedRun) -> None:

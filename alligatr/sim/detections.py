@@ -28,11 +28,12 @@ from __future__ import annotations
 
 import math
 import random
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from math import atan2, cos, log, sin, sqrt
 
 from alligatr.api import Detection
 from alligatr.camera import CameraModel
+from alligatr.mission.model import Mission
 from alligatr.sim.world import GroundVehicle
 
 #: The confidence of a blob detection (markers have 1).
@@ -379,3 +380,33 @@ class DetectionsCamera:
 
 
 __all__ = ["BLOB_CONFIDENCE", "FALSE_POSITIVE_BODY_M", "DetectionsCamera"]
+
+
+def cameras_for(mission: Mission, cameras: Mapping[str, CameraModel],
+                rng: Callable[[str], random.Random], *, detection_failure: float = 0.0,
+                false_positive: float = 0.0) -> dict[str, DetectionsCamera]:
+    """Each sensor's :class:`DetectionsCamera`, drawing from ``rng("camera:<sensor>")``.
+
+    A camera reports what the mission's built-in detectors would: markers where it runs
+    ``aruco``, blobs where it runs ``blob`` (both for a sensor with neither), at the marker
+    size its ``aruco_scale`` localizer declares.
+    """
+    side = _marker_side(mission)
+    out: dict[str, DetectionsCamera] = {}
+    for name, sensor in mission.sensors.items():
+        kinds = {r.name for r in sensor.detectors}
+        out[name] = DetectionsCamera(
+            name, cameras[name], rng(f"camera:{name}"),
+            detection_failure=detection_failure, false_positive=false_positive,
+            marker_side_m=side, markers="aruco" in kinds or not kinds - {"blob"},
+            blobs="blob" in kinds or not kinds - {"aruco"})
+    return out
+
+
+def _marker_side(mission: Mission) -> float:
+    """The marker side the mission's aruco_scale localizer names, else 0.3 m."""
+    for sensor in mission.sensors:
+        for ref in mission.localizers_for(sensor):
+            if ref.name == "aruco_scale" and "marker_size" in ref.params:
+                return float(ref.params["marker_size"])
+    return 0.3

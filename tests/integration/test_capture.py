@@ -427,7 +427,8 @@ def _field_image(k: int) -> np.ndarray:
 
 
 def test_a_run_on_the_autopilot_localizes_what_a_real_camera_sees(tmp_path: Path) -> None:
-    from alligatr.engine.runner import _POSE_GAP_S, RunOptions, SimulatedRun
+    from alligatr.engine.runner import RunOptions, SimulatedRun
+    from alligatr.run.sources import POSE_GAP_S as _POSE_GAP_S
     from alligatr.sim.autopilot import SimAutopilot
     from alligatr.validation import load
 

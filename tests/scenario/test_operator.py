@@ -27,7 +27,9 @@ from alligatr.operator import (
     parse,
     read_terminal,
 )
+from alligatr.registry import PluginInfo, Registry
 from alligatr.validation import load
+from alligatr.vehicles.mock import MockVehicle
 
 
 @functools.cache
@@ -222,10 +224,23 @@ def test_a_plugins_repeated_faults_reach_the_ground_stations_counted_not_one_by_
             pass
 
     texts: list[tuple[float, str, str]] = []
-    run = SimulatedRun(_mission(), RunOptions(seed=2))  # its last faults are not yet told
+
+    class Heard(MockVehicle):  # the mock with a ground link: what the ground stations hear
+        def status(self, text: str, severity: str = "info") -> None:
+            texts.append((run.time_us / 1e6, text, severity))
+
+        def operator_requests(self) -> list[object]:
+            return []
+
+        def telemetry(self, values: object) -> None:
+            pass
+
+    class Plugins(Registry):
+        def load(self, info: PluginInfo) -> type:
+            return Heard if info.kind == "vehicles" else super().load(info)
+
+    run = SimulatedRun(_mission(), RunOptions(seed=2), Plugins())  # last faults not yet told
     run.engine.motions["search"] = Raises()
-    run.vehicle.status = lambda text, severity="info": texts.append(  # type: ignore[attr-defined]
-        (run.time_us / 1e6, text, severity))
     result = run.run()
     faults = [(t, text) for t, text, severity in texts if text.startswith("fault ")]
     assert all(severity == "warning" for _, text, severity in texts

@@ -1,0 +1,161 @@
+"""Scoring a simulated run: the ground vehicles' true paths and each target's report.
+
+:class:`GroundTruth` watches a run's ticks and keeps where each simulated ground vehicle
+really was; :func:`target_report` estimates each kind of a target's data at the end and
+measures each estimate's error against that truth. Only a simulated world has a truth: a
+run with real cameras reports its estimates without errors.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from alligatr.api import Observation, RunObserver
+from alligatr.tracking import KINDS, Track
+
+if TYPE_CHECKING:
+    from alligatr.engine.core import Decision
+    from alligatr.sim.world import World
+
+__all__ = ["EPISODE_GAP_S", "STILL_M", "GroundTruth", "TargetReport", "longest_episode",
+           "longest_stop", "target_report", "truth_at"]
+
+
+@dataclass(frozen=True)
+class TargetReport:
+    """One target at the end of a run.
+
+    Attributes:
+        name: The target.
+        data_s: Seconds of data gathered, by kind.
+        estimates: The batch estimate of each kind's data, (x, y, predicted 2DRMS), or None.
+        errors_m: Each estimate's horizontal distance from the ground truth (the vehicle's
+            true position averaged over the data's times).
+        observations: How many observations each kind holds.
+    """
+
+    name: str
+    data_s: Mapping[str, float]
+    estimates: Mapping[str, tuple[float, float, float] | None]
+    errors_m: Mapping[str, float | None]
+    observations: Mapping[str, int]
+
+
+
+class GroundTruth(RunObserver):
+    """Where each of the world's ground vehicles really was, at every planner tick.
+
+    Args:
+        world: The simulated world the run's cameras look at.
+
+    Attributes:
+        paths: Each vehicle's ``(time_s, x_m, y_m)`` by name, one per tick.
+    """
+
+    def __init__(self, world: World) -> None:
+        self._world = world
+        self.paths: dict[str, list[tuple[float, float, float]]] = {}
+
+    def on_tick(self, decision: Decision, run: Any) -> None:
+        """Keep each vehicle's position at the tick's time."""
+        now = decision.time_s
+        for v in self._world.vehicles:
+            self.paths.setdefault(v.name, []).append((now, v.x_m, v.y_m))
+
+
+def target_report(name: str, track: Track, truth: Sequence[tuple[float, float, float]]
+                  ) -> TargetReport:
+    """``track``'s report at the end of a run, scored against ``truth`` when there is one.
+
+    Each kind's data is estimated from the longest stop of the target during it (the seed's
+    stationary model), or, if it never stood still, from its longest episode (the moving
+    model, at the episode's end). ``truth`` is the target's true path, ``(time_s, x_m, y_m)``
+    at every planner tick; empty for vehicles seen by real cameras, whose errors are None.
+    """
+    from alligatr.estimation import estimate_moving, estimate_stationary
+
+    estimates: dict[str, tuple[float, float, float] | None] = {}
+    errors: dict[str, float | None] = {}
+    for kind in KINDS:
+        estimates[kind], errors[kind] = None, None
+        where, episode = longest_stop(track.collected[kind], truth)
+        if episode:  # data taken while the target stood still: the seed's model
+            est = estimate_stationary(episode, solver="irls")
+            at = where
+        else:  # it never stood still: where it was at the end of the longest run
+            episode = longest_episode(track.collected[kind])
+            if not episode:
+                continue
+            est = estimate_moving(episode, solver="irls")
+            at = truth_at(truth, episode[-1].time_s)
+        if est is None:
+            continue
+        estimates[kind] = (est.x_m, est.y_m, est.two_drms_m)
+        if at is not None:  # no truth for vehicles seen by real cameras
+            errors[kind] = math.hypot(est.x_m - at[0], est.y_m - at[1])
+    return TargetReport(name, dict(track.data_s), estimates, errors,
+                        {k: len(track.collected[k]) for k in KINDS})
+
+
+#: Collected observations more than this far apart in time are separate episodes.
+EPISODE_GAP_S = 2.0
+#: Between two planner ticks a target that moved less than this was standing still.
+STILL_M = 1e-6
+
+
+def truth_at(truth: Sequence[tuple[float, float, float]], t: float
+              ) -> tuple[float, float] | None:
+    """The true position at the tick nearest ``t``."""
+    if not truth:
+        return None
+    i = bisect.bisect_left(truth, (t, -math.inf, -math.inf))
+    near = min((truth[k] for k in (i - 1, i) if 0 <= k < len(truth)),
+               key=lambda p: abs(p[0] - t))
+    return near[1], near[2]
+
+
+def longest_stop(observations: Sequence[Observation],
+                  truth: Sequence[tuple[float, float, float]]
+                  ) -> tuple[tuple[float, float] | None, list[Observation]]:
+    """The observations made during the target's longest stop, and where it stood.
+
+    A stop is a run of planner ticks over which the true position did not change; an
+    observation belongs to the stop whose ticks bracket its time.
+    """
+    stop_of: list[int] = []  # for each tick interval (i-1, i], its stop's number or -1
+    number, previous_still = -1, False
+    for k in range(1, len(truth)):
+        still = math.hypot(truth[k][1] - truth[k - 1][1],
+                           truth[k][2] - truth[k - 1][2]) < STILL_M
+        if still and not previous_still:
+            number += 1
+        stop_of.append(number if still else -1)
+        previous_still = still
+    groups: dict[int, list[Observation]] = {}
+    times = [p[0] for p in truth]
+    for o in observations:
+        k = bisect.bisect_left(times, o.time_s)
+        if 1 <= k < len(truth) and stop_of[k - 1] >= 0:
+            groups.setdefault(stop_of[k - 1], []).append(o)
+    if not groups:
+        return None, []
+    best = max(groups, key=lambda g: (len(groups[g]), -g))
+    obs = sorted(groups[best], key=lambda o: o.time_s)
+    return truth_at(truth, obs[0].time_s), obs
+
+
+def longest_episode(observations: Sequence[Observation]) -> list[Observation]:
+    """The longest run of observations without a gap of ``EPISODE_GAP_S``."""
+    best: list[Observation] = []
+    run: list[Observation] = []
+    for o in sorted(observations, key=lambda o: o.time_s):
+        if run and o.time_s - run[-1].time_s > EPISODE_GAP_S:
+            run = []
+        run.append(o)
+        if len(run) > len(best):
+            best = run
+    return best
