@@ -165,6 +165,15 @@ class VehicleError(AlligatrError):
     """A vehicle refused or failed a request; the message says what was asked and the answer."""
 
 
+class CalibrationError(AlligatrError, ValueError):
+    """A calibration could not be read, written or computed; the message says which and why.
+
+    Raised by :mod:`alligatr.perception.camera` (reading, writing and computing calibrations).
+    A ``ValueError`` too, as it has always been: a calibration whose values make no camera is
+    a bad value, and a caller may catch it as one.
+    """
+
+
 class CaptureError(AlligatrError):
     """A camera, video file, stream or pipeline would not open; the message says how to fix it."""
 

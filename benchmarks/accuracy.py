@@ -65,10 +65,10 @@ import numpy as np  # noqa: E402
 import numpy.typing as npt  # noqa: E402
 
 from alligatr.api import Detection, Observation, VehicleAttitude  # noqa: E402
-from alligatr.camera import PRESETS, CameraModel  # noqa: E402
-from alligatr.estimation import estimate_stationary  # noqa: E402
-from alligatr.localizers.aruco_scale import ArucoScaleLocalizer  # noqa: E402
-from alligatr.localizers.pinhole import PinholeLocalizer  # noqa: E402
+from alligatr.perception.camera import PRESETS, CameraModel  # noqa: E402
+from alligatr.perception.localizers.aruco_scale import ArucoScaleLocalizer  # noqa: E402
+from alligatr.perception.localizers.pinhole import PinholeLocalizer  # noqa: E402
+from alligatr.tracking import estimate_stationary  # noqa: E402
 
 FloatArray = npt.NDArray[np.float64]
 

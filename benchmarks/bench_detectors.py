@@ -22,9 +22,9 @@ import numpy as np
 from _timing import best_of
 
 from alligatr.api import Frame
-from alligatr.camera import CameraModel
-from alligatr.detectors.aruco import ArucoDetector
-from alligatr.detectors.blob import BlobDetector, area_limits_px
+from alligatr.perception.camera import CameraModel
+from alligatr.perception.detectors.aruco import ArucoDetector
+from alligatr.perception.detectors.blob import BlobDetector, area_limits_px
 from alligatr.sim.render import Renderer, camera_rotation
 from alligatr.sim.scene import alligatr_scene
 

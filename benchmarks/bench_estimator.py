@@ -37,7 +37,7 @@ from _timing import best_of  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 
 from alligatr.api import Observation  # noqa: E402
-from alligatr.estimation import (  # noqa: E402
+from alligatr.tracking import (  # noqa: E402
     DEFAULT_F_SCALE,
     WindowedEstimator,
     estimate_moving,
@@ -47,7 +47,7 @@ from alligatr.estimation import (  # noqa: E402
 SIZES = (15, 300, 1800)
 FPS = 30.0
 LOSS = "huber"
-TOLERANCE = 1e-12  # as alligatr.estimation passes to scipy
+TOLERANCE = 1e-12  # as alligatr.tracking.estimation passes to scipy
 
 
 def observations(n: int, seed: int, *, moving: bool) -> list[Observation]:

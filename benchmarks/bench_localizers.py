@@ -54,9 +54,9 @@ import numpy.typing as npt  # noqa: E402
 from _timing import best_of  # noqa: E402
 
 from alligatr.api import Detection, Observation, VehicleAttitude  # noqa: E402
-from alligatr.camera import PRESETS, CameraModel  # noqa: E402
-from alligatr.localizers.aruco_scale import ArucoScaleLocalizer  # noqa: E402
-from alligatr.localizers.pinhole import PinholeLocalizer  # noqa: E402
+from alligatr.perception.camera import PRESETS, CameraModel  # noqa: E402
+from alligatr.perception.localizers.aruco_scale import ArucoScaleLocalizer  # noqa: E402
+from alligatr.perception.localizers.pinhole import PinholeLocalizer  # noqa: E402
 
 FloatArray = npt.NDArray[np.float64]
 

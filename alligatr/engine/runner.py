@@ -51,13 +51,13 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 from alligatr.api import Detection, Frame, MotionContext, Observation, VehicleAttitude
-from alligatr.budgets import Budgets, format_s
+from alligatr.budgets import Budgets, Fault, call_timed, format_s, overruns_cut_short
 from alligatr.engine.core import Change, Decision, Engine, suspension
 from alligatr.errors import PluginError, VehicleError, describe_exception, plugins_fault
 from alligatr.mission.model import Mission, PluginRef
 from alligatr.operator import Inbox, Record, Request
+from alligatr.perception.pipeline import SensorPipeline
 from alligatr.registry import Registry
-from alligatr.sensing import Fault, SensorPipeline, call_timed, overruns_cut_short
 from alligatr.tracking import KINDS, Tracker
 
 __all__ = ["Overruns", "RunOptions", "RunResult", "SimulatedRun", "TargetReport"]
@@ -246,7 +246,7 @@ class SimulatedRun:
                  on_event: Callable[[str], None] | None = None,
                  on_operator: Callable[[Record], None] | None = None,
                  plugin_clock: Callable[[], float] = time.perf_counter) -> None:
-        from alligatr.camera import CameraModel
+        from alligatr.perception.camera import CameraModel
         from alligatr.sim.detections import DetectionsCamera
 
         self.mission = mission
@@ -606,7 +606,7 @@ class SimulatedRun:
         grabbed; a detector runs in its own thread on the newest frame, so a slow one skips
         frames instead of stalling the planner (:mod:`alligatr.capture`).
         """
-        from alligatr.capture import CaptureSource, DetectionWorker
+        from alligatr.perception.capture import CaptureSource, DetectionWorker
 
         for sensor, spec in self.options.sources.items():
             model = self.cameras[sensor]
@@ -949,7 +949,7 @@ class SimulatedRun:
                          {phase: dict(kinds) for phase, kinds in self._suspended.items()})
 
     def _target_report(self, name: str) -> TargetReport:
-        from alligatr.estimation import estimate_moving, estimate_stationary
+        from alligatr.tracking import estimate_moving, estimate_stationary
 
         track = self.tracker.tracks[name]
         truth = self._truth.get(name, [])

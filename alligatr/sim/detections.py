@@ -7,14 +7,15 @@ the :class:`~alligatr.api.Detection` objects the ``aruco`` and ``blob`` detector
 their noise, misses and false positives, so that the real localizers, tracker and engine all
 run on them.
 
-The projection is :mod:`alligatr.camera`'s, in pure Python floats: the camera-to-ENU rotation
-``body_to_enu(roll, pitch, yaw) @ mount`` (:meth:`~alligatr.camera.CameraModel.camera_to_enu`)
-built once per frame with :mod:`math`, then OpenCV's lens model (``k1, k2, p1, p2, k3`` and the
-rational and thin-prism terms, as :meth:`~alligatr.camera.CameraModel.project` applies them
-through ``cv2.projectPoints``). Pixels count from the top-left pixel's corner, as in
-:class:`~alligatr.api.Detection`. A frame costs about 1.5 us with no vehicle in view, and
-about 2 us more per blob and 4.5 us more per marker it reports (a third of which is building
-the :class:`~alligatr.api.Detection`).
+The projection is :mod:`alligatr.perception.camera`'s, in pure Python floats: the camera-to-ENU
+rotation ``body_to_enu(roll, pitch, yaw) @ mount``
+(:meth:`~alligatr.perception.camera.CameraModel.camera_to_enu`) built once per frame with
+:mod:`math`, then OpenCV's lens model (``k1, k2, p1, p2, k3`` and the rational and thin-prism terms,
+as :meth:`~alligatr.perception.camera.CameraModel.project` applies them through
+``cv2.projectPoints``). Pixels count from the top-left pixel's corner, as in
+:class:`~alligatr.api.Detection`. A frame costs about 1.5 us with no vehicle in view, and about 2 us
+more per blob and 4.5 us more per marker it reports (a third of which is building the
+:class:`~alligatr.api.Detection`).
 
 A vehicle is a flat body on the ground plane ``z = 0`` with its marker centred on its roof,
 the marker's top edge (OpenCV's corners 0 to 1) towards the vehicle's front, as
@@ -32,7 +33,7 @@ from collections.abc import Callable, Sequence
 from math import atan2, cos, log, sin, sqrt
 
 from alligatr.api import Detection
-from alligatr.camera import CameraModel
+from alligatr.perception.camera import CameraModel
 from alligatr.sim.world import GroundVehicle
 
 #: The confidence of a blob detection (markers have 1).
@@ -224,7 +225,7 @@ class DetectionsCamera:
         """The camera-to-ENU rotation ``camera.camera_to_enu(roll, pitch, yaw)``, row by row.
 
         ``body_to_enu`` (NED's aerospace sequence with the ENU yaw, see
-        :mod:`alligatr.camera`) times the mount's rotation, in Python floats.
+        :mod:`alligatr.perception.camera`) times the mount's rotation, in Python floats.
         """
         cr, sr = math.cos(roll_rad), math.sin(roll_rad)
         cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)

@@ -14,8 +14,8 @@ Conventions.
 - Pixels: :class:`alligatr.api.Detection`'s, counted from the top-left pixel's corner: pixel
   ``(i, j)`` (column, row) spans ``[i, i + 1) x [j, j + 1)`` and the image ``[0, W] x [0, H]``.
   ``K`` is read the same way (``cx = W / 2`` is the image's centre, as
-  :meth:`alligatr.camera.CameraModel.from_fov` makes it) and so is the ground truth. OpenCV's
-  functions (``cv2.aruco``, ``cv2.moments``, ``cv2.cornerSubPix``) count from the top-left
+  :meth:`alligatr.perception.camera.CameraModel.from_fov` makes it) and so is the ground truth.
+  OpenCV's functions (``cv2.aruco``, ``cv2.moments``, ``cv2.cornerSubPix``) count from the top-left
   pixel's centre instead: add 0.5 to their coordinates before comparing them with the truth.
   Inside this module everything is OpenCV's (``K`` shifted by half a pixel).
 - Lens: OpenCV's distortion model (``k1, k2, p1, p2, k3``) maps a pinhole (ideal) point to

@@ -12,10 +12,11 @@ import cv2
 import numpy as np
 import pytest
 
-from alligatr import capture
-from alligatr.capture import CaptureError, CaptureSource, DetectionWorker, has_gstreamer
-from alligatr.detectors.aruco import ArucoDetector
-from alligatr.sensing import Fault, SensorPipeline
+from alligatr.budgets import Fault
+from alligatr.perception import capture
+from alligatr.perception.capture import CaptureError, CaptureSource, DetectionWorker, has_gstreamer
+from alligatr.perception.detectors.aruco import ArucoDetector
+from alligatr.perception.pipeline import SensorPipeline
 
 FPS = 30.0
 BAR_FRAMES = 60

@@ -13,8 +13,8 @@ from alligatr.api import Detection, MotionContext, Setpoint
 from alligatr.clock import ManualClock
 from alligatr.engine.runner import Overruns, RunOptions, RunResult, SimulatedRun
 from alligatr.errors import Interrupted
-from alligatr.localizers import ArucoScaleLocalizer
 from alligatr.motions.builtin import Lawnmower
+from alligatr.perception.localizers import ArucoScaleLocalizer
 from alligatr.report import format_summary
 from alligatr.validation import load
 

@@ -12,7 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from alligatr.camera import (
+from alligatr.errors import Span
+from alligatr.mission.model import Sensor
+from alligatr.perception.camera import (
     PRESETS,
     CalibrationError,
     CameraModel,
@@ -22,8 +24,6 @@ from alligatr.camera import (
     calibrate,
     preset,
 )
-from alligatr.errors import Span
-from alligatr.mission.model import Sensor
 
 DEG = math.pi / 180.0
 BARREL = (-0.12, 0.03, 0.0005, -0.0004, -0.004)

@@ -12,8 +12,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from alligatr.api import VehicleAttitude
-from alligatr.camera import PRESETS, CameraModel
-from alligatr.localizers import ArucoScaleLocalizer, PinholeLocalizer
+from alligatr.perception.camera import PRESETS, CameraModel
+from alligatr.perception.localizers import ArucoScaleLocalizer, PinholeLocalizer
 from alligatr.sim.detections import BLOB_CONFIDENCE, DetectionsCamera
 from alligatr.sim.render import Renderer, camera_rotation
 from alligatr.sim.scene import Scene, Vehicle

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from alligatr.api import Detection, Detector, Frame
-from alligatr.camera import CameraModel
-from alligatr.detectors.aruco import ArucoDetector, marker_limits_px
-from alligatr.detectors.blob import BlobDetector, area_limits_px
+from alligatr.perception.camera import CameraModel
+from alligatr.perception.detectors.aruco import ArucoDetector, marker_limits_px
+from alligatr.perception.detectors.blob import BlobDetector, area_limits_px
 from alligatr.sim.render import Renderer, Rendering, camera_rotation
 from alligatr.sim.scene import Scene, alligatr_scene
 
@@ -240,8 +240,8 @@ def test_plugins_are_declared_and_light() -> None:
         assert isinstance(cls({}), Detector)
         assert cls.description
         assert cls.params_schema["type"] == "object"
-    code = ("import sys; from alligatr.detectors.blob import BlobDetector; "
-            "from alligatr.detectors.aruco import ArucoDetector; BlobDetector({}); "
+    code = ("import sys; from alligatr.perception.detectors.blob import BlobDetector; "
+            "from alligatr.perception.detectors.aruco import ArucoDetector; BlobDetector({}); "
             "ArucoDetector({}); print(sorted({'numpy', 'cv2'} & set(sys.modules)))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)

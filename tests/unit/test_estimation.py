@@ -1,4 +1,4 @@
-"""``alligatr.estimation``: robust batch and windowed least squares of a target's observations."""
+"""``alligatr.tracking.estimation``: robust batch and windowed least squares of observations."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from alligatr.api import Observation
-from alligatr.estimation import (
+from alligatr.tracking import (
     Estimate,
     WindowedEstimator,
     estimate_moving,

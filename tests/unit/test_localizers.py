@@ -11,10 +11,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from alligatr.api import Detection, Localizer, Observation, VehicleAttitude
-from alligatr.camera import PRESETS, CameraModel
 from alligatr.errors import Span
-from alligatr.localizers import ArucoScaleLocalizer, PinholeLocalizer
-from alligatr.localizers.ground import (
+from alligatr.mission.model import Sensor
+from alligatr.mission.schema import resolve_params
+from alligatr.perception.camera import PRESETS, CameraModel
+from alligatr.perception.localizers import ArucoScaleLocalizer, PinholeLocalizer
+from alligatr.perception.localizers.ground import (
     MAX_RANGE_RATIO,
     POSE_FIELDS,
     aruco_points,
@@ -25,8 +27,6 @@ from alligatr.localizers.ground import (
     rows_are_usable,
     seed_ground_point,
 )
-from alligatr.mission.model import Sensor
-from alligatr.mission.schema import resolve_params
 from alligatr.registry import Registry
 
 DEG = math.pi / 180.0

@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from alligatr.api import Detection, Frame, Observation, VehicleAttitude
-from alligatr.budgets import MIN_BUDGET_S, Budgets
-from alligatr.camera import PRESETS
+from alligatr.budgets import MIN_BUDGET_S, Budgets, Fault, overruns_cut_short
 from alligatr.clock import ManualClock
-from alligatr.detectors.aruco import ArucoDetector
-from alligatr.detectors.blob import BlobDetector, area_limits_px
 from alligatr.errors import Interrupted
-from alligatr.localizers import ArucoScaleLocalizer, PinholeLocalizer
-from alligatr.sensing import Fault, SensorPipeline, merge_detections, overruns_cut_short
+from alligatr.perception.camera import PRESETS
+from alligatr.perception.detectors.aruco import ArucoDetector
+from alligatr.perception.detectors.blob import BlobDetector, area_limits_px
+from alligatr.perception.localizers import ArucoScaleLocalizer, PinholeLocalizer
+from alligatr.perception.pipeline import SensorPipeline, merge_detections
 from alligatr.sim.render import Renderer, camera_rotation
 from alligatr.sim.scene import Scene, Vehicle, scatter_clutter
 

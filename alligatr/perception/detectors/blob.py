@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 from alligatr.api import Detection, Frame
-from alligatr.detectors._common import Window, clip_windows, usable_image
+from alligatr.perception.detectors.windows import Window, clip_windows, usable_image
 
 _FRACTION = {"x-quantity": "number", "x-min": 0.0, "x-max": 1.0}
 
@@ -332,7 +332,7 @@ def area_limits_px(camera: Any, altitude_band_m: tuple[float, float],
     both ends (blur, pixelation, a vehicle's roof standing above the ground).
 
     Args:
-        camera: A :class:`~alligatr.camera.CameraModel` (``fx``, ``fy``).
+        camera: A :class:`~alligatr.perception.camera.CameraModel` (``fx``, ``fy``).
         altitude_band_m: The lowest and highest camera height above the ground.
         body_size_m: The body's length and width.
         margin: Divides the smallest area and multiplies the largest.

@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from alligatr.api import Detection, Frame
-from alligatr.detectors._common import Window, clip_windows, usable_image
+from alligatr.perception.detectors.windows import Window, clip_windows, usable_image
 
 if TYPE_CHECKING:
     import cv2
@@ -224,7 +224,7 @@ def marker_limits_px(camera: Any, altitude_band_m: tuple[float, float], marker_s
     ``cos(max_tilt_rad)^2``. ``margin`` widens both ends.
 
     Args:
-        camera: A :class:`~alligatr.camera.CameraModel` (``fx``, ``fy``).
+        camera: A :class:`~alligatr.perception.camera.CameraModel` (``fx``, ``fy``).
         altitude_band_m: The lowest and highest camera height above the ground.
         marker_side_m: The marker's black square's side.
         margin: Divides the smallest side and multiplies the largest.

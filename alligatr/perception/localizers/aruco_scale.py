@@ -6,19 +6,19 @@ from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 from alligatr.api import Detection, Observation, VehicleAttitude
-from alligatr.localizers.pinhole import PIXEL_SIGMA_PROPERTY
+from alligatr.perception.localizers.pinhole import PIXEL_SIGMA_PROPERTY
 
 
 class ArucoScaleLocalizer:
     """Places markers on the ground at the range their apparent size implies.
 
-    Seed equations 5 to 7 and 10 and 11, with the full camera model and attitude in place of
-    the small-angle scale ``s = L / dl_avg``: the four corners of ``detection.corners_px`` are
-    undistorted and their rays rotated to ENU; the mean of the marker's four sides, per metre
-    of height, against the known ``marker_size`` gives the height of the marker's plane below
-    the camera, and the marker's centre is the mean of its corners on that plane
-    (:func:`alligatr.localizers.ground.aruco_points`). A biased altimeter therefore does not
-    bias the point; ``pose.altitude_m`` is not read, and neither is ``altitude_sigma_m``.
+    Seed equations 5 to 7 and 10 and 11, with the full camera model and attitude in place of the
+    small-angle scale ``s = L / dl_avg``: the four corners of ``detection.corners_px`` are
+    undistorted and their rays rotated to ENU; the mean of the marker's four sides, per metre of
+    height, against the known ``marker_size`` gives the height of the marker's plane below the
+    camera, and the marker's centre is the mean of its corners on that plane
+    (:func:`alligatr.perception.localizers.ground.aruco_points`). A biased altimeter therefore does
+    not bias the point; ``pose.altitude_m`` is not read, and neither is ``altitude_sigma_m``.
 
     Detections without four finite corners are dropped, as are markers whose rays do not point
     down or meet the ground farther than ten heights away; a pose whose position or attitude
@@ -56,7 +56,7 @@ class ArucoScaleLocalizer:
         """True for a detection with a marker's four corners: the ones this can place.
 
         A sensor with several localizers gives each detection to the first that accepts it
-        (:class:`~alligatr.sensing.SensorPipeline`).
+        (:class:`~alligatr.perception.pipeline.SensorPipeline`).
         """
         corners = detection.corners_px
         return corners is not None and len(corners) == 4
@@ -70,7 +70,7 @@ class ArucoScaleLocalizer:
         Args:
             detections: The frame's detections; only those with four corners are used.
             pose: The drone at the frame's time.
-            camera: A :class:`~alligatr.camera.CameraModel`, a mission's
+            camera: A :class:`~alligatr.perception.camera.CameraModel`, a mission's
                 :class:`~alligatr.mission.model.Sensor` or a preset's name.
 
         Raises:
@@ -79,7 +79,7 @@ class ArucoScaleLocalizer:
         """
         if not detections:
             return []
-        from alligatr.localizers.ground import locate_aruco
+        from alligatr.perception.localizers.ground import locate_aruco
 
         return locate_aruco(detections, pose, camera, self.marker_size_m,
                             self.pixel_sigma_px, self.name)
@@ -99,7 +99,7 @@ class ArucoScaleLocalizer:
         """
         if not any(len(detections) for detections, _ in frames):
             return [[] for _ in frames]
-        from alligatr.localizers.ground import locate_aruco_frames
+        from alligatr.perception.localizers.ground import locate_aruco_frames
 
         return locate_aruco_frames(frames, camera, self.marker_size_m, self.pixel_sigma_px,
                                    self.name)

@@ -15,20 +15,20 @@ PIXEL_SIGMA_PROPERTY: Mapping[str, Any] = {
 class PinholeLocalizer:
     """Exact ray and ground-plane intersection with the full attitude.
 
-    For each detection: undistort its centroid, form the ray in the camera frame, rotate it
-    by the mount and by the body's roll, pitch and yaw, and intersect it with the ground
-    plane ``z = 0`` from the drone's (x, y) at ``pose.altitude_m``
-    (:func:`alligatr.localizers.ground.pinhole_points`). Rays that do not point down, or that
-    meet the ground farther than ten heights away, are dropped, as are detections with pixels
-    that are not finite; a pose that is not finite or has no height above the ground places
-    nothing. Each observation's covariance propagates ``pixel_sigma`` on the centroid,
+    For each detection: undistort its centroid, form the ray in the camera frame, rotate it by the
+    mount and by the body's roll, pitch and yaw, and intersect it with the ground plane ``z = 0``
+    from the drone's (x, y) at ``pose.altitude_m``
+    (:func:`alligatr.perception.localizers.ground.pinhole_points`). Rays that do not point down, or
+    that meet the ground farther than ten heights away, are dropped, as are detections with pixels
+    that are not finite; a pose that is not finite or has no height above the ground places nothing.
+    Each observation's covariance propagates ``pixel_sigma`` on the centroid,
     ``pose.altitude_sigma_m`` and ``pose.attitude_sigma_rad`` (on each of roll, pitch and yaw)
     through the intersection's Jacobian.
 
     :meth:`locate_frames` does the same for many frames, each with its own pose, in one pass.
 
     Unlike the seed's equations 12 and 13, which add roll and pitch to the pointing angles
-    one axis at a time (:func:`~alligatr.localizers.ground.seed_ground_point`), this stays
+    one axis at a time (:func:`~alligatr.perception.localizers.rays.seed_ground_point`), this stays
     exact at an orbit's bank angle and at the image's corners.
 
     Args:
@@ -57,7 +57,7 @@ class PinholeLocalizer:
         Args:
             detections: The frame's detections.
             pose: The drone at the frame's time.
-            camera: A :class:`~alligatr.camera.CameraModel`, a mission's
+            camera: A :class:`~alligatr.perception.camera.CameraModel`, a mission's
                 :class:`~alligatr.mission.model.Sensor` or a preset's name.
 
         Raises:
@@ -66,7 +66,7 @@ class PinholeLocalizer:
         """
         if not detections:
             return []
-        from alligatr.localizers.ground import locate_pinhole
+        from alligatr.perception.localizers.ground import locate_pinhole
 
         return locate_pinhole(detections, pose, camera, self.pixel_sigma_px, self.name)
 
@@ -86,6 +86,6 @@ class PinholeLocalizer:
         """
         if not any(len(detections) for detections, _ in frames):
             return [[] for _ in frames]
-        from alligatr.localizers.ground import locate_pinhole_frames
+        from alligatr.perception.localizers.ground import locate_pinhole_frames
 
         return locate_pinhole_frames(frames, camera, self.pixel_sigma_px, self.name)

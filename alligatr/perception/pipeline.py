@@ -14,14 +14,14 @@ rendered frame and a real ``VideoCapture``:
    per localizer per frame.
 
 Plugin failures are sensor failures, not crashes: a detector or localizer that raises (even
-``SystemExit`` or ``KeyboardInterrupt``; only the run's own interrupt gets through, so Ctrl-C
-still stops a run: :func:`alligatr.errors.plugins_fault`), or that
-returns something that is not a list of detections or observations, or values that are not
-finite, costs that output (the plugin's good detections or observations are kept) and is
-reported as a :class:`Fault` with the plugin's name; the other plugins still run. Every call
-is timed on the pipeline's clock: one that took longer than its budget
-(:class:`~alligatr.budgets.Budgets`: a planner tick) is a fault too, an overrun, and what it
-returned is kept. The pipeline holds no mutable state, so one may serve worker threads.
+``SystemExit`` or ``KeyboardInterrupt``; only the run's own interrupt gets through, so Ctrl-C still
+stops a run: :func:`alligatr.errors.plugins_fault`), or that returns something that is not a list of
+detections or observations, or values that are not finite, costs that output (the plugin's good
+detections or observations are kept) and is reported as a :class:`~alligatr.budgets.Fault` with the
+plugin's name; the other plugins still run. Every call is timed on the pipeline's clock: one that
+took longer than its budget (:class:`~alligatr.budgets.Budgets`: a planner tick) is a fault too, an
+overrun, and what it returned is kept. The pipeline holds no mutable state, so one may serve worker
+threads.
 """
 
 from __future__ import annotations
@@ -33,86 +33,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from alligatr.api import Detection, Frame, Observation, VehicleAttitude
-from alligatr.budgets import Budgets, format_s
-from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception, plugins_fault
+from alligatr.budgets import Budgets, Fault, call_timed
+from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception
 
-__all__ = ["Fault", "SensorPipeline", "SensorResult", "call_timed", "merge_detections",
-           "overruns_cut_short"]
+__all__ = ["SensorPipeline", "SensorResult", "merge_detections"]
 
 _FAILED: Any = object()  # what a contained call gave when it raised
-
-
-@dataclass(frozen=True)
-class Fault:
-    """A plugin that failed on one frame, or one of its calls that overran its budget.
-
-    Attributes:
-        plugin: The plugin's name, as the mission names it.
-        stage: ``"detect"`` or ``"locate"``; for an overrun, the call that overran
-            (``detect``, ``locate``, ``locate_frames``, ``accepts``; a motion's ``start``,
-            ``step``, ``stop``).
-        message: What went wrong, one line.
-        time_s: The frame's time.
-        took_s: An overrun's duration, wall seconds; None for any other fault.
-        budget_s: The budget it overran, wall seconds; None for any other fault.
-    """
-
-    plugin: str
-    stage: str
-    message: str
-    time_s: float
-    took_s: float | None = None
-    budget_s: float | None = None
-
-    @property
-    def overran(self) -> bool:
-        """One of the plugin's calls took longer than its budget (returned, or cut short)."""
-        return self.took_s is not None
-
-    @classmethod
-    def overrun(cls, plugin: str, stage: str, time_s: float, took_s: float, budget_s: float,
-                *, interrupted: bool = False) -> Fault:
-        """``plugin``'s call ``stage`` took ``took_s``, over its ``budget_s``.
-
-        ``interrupted``: the run's own interrupt cut the call short after ``took_s``.
-        """
-        took = (f"ran {format_s(took_s)} s until the run was interrupted" if interrupted
-                else f"took {format_s(took_s)} s")
-        return cls(plugin, stage, f"{took}, over its {budget_s:g} s budget", time_s, took_s,
-                   budget_s)
-
-
-def call_timed(clock: Callable[[], float], budget_s: float, plugin: str, call: str,
-               time_s: float, function: Callable[..., Any], *args: Any
-               ) -> tuple[Any, BaseException | None, Fault | None]:
-    """``function(*args)``, a call into ``plugin``, timed on ``clock`` against ``budget_s``.
-
-    Returns its result (None if it raised), what it raised (the plugin's fault, to contain),
-    and its overrun, if it took longer than ``budget_s``. The run's own interrupt
-    (:func:`~alligatr.errors.plugins_fault`) goes through, carrying the overrun of a call it
-    cut short past its budget for the run to count (:func:`overruns_cut_short`).
-    """
-    began = clock()
-    try:
-        result, error = function(*args), None
-    except BaseException as exc:
-        if not plugins_fault(exc):
-            ran_s = clock() - began
-            if ran_s > budget_s:
-                exc._alligatr_cut_short = [  # type: ignore[attr-defined]
-                    *overruns_cut_short(exc),
-                    Fault.overrun(plugin, call, time_s, ran_s, budget_s, interrupted=True)]
-            raise
-        result, error = None, exc
-    took_s = clock() - began
-    overrun = (Fault.overrun(plugin, call, time_s, took_s, budget_s) if took_s > budget_s
-               else None)
-    return result, error, overrun
-
-
-def overruns_cut_short(exc: BaseException) -> list[Fault]:
-    """The overruns of the plugin calls that the run's own interrupt ``exc`` cut short."""
-    return list(getattr(exc, "_alligatr_cut_short", ()))
 
 
 @dataclass(frozen=True)
@@ -206,8 +132,8 @@ class SensorPipeline:
 
     Args:
         sensor: The sensor's name (the frames' and detections' ``sensor``).
-        camera: Its :class:`~alligatr.camera.CameraModel` (or anything the localizers take as
-            a camera).
+        camera: Its :class:`~alligatr.perception.camera.CameraModel` (or anything the
+            localizers take as a camera).
         detectors: ``(name, plugin)`` pairs in the mission's order.
         localizers: ``(name, plugin)`` pairs in the mission's order.
         budgets: How long each call may take (the run gives its planner's tick).

@@ -41,8 +41,8 @@ from typing import TYPE_CHECKING, Literal, cast
 import cv2
 
 from alligatr.api import Detection, Frame
+from alligatr.budgets import Fault
 from alligatr.errors import FAULT_TEXT_LIMIT, CaptureError, describe_exception, plugins_fault
-from alligatr.sensing import Fault
 
 if TYPE_CHECKING:
     import numpy as np

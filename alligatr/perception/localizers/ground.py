@@ -1,15 +1,15 @@
 """The localizers' mathematics: rays from pixels to the ground plane, and their covariance.
 
-Vectorized with numpy over every detection of a frame, or of many frames at once: the pose
-is either one :class:`~alligatr.api.VehicleAttitude` for all the rows or a *pose table*, one
-row of :data:`POSE_FIELDS` per pixel or marker (:func:`pose_table`), so that the frames of a
-planner tick, each with its own pose, are placed in one pass
-(:func:`locate_pinhole_frames`, :func:`locate_aruco_frames`). The arithmetic is elementwise
-row by row, so a row comes out the same whatever else is in the batch. The plugin classes in
-:mod:`alligatr.localizers.pinhole` and :mod:`alligatr.localizers.aruco_scale` import this
-module only when they locate, so that ``validate`` can build them without numpy.
+Vectorized with numpy over every detection of a frame, or of many frames at once: the pose is either
+one :class:`~alligatr.api.VehicleAttitude` for all the rows or a *pose table*, one row of
+:data:`POSE_FIELDS` per pixel or marker (:func:`pose_table`), so that the frames of a planner tick,
+each with its own pose, are placed in one pass (:func:`locate_pinhole_frames`,
+:func:`locate_aruco_frames`). The arithmetic is elementwise row by row, so a row comes out the same
+whatever else is in the batch. The plugin classes in :mod:`alligatr.perception.localizers.pinhole`
+and :mod:`alligatr.perception.localizers.aruco_scale` import this module only when they locate, so
+that ``validate`` can build them without numpy.
 
-Frames are those of :mod:`alligatr.camera`: pixels -> normalized image coordinates (after
+Frames are those of :mod:`alligatr.perception.camera`: pixels -> normalized image coordinates (after
 undistortion) -> the camera frame (OpenCV: x along ``u``, y along ``v``, z out of the lens) ->
 the body's FRD frame (through the mount) -> ENU (through roll, pitch and yaw). A ray's
 direction ``d`` in ENU meets the ground plane ``z = 0`` from the camera at height ``h`` at
@@ -35,7 +35,7 @@ import numpy as np
 import numpy.typing as npt
 
 from alligatr.api import Detection, Observation, VehicleAttitude
-from alligatr.camera import CameraModel, as_camera, body_to_enu_columns
+from alligatr.perception.camera import CameraModel, as_camera, body_to_enu_columns
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -111,12 +111,12 @@ def _rays(pix: FloatArray, angles: FloatArray,
     ``dg = (dd_xy + g dd_z) / n``; the five ``dd`` are
 
     - for ``u`` and ``v``, ``R[:, :2] J`` with ``J = d (x_n, y_n) / d (u, v)`` (``K^-1`` for
-      an ideal pinhole, :meth:`~alligatr.camera.CameraModel.undistortion_jacobian` for a
+      an ideal pinhole, :meth:`~alligatr.perception.camera.CameraModel.undistortion_jacobian` for a
       lens);
-    - for an attitude angle, which turns the ray about an axis ``w`` fixed in ENU, ``w x d``:
-      roll turns it about the body's x (the first column of
-      :func:`~alligatr.camera.body_to_enu`), pitch about ``(cos h, -sin h, 0)`` with ``h =
-      pi/2 - yaw`` the NED heading (the body's y before it rolls), yaw about up.
+    - for an attitude angle, which turns the ray about an axis ``w`` fixed in ENU, ``w x d``: roll
+      turns it about the body's x (the first column of
+      :func:`~alligatr.perception.camera.body_to_enu`), pitch about ``(cos h, -sin h, 0)`` with ``h
+      = pi/2 - yaw`` the NED heading (the body's y before it rolls), yaw about up.
 
     These are exact, to rounding. The central differences they replaced (0.05 px, 1e-5 rad)
     were off by up to about 1e-8, relative, towards :data:`MAX_RANGE_RATIO` (truncation).
@@ -210,8 +210,8 @@ def ground_offsets(pixels_px: npt.ArrayLike, roll_rad: npt.ArrayLike, pitch_rad:
                    yaw_rad: npt.ArrayLike, camera: CameraModel) -> GroundOffsets:
     """Exact ray-ground offsets of pixels and their Jacobians, vectorized.
 
-    The full rotation is used (mount, then roll, pitch and yaw; :mod:`alligatr.camera`), and
-    the pixel is undistorted with the camera's model first. The Jacobians are analytic
+    The full rotation is used (mount, then roll, pitch and yaw; :mod:`alligatr.perception.camera`),
+    and the pixel is undistorted with the camera's model first. The Jacobians are analytic
     (:func:`_rays`).
 
     Args:

@@ -16,7 +16,7 @@ The tracker sits between the localizers and the engine (``docs/architecture.md``
 - **The smoother.** A track's position is the closed-form weighted mean of its observations
   of the last ``window_s`` (the seed's computer-vision smoother: 15 frames at 30 fps), each
   weighted by the inverse of its covariance, with one pass that drops the observations outside
-  the gate of the first mean: the linear-loss solution of :mod:`alligatr.estimation`'s
+  the gate of the first mean: the linear-loss solution of :mod:`alligatr.tracking.estimation`'s
   stationary model, in plain Python, because it runs for every target on every planner tick.
 - **Motion.** Speed is the slope of a weighted straight-line fit to the last ``speed_window_s``
   of observations (of markers only, when there are enough of them), made only on at least six

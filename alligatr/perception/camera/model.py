@@ -46,7 +46,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from alligatr.errors import AlligatrError
+from alligatr.errors import CalibrationError
 
 if TYPE_CHECKING:
     from alligatr.mission.model import Sensor
@@ -63,10 +63,6 @@ _DISTORTION_LENGTHS = (4, 5, 8, 12, 14)
 # error towards a wide lens's corners; iterate to convergence instead (the eps is a reprojection
 # error in pixels). 1e-10 px is far below any detector's noise and keeps round trips exact.
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
-
-
-class CalibrationError(AlligatrError, ValueError):
-    """A calibration could not be read, written or computed; the message says which and why."""
 
 
 def _opencv_message(exc: BaseException, limit: int = 200) -> str:

@@ -1,9 +1,9 @@
 """Detector plugins (entry-point group ``alligatr.detectors``): pixels to detections.
 
-- ``blob`` (:class:`~alligatr.detectors.blob.BlobDetector`): the ground vehicles by colour and
-  shape, no identity.
-- ``aruco`` (:class:`~alligatr.detectors.aruco.ArucoDetector`): ArUco markers with their ids,
-  corners and heading.
+- ``blob`` (:class:`~alligatr.perception.detectors.blob.BlobDetector`): the ground vehicles by
+  colour and shape, no identity.
+- ``aruco`` (:class:`~alligatr.perception.detectors.aruco.ArucoDetector`): ArUco markers with their
+  ids, corners and heading.
 
 Importing this package or a plugin class imports neither numpy nor OpenCV (``validate`` builds
 plugins offline); they are imported on the first ``detect``. Coordinates are
@@ -13,6 +13,6 @@ centre-origin results are shifted by half a pixel.
 
 from __future__ import annotations
 
-from alligatr.detectors._common import Window
+from alligatr.perception.detectors.windows import Window
 
 __all__ = ["Window"]
