@@ -1,14 +1,10 @@
 """Perception: a camera's frames to detections in pixels, and detections to points on the ground.
 
-- :mod:`alligatr.perception.camera`: the camera model (intrinsics, lens distortion, mount), the
-  frames a pixel goes through, the preset cameras and checkerboard calibration.
-- :mod:`alligatr.perception.capture`: real cameras (OpenCV captures) read in worker threads,
-  newest frame only, and the detection worker that runs a sensor's detectors on them.
-- :mod:`alligatr.perception.pipeline`: one sensor's detectors and localizers run on a frame,
-  their failures contained (:class:`~alligatr.perception.pipeline.SensorPipeline`).
-- :mod:`alligatr.perception.detectors`: the built-in detector plugins (``blob``, ``aruco``).
-- :mod:`alligatr.perception.localizers`: the built-in localizer plugins (``pinhole``,
-  ``aruco_scale``) and their ray geometry.
+- :mod:`~alligatr.perception.camera`: the camera model, its frames, presets and calibration.
+- :mod:`~alligatr.perception.capture`: real cameras read in threads, and their detection worker.
+- :mod:`~alligatr.perception.pipeline`: one sensor's detectors and localizers run on a frame.
+- :mod:`~alligatr.perception.detectors`: the built-in detectors (``blob``, ``aruco``).
+- :mod:`~alligatr.perception.localizers`: the built-in localizers (``pinhole``, ``aruco_scale``).
 
 What comes after (observations into tracks and estimates) is :mod:`alligatr.tracking`; the
 budget a plugin's call is timed against is :mod:`alligatr.budgets`. Names are imported on first

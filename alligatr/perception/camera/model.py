@@ -1,45 +1,19 @@
-"""The camera model: intrinsics, lens distortion, the mount, and the frames a pixel goes through.
+"""The camera model: a pinhole with OpenCV's lens distortion, on a mount on the drone.
 
-Frames and conventions (fixed across alligatr; the localizers, the renderer and the mock
-camera all use these):
-
-- **Pixels** follow OpenCV: ``u`` to the right along the image's x-axis, ``v`` down. The
-  principal point of :meth:`CameraModel.from_fov` is the image's centre ``(w/2, h/2)`` (the
-  seed's equations 1 and 2 with ``c_x = w/2``), as :class:`~alligatr.api.Detection` counts
-  from the top-left pixel's corner.
-- **Camera**: OpenCV's frame, x along ``u``, y along ``v``, z out of the lens. Normalized image
-  coordinates are ``(x/z, y/z)`` of a point in this frame, after undistortion.
-- **Mount**: both cameras point straight down with the image's x-axis along the body's x-axis,
-  so with no mount rotation the camera frame *is* the body's FRD frame (x forward = ``u``,
-  y right = ``v``, z down = the optical axis). ``mount_rad`` (from
-  :attr:`alligatr.mission.model.Sensor.mount_rad`) is a roll, pitch and yaw of the camera
-  relative to that, composed like the body's attitude (yaw, then pitch, then roll): a positive
-  mount pitch tilts the optical axis forward, as a nose-up pitch of the whole drone would.
-- **Body**: FRD (x forward, y right, z down). Roll and pitch are aerospace: positive roll puts
-  the right wing down, positive pitch the nose up. Yaw is ENU: the heading of body x from
-  east, counter-clockwise (as :class:`~alligatr.api.VehicleAttitude` has it).
-- **World**: the field frame, ENU (x east, y north, z up), ground plane ``z = 0``.
-
-The body-to-ENU rotation goes through NED, where the aerospace sequence is defined:
-``R_enu_body = T @ Rz(pi/2 - yaw) @ Ry(pitch) @ Rx(roll)`` with ``T`` swapping north and east
-and flipping down to up (an ENU yaw from east, counter-clockwise, is a NED heading from north,
-clockwise, of ``pi/2 - yaw``). Check: level with yaw 0 the nose points east and the right wing
-south, so a pixel right of the principal point (body x) lands east of the drone and a pixel
-below it (body y) lands south.
-
-This module imports numpy and OpenCV; the mission layer never imports it (``validate`` and
-``graph`` do not touch pixels).
+The frames a pixel goes through are :mod:`alligatr.perception.camera`'s: :class:`CameraModel`
+takes pixels to normalized rays in the camera frame (:meth:`~CameraModel.undistort`) and back
+(:meth:`~CameraModel.project`), and its mount and a body attitude to ENU
+(:meth:`~CameraModel.camera_to_enu`). It reads and writes OpenCV's calibration files; the
+presets and checkerboard calibration are their own modules beside this one.
 """
 
 from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
-from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import cv2
@@ -47,6 +21,7 @@ import numpy as np
 import numpy.typing as npt
 
 from alligatr.errors import CalibrationError
+from alligatr.perception.camera.rotations import body_to_enu, rotation_zyx
 
 if TYPE_CHECKING:
     from alligatr.mission.model import Sensor
@@ -70,115 +45,6 @@ def _opencv_message(exc: BaseException, limit: int = 200) -> str:
     inner = exc.__cause__ or exc.__context__ if isinstance(exc, SystemError) else None
     text = " ".join(str(inner or exc).split())
     return text if len(text) <= limit else text[:limit - 3] + "..."
-
-
-# --- rotations -----------------------------------------------------------------------------
-
-
-def _trig(angles: FloatArray, shape: tuple[int, ...]) -> FloatArray:
-    """``4 x 3 x shape``: the sines, cosines, minus the sines and minus the cosines of angles.
-
-    ``angles`` is ``3 x ...`` (roll, pitch, heading), broadcasting to ``shape``. So laid out,
-    the negated factors that :func:`_rotation_columns` multiplies by are one slice.
-    """
-    trig = np.empty((4, 3, *shape))
-    np.sin(angles, out=trig[0])
-    np.cos(angles, out=trig[1])
-    np.negative(trig[:2], out=trig[2:])
-    return trig
-
-
-def _rotation_columns(trig: FloatArray, out: FloatArray, enu: bool) -> None:
-    """``Rz(heading) @ Ry(pitch) @ Rx(roll)`` from :func:`_trig`, column by column.
-
-    ``out[j, i]`` (``3 x 3 x ...``, perhaps a view) gets the entry ``R[i, j]``: entry by entry
-    the products and sums of :func:`rotation_zyx`'s formulas, in the same order (so the same
-    to the bit: a product by a negated factor is the negated product, exactly), two rows per
-    array operation. ``enu``: the entries of ``T @ R`` instead (the module docstring's
-    NED-to-ENU ``T``: the first two rows swapped and the third negated).
-    """
-    cp, sr, cr = trig[1, 1], trig[0, 0], trig[1, 0]
-    # q: the heading's pair in the first two rows' pitch terms; b: in their roll terms.
-    if enu:  # q = (sin h, cos h), b = (cos h, -sin h); the third row (sp, -cp sr, -cp cr)
-        q, b, corner, third = trig[0:2, 2], trig[1:3, 2], trig[0, 1], trig[2:, 0]
-    else:    # q = (cos h, sin h), b = (-sin h, cos h); the third row (-sp, cp sr, cp cr)
-        q, b, corner, third = trig[1::-1, 2], trig[2:0:-1, 2], trig[2, 1], trig[:2, 0]
-    np.multiply(q, cp, out=out[0, :2])
-    out[0, 2] = corner
-    qs = q * trig[0, 1]
-    # Columns 1 and 2 of the first two rows: (q sp) sr + b cr and (q sp) cr - b sr.
-    np.multiply(qs, sr, out=out[1, :2])
-    out[1, :2] += b * cr
-    np.multiply(qs, cr, out=out[2, :2])
-    out[2, :2] += b * trig[2, 0]
-    np.multiply(third, cp, out=out[1:, 2])
-
-
-def _rotation(roll_rad: Any, pitch_rad: Any, yaw_rad: Any, enu: bool) -> FloatArray:
-    """:func:`rotation_zyx` (``enu``: :func:`body_to_enu`), ``broadcast x 3 x 3``."""
-    r, p, y = (np.asarray(roll_rad, dtype=np.float64), np.asarray(pitch_rad, dtype=np.float64),
-               np.asarray(yaw_rad, dtype=np.float64))
-    shape = np.broadcast_shapes(r.shape, p.shape, y.shape)
-    angles = np.empty((3, *shape))
-    angles[0], angles[1], angles[2] = r, p, np.pi / 2.0 - y if enu else y
-    out: FloatArray = np.empty((*shape, 3, 3))
-    nd = len(shape)
-    _rotation_columns(_trig(angles, shape), out.transpose(nd + 1, nd, *range(nd)), enu)
-    return out
-
-
-def rotation_zyx(roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> FloatArray:
-    """``Rz(yaw) @ Ry(pitch) @ Rx(roll)``: the aerospace sequence, broadcast over arrays.
-
-    Each argument is a float or an array; the result has shape ``broadcast + (3, 3)``. The
-    rotation takes vectors from the rotated frame to the reference frame::
-
-        [[cy cp, cy sp sr - sy cr, cy sp cr + sy sr],
-         [sy cp, sy sp sr + cy cr, sy sp cr - cy sr],
-         [-sp,   cp sr,            cp cr           ]]
-    """
-    return _rotation(roll_rad, pitch_rad, yaw_rad, enu=False)
-
-
-def body_to_enu(roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> FloatArray:
-    """The rotation from the body's FRD frame to the field's ENU frame, broadcast over arrays.
-
-    Args:
-        roll_rad: Aerospace roll (positive: right wing down).
-        pitch_rad: Aerospace pitch (positive: nose up).
-        yaw_rad: Heading of body x from east, counter-clockwise (ENU yaw).
-
-    Returns:
-        ``R`` with ``v_enu = R @ v_body``; shape ``broadcast + (3, 3)``: ``T @ rotation_zyx(roll,
-        pitch, pi/2 - yaw)`` with ``T`` the module docstring's, whose rows it permutes and
-        negates (exactly).
-    """
-    return _rotation(roll_rad, pitch_rad, yaw_rad, enu=True)
-
-
-def body_to_enu_columns(angles_rad: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """:func:`body_to_enu` column by column, and what it is built from; for vectorized code.
-
-    Args:
-        angles_rad: ``3 x ...``: roll, pitch and yaw.
-
-    Returns:
-        ``3 x 3 x ...``, C-contiguous, whose ``[j, i]`` is the array of the entries ``R[i,
-        j]`` (the same numbers as :func:`body_to_enu`'s); and ``4 x 3 x ...``: the sines, the
-        cosines, minus the sines and minus the cosines of roll, pitch and the NED heading
-        ``pi/2 - yaw``.
-    """
-    shape = angles_rad.shape[1:]
-    angles = np.empty((3, *shape))
-    angles[:2] = angles_rad[:2]
-    np.subtract(np.pi / 2.0, angles_rad[2], out=angles[2, ...])
-    trig = _trig(angles, shape)
-    out: FloatArray = np.empty((3, 3, *shape))
-    _rotation_columns(trig, out, enu=True)
-    return out, trig
-
-
-# --- the model ------------------------------------------------------------------------------
 
 
 def _as_matrix3(value: Any) -> Matrix3:
@@ -205,7 +71,7 @@ class CameraModel:
             accepted too, as OpenCV writes them); all zero for an ideal pinhole.
         name: What the camera is (a preset's name, a file's).
         mount_rad: (roll, pitch, yaw) of the camera relative to pointing straight down with
-            the image's x-axis along the body's x-axis (see the module docstring).
+            the image's x-axis along the body's x-axis (see :mod:`alligatr.perception.camera`).
     """
 
     width_px: int
@@ -421,8 +287,8 @@ class CameraModel:
     def camera_to_enu(self, roll_rad: Any, pitch_rad: Any, yaw_rad: Any) -> FloatArray:
         """The rotation from this camera's frame to ENU for a body attitude, broadcast.
 
-        ``body_to_enu(roll, pitch, yaw) @ mount_rotation``; see the module docstring. (Without
-        a mount, ``body_to_enu``'s: multiplying by the identity would change nothing.)
+        ``body_to_enu(roll, pitch, yaw) @ mount_rotation``; see :mod:`alligatr.perception.camera`.
+        (Without a mount, ``body_to_enu``'s: multiplying by the identity would change nothing.)
         """
         out: FloatArray = body_to_enu(roll_rad, pitch_rad, yaw_rad)
         if self.mount_rad != (0.0, 0.0, 0.0):
@@ -573,152 +439,4 @@ class CameraModel:
         return out
 
 
-# --- presets ----------------------------------------------------------------------------------
-
-
-def _imx708(hfov_deg: float, vfov_deg: float, name: str) -> CameraModel:
-    return CameraModel.from_fov(4608, 2592, math.radians(hfov_deg), math.radians(vfov_deg),
-                                name=name)
-
-
-_IMX708 = _imx708(66.0, 41.0, "imx708")
-_IMX708_WIDE = _imx708(102.0, 67.0, "imx708-wide")
-
-#: The cameras the design uses, by name: Raspberry Pi Camera Module 3 (Sony IMX708), standard
-#: (66 x 41 deg) and wide (102 x 67 deg), full 4608 x 2592 and the 2 x 2 binned 2304 x 1296
-#: mode. Ideal pinholes from the nominal fields of view; calibrate a real unit for distortion.
-#: Read-only: a preset is shared by every caller.
-PRESETS: Mapping[str, CameraModel] = MappingProxyType({
-    "imx708": _IMX708,
-    "imx708-wide": _IMX708_WIDE,
-    "imx708-binned": _IMX708.scaled(2304, 1296, name="imx708-binned"),
-    "imx708-wide-binned": _IMX708_WIDE.scaled(2304, 1296, name="imx708-wide-binned"),
-})
-
-
-# --- calibration ------------------------------------------------------------------------------
-
-
-ImageSource = str | os.PathLike[str] | npt.NDArray[np.uint8]
-
-
-def _grey(source: ImageSource) -> npt.NDArray[np.uint8] | None:
-    """The image as 8-bit grey, or None if it cannot be read as one."""
-    image: Any = (source if isinstance(source, np.ndarray)
-                  else cv2.imread(os.fspath(source), cv2.IMREAD_UNCHANGED))
-    if image is None or image.dtype != np.uint8 or image.ndim not in (2, 3):
-        return None
-    if image.ndim == 3:
-        if image.shape[2] not in (3, 4):
-            return None
-        image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY if image.shape[2] == 3
-                             else cv2.COLOR_BGRA2GRAY)
-    grey: npt.NDArray[np.uint8] = np.ascontiguousarray(image)
-    return grey
-
-
-def calibrate(images: Iterable[ImageSource], board: tuple[int, int], square_m: float, *,
-              name: str = "calibrated", min_views: int = 3) -> CameraModel:
-    """Calibrate a camera from views of a checkerboard (OpenCV's method).
-
-    Each view's inner corners are found with ``cv2.findChessboardCorners``, refined with
-    ``cv2.cornerSubPix``, and all views go to ``cv2.calibrateCamera`` (the standard
-    ``k1, k2, p1, p2, k3`` model). Save the result with :meth:`CameraModel.save_calibration`.
-
-    Args:
-        images: Image files (anything ``cv2.imread`` reads), or uint8 arrays (grey or BGR),
-            all of one size.
-        board: Inner corners per row and per column, ``(cols, rows)``, as OpenCV counts them
-            (a board of 10 x 7 squares has 9 x 6 inner corners).
-        square_m: A square's side, metres (scales the extrinsics only; intrinsics do not
-            depend on it).
-        name: The resulting camera's name.
-        min_views: The fewest views with the board found that the calibration accepts.
-
-    Raises:
-        CalibrationError: Images of different sizes, unreadable ones, or fewer than
-            ``min_views`` views in which the board was found.
-    """
-    cols, rows = board
-    if cols < 2 or rows < 2 or not square_m > 0.0:
-        raise CalibrationError(f"calibrate: board {board} with {square_m} m squares cannot be "
-                               "used; it needs at least 2 x 2 inner corners and a positive size")
-    grid = np.zeros((cols * rows, 3), np.float32)
-    grid[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * square_m
-    criteria = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_MAX_ITER, 50, 1e-4)
-    object_points: list[npt.NDArray[np.float32]] = []
-    image_points: list[npt.NDArray[np.float32]] = []
-    size: tuple[int, int] | None = None
-    seen = 0
-    for index, source in enumerate(images):
-        seen += 1
-        grey = _grey(source)
-        label = source if not isinstance(source, np.ndarray) else f"image {index}"
-        if grey is None:
-            raise CalibrationError(f"calibrate: cannot read {label!s} as an 8-bit image")
-        this_size = (grey.shape[1], grey.shape[0])
-        if size is None:
-            size = this_size
-        elif this_size != size:
-            raise CalibrationError(f"calibrate: {label!s} is {this_size[0]} x {this_size[1]}, "
-                                   f"the first image {size[0]} x {size[1]}")
-        found, corners = cv2.findChessboardCorners(
-            grey, (cols, rows), flags=cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE)
-        if not found:
-            continue
-        corners = cv2.cornerSubPix(grey, corners, (5, 5), (-1, -1), criteria)
-        object_points.append(grid)
-        image_points.append(corners.astype(np.float32))
-    if size is None or len(image_points) < min_views:
-        raise CalibrationError(f"calibrate: the {cols} x {rows} board was found in "
-                               f"{len(image_points)} of {seen} images; at least {min_views} "
-                               "are needed")
-    _, matrix, distortion, _, _ = cv2.calibrateCamera(object_points, image_points, size,
-                                                      None, None)
-    return CameraModel(size[0], size[1], _as_matrix3(matrix),
-                       tuple(float(x) for x in np.asarray(distortion).ravel()[:5]), name=name)
-
-
-def preset(name: str) -> CameraModel:
-    """The preset camera ``name`` (a key of :data:`PRESETS`).
-
-    Raises:
-        KeyError: No such preset; the message lists them.
-    """
-    try:
-        return PRESETS[name]
-    except KeyError:
-        raise KeyError(f"no camera preset {name!r}; presets: {', '.join(PRESETS)}") from None
-
-
-def as_camera(camera: CameraModel | Sensor | str) -> CameraModel:
-    """A camera model from a model, a mission's sensor, or a preset's name.
-
-    Raises:
-        KeyError: An unknown preset name.
-        TypeError: Anything else.
-    """
-    if isinstance(camera, CameraModel):
-        return camera
-    if isinstance(camera, str):
-        return preset(camera)
-    from alligatr.mission.model import Sensor
-
-    if isinstance(camera, Sensor):
-        return CameraModel.from_sensor(camera)
-    raise TypeError(f"expected a CameraModel, a Sensor or a preset name, not "
-                    f"{type(camera).__name__}")
-
-
-__all__ = [
-    "PRESETS",
-    "CalibrationError",
-    "CameraModel",
-    "as_camera",
-    "body_to_enu",
-    "body_to_enu_columns",
-    "calibrate",
-    "preset",
-    "rotation_zyx",
-]
-
+__all__ = ["CameraModel"]
