@@ -1,13 +1,13 @@
 """Tracking: observations on the ground become one track per target, and its estimates.
 
-- :mod:`alligatr.tracking.tracker`: :class:`~alligatr.tracking.tracker.Tracker`, which
-  associates each frame's observations with the mission's targets and gives the guards their
-  signals, every planner tick (pure Python: it runs for every target on every tick).
-- :mod:`alligatr.tracking.estimation`: robust least squares of one target's observations,
-  stationary or moving, in a batch or over a window of frames (numpy; scipy on request).
+- :mod:`~alligatr.tracking.tracker`: :class:`Tracker`: association, smoothing, the signals.
+- :mod:`~alligatr.tracking.track`: one target's :class:`Track`, and :class:`TrackerSettings`.
+- :mod:`~alligatr.tracking.estimation`: robust least-squares estimates of one target's state.
+- :mod:`~alligatr.tracking.least_squares`: the estimator's whitened system and its solvers.
 
-The tracker's names are imported with the package (the engine needs them); the estimator's on
-first use, so the engine's tick never loads numpy.
+The tracker runs every planner tick in plain Python; the estimator (numpy; scipy on request) makes
+each target's estimate for a run's report. The tracker's names are imported with the package (the
+engine needs them), the estimator's on first use, so the engine's tick never loads numpy.
 """
 
 from __future__ import annotations
@@ -15,7 +15,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from alligatr._lazy import lazy_getattr
-from alligatr.tracking.tracker import KINDS, Track, Tracker, TrackerSettings
+from alligatr.tracking.track import KINDS, Track, TrackerSettings
+from alligatr.tracking.tracker import Tracker
 
 if TYPE_CHECKING:
     from alligatr.tracking.estimation import (
