@@ -17,16 +17,14 @@ from alligatr.mission.schema import resolve_params
 from alligatr.perception.camera import PRESETS, CameraModel
 from alligatr.perception.localizers import ArucoScaleLocalizer, PinholeLocalizer
 from alligatr.perception.localizers.ground import (
-    MAX_RANGE_RATIO,
     POSE_FIELDS,
     aruco_points,
-    ground_offsets,
     pinhole_points,
     pose_is_usable,
     pose_table,
     rows_are_usable,
-    seed_ground_point,
 )
+from alligatr.perception.localizers.rays import MAX_RANGE_RATIO, ground_offsets, seed_ground_point
 from alligatr.registry import Registry
 
 DEG = math.pi / 180.0

@@ -7,13 +7,17 @@ Entry-point group ``alligatr.localizers``; the names are those a mission uses:
 - ``aruco_scale`` (:class:`~alligatr.perception.localizers.aruco_scale.ArucoScaleLocalizer`): the
   scale from a marker's known side instead of the altimeter.
 
-Both are batched: one ``locate`` call per frame, vectorized with numpy over its detections
-(:mod:`alligatr.perception.localizers.ground`). The classes import numpy only when they locate, so
-``validate`` and ``graph`` build them without it. Frames and angles are those of
-:mod:`alligatr.perception.camera`: pixels (OpenCV), camera (OpenCV: x along ``u``, y along ``v``, z
-out of the lens), which with no mount rotation is the body's FRD frame pointing straight down; body
-FRD with aerospace roll and pitch and an ENU yaw (from east, counter-clockwise); the field's ENU
-frame with the ground at ``z = 0``.
+Both are batched: one ``locate`` call per frame, vectorized with numpy over its detections.
+The classes import numpy only when they locate, so ``validate`` and ``graph`` build them
+without it. Their mathematics:
+
+- :mod:`~alligatr.perception.localizers.ground`: detections placed on the ground, covariances.
+- :mod:`~alligatr.perception.localizers.rays`: pixels' rays to the ground and their Jacobians.
+
+Frames and angles are those of :mod:`alligatr.perception.camera`: pixels (OpenCV), camera
+(OpenCV: x along ``u``, y along ``v``, z out of the lens), which with no mount rotation is the
+body's FRD frame pointing straight down; body FRD with aerospace roll and pitch and an ENU yaw
+(from east, counter-clockwise); the field's ENU frame with the ground at ``z = 0``.
 """
 
 from __future__ import annotations
