@@ -3,7 +3,9 @@
 A :class:`CaptureSource` reads one ``cv2.VideoCapture`` (a camera by index or ``/dev/videoN``,
 a video file, a network stream or a GStreamer pipeline) in a daemon thread, and a
 :class:`DetectionWorker` runs a sensor's detectors on its frames in another, so neither a
-camera's blocking reads nor a slow detector ever stalls the planner's tick.
+camera's blocking reads nor a slow detector ever stalls the planner's tick. The two are one
+module of some 500 lines because they are the two halves of one policy, the latest-frame
+policy below, and a worker only ever reads a source.
 
 The latest-frame policy: a source keeps only the newest frame, never a queue. A consumer that
 falls behind (a detector that takes 200 ms on a 30 fps camera) gets the frame captured just

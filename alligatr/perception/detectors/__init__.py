@@ -4,6 +4,8 @@
   colour and shape, no identity.
 - ``aruco`` (:class:`~alligatr.perception.detectors.aruco.ArucoDetector`): ArUco markers with their
   ids, corners and heading.
+- :mod:`~alligatr.perception.detectors.windows`: what both share: a frame's image checked, and
+  the search windows (:data:`Window`) clipped to it.
 
 Importing this package or a plugin class imports neither numpy nor OpenCV (``validate`` builds
 plugins offline); they are imported on the first ``detect``. Coordinates are
