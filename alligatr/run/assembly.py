@@ -33,9 +33,9 @@ from alligatr.run.sources import (
 
 if TYPE_CHECKING:
     from alligatr.budgets import Budgets
-    from alligatr.camera import CameraModel
+    from alligatr.perception.camera import CameraModel
+    from alligatr.perception.pipeline import SensorPipeline
     from alligatr.run.faults import FaultLog
-    from alligatr.sensing import SensorPipeline
 
 __all__ = ["build", "build_clock", "build_pipelines", "build_source", "build_vehicle",
            "build_world", "seeded"]
@@ -96,8 +96,8 @@ def build_pipelines(mission: Mission, options: RunOptions, registry: Registry,
     Raises:
         PluginError: A detector or localizer the mission names cannot be built.
     """
-    from alligatr.camera import CameraModel
-    from alligatr.sensing import SensorPipeline
+    from alligatr.perception.camera import CameraModel
+    from alligatr.perception.pipeline import SensorPipeline
 
     cameras: dict[str, CameraModel] = {}
     pipelines: dict[str, SensorPipeline] = {}

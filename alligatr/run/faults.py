@@ -17,9 +17,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import replace
 
 from alligatr.api import VehicleState
-from alligatr.budgets import format_s
+from alligatr.budgets import Fault, format_s
 from alligatr.run.result import Overruns
-from alligatr.sensing import Fault
 
 __all__ = ["FAULT_TEXT_PERIOD_S", "FaultLog"]
 

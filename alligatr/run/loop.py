@@ -7,7 +7,8 @@ so frame and tick times never drift):
    vehicle and the world are stepped to it, or the autopilot's clock is waited for;
 2. at a frame time, the **frame source** (:class:`~alligatr.api.FrameSource`) gives what the
    cameras due see, with the pose the vehicle reports; a frame still to be searched goes
-   through its sensor's **pipeline** (:class:`~alligatr.sensing.SensorPipeline`) detectors;
+   through the detectors of its sensor's **pipeline**
+   (:class:`~alligatr.perception.pipeline.SensorPipeline`);
 3. at a planner tick, the frames since the last are localized (one batched call per sensor
    and localizer) and fed to the **tracker** in time order, the operator's commands are
    carried out, the **engine** ticks, and its setpoint goes to the **vehicle**;
@@ -34,7 +35,7 @@ from dataclasses import replace
 from typing import Any
 
 from alligatr.api import Observation, RunObserver, Sighting, VehicleState
-from alligatr.budgets import Budgets
+from alligatr.budgets import Budgets, overruns_cut_short
 from alligatr.engine.core import Decision, Engine, suspension
 from alligatr.errors import VehicleError, describe_exception, plugins_fault
 from alligatr.mission.model import Mission
@@ -48,7 +49,6 @@ from alligatr.run.options import RunOptions
 from alligatr.run.result import RunResult, verdict
 from alligatr.run.timing import TimedMotion
 from alligatr.run.vehicle import FlownVehicle
-from alligatr.sensing import overruns_cut_short
 from alligatr.tracking import Tracker
 
 __all__ = ["HOME_GRACE_S", "HOME_RADIUS_M", "LANDED_FOR_S", "TELEMETRY_PERIOD_S", "Run"]

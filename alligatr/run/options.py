@@ -36,7 +36,8 @@ class RunOptions:
         wait_start: Connect and check the vehicle, then wait for the operator's ``start``
             (terminal or ground station) before launching.
         sources: With ``camera="capture"``: each sensor's OpenCV source (a device index, a
-            ``/dev/videoN``, a video file or a GStreamer pipeline, :mod:`alligatr.capture`).
+            ``/dev/videoN``, a video file or a GStreamer pipeline,
+            :mod:`alligatr.perception.capture`).
         budgets: How long each plugin call may take, wall seconds; None: one tick of the
             mission's planner (:meth:`alligatr.budgets.Budgets.per_tick`).
     """

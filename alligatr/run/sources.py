@@ -8,7 +8,7 @@ Each is a :class:`~alligatr.api.FrameSource` serving every sensor of the mission
   engine run at thousands of times real time;
 - :class:`RenderedFrames` (``--camera render``): each frame drawn at 1280 x 720
   (:mod:`alligatr.sim.render`), for the mission's real detectors;
-- :class:`CapturedFrames` (``--camera capture``): real cameras (:mod:`alligatr.capture`)
+- :class:`CapturedFrames` (``--camera capture``): real cameras (:mod:`alligatr.perception.capture`)
   on a live vehicle, each frame paired with the reported pose nearest its capture.
 
 The simulated ones see the world from where the drone truly is (a simulated vehicle's
@@ -25,9 +25,10 @@ from typing import TYPE_CHECKING, Any
 from alligatr.api import Detection, Frame, FrameSource, Sighting, VehicleAttitude, VehicleState
 
 if TYPE_CHECKING:
-    from alligatr.camera import CameraModel
+    from alligatr.budgets import Fault
+    from alligatr.perception.camera import CameraModel
+    from alligatr.perception.pipeline import SensorPipeline
     from alligatr.run.faults import FaultLog
-    from alligatr.sensing import Fault, SensorPipeline
     from alligatr.sim.world import World
 
 __all__ = ["POSE_GAP_S", "POSE_HISTORY", "RENDER_SIZE", "CapturedFrames", "RenderedFrames",
@@ -123,7 +124,7 @@ class CapturedFrames(FrameSource):
     nearest its capture time, within :data:`POSE_GAP_S` (or two frames), or not at all.
 
     Args:
-        sources: Each sensor's OpenCV source (:class:`~alligatr.capture.CaptureSource`).
+        sources: Each sensor's OpenCV source (:class:`~alligatr.perception.capture.CaptureSource`).
         cameras: Each sensor's camera model, as the mission declares it.
         pipelines: Each sensor's pipeline, whose detectors the workers run.
         rates_hz: Each sensor's frame rate.
@@ -149,7 +150,7 @@ class CapturedFrames(FrameSource):
         Raises:
             CaptureError: A camera that will not open.
         """
-        from alligatr.capture import CaptureSource, DetectionWorker
+        from alligatr.perception.capture import CaptureSource, DetectionWorker
 
         for sensor, spec in self._specs.items():
             model = self._cameras[sensor]

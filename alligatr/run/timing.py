@@ -6,7 +6,7 @@ from collections.abc import Callable
 from typing import Any
 
 from alligatr.api import MotionContext
-from alligatr.sensing import Fault, call_timed
+from alligatr.budgets import Fault, call_timed
 
 __all__ = ["TimedMotion"]
 

@@ -76,7 +76,7 @@ def target_report(name: str, track: Track, truth: Sequence[tuple[float, float, f
     model, at the episode's end). ``truth`` is the target's true path, ``(time_s, x_m, y_m)``
     at every planner tick; empty for vehicles seen by real cameras, whose errors are None.
     """
-    from alligatr.estimation import estimate_moving, estimate_stationary
+    from alligatr.tracking import estimate_moving, estimate_stationary
 
     estimates: dict[str, tuple[float, float, float] | None] = {}
     errors: dict[str, float | None] = {}

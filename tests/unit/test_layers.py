@@ -51,9 +51,9 @@ def layer_of(module: str, table: list[tuple[str, list[str]]]) -> int | None:
     best: tuple[int, int] | None = None
     for i, (_, prefixes) in enumerate(table):
         for p in prefixes:
-            if module == p or module.startswith(p + "."):
-                if best is None or len(p) > best[1]:
-                    best = (i, len(p))
+            if (module == p or module.startswith(p + ".")) and (best is None
+                                                                  or len(p) > best[1]):
+                best = (i, len(p))
     return None if best is None else best[0]
 
 
@@ -115,7 +115,8 @@ def test_a_module_imports_only_its_layer_and_those_below(path):
 
 @pytest.mark.parametrize("where", sorted(BANNED))
 def test_light_layers_never_import_heavy_packages(where):
-    files = [p for p in SOURCES if module_name(p) == where or module_name(p).startswith(where + ".")]
+    files = [p for p in SOURCES
+             if module_name(p) == where or module_name(p).startswith(where + ".")]
     assert files
     bad = [f"{module_name(f)} imports {name}" for f in files for name in runtime_imports(f)
            for banned in BANNED[where] if name == banned or name.startswith(banned + ".")]
