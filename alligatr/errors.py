@@ -135,6 +135,27 @@ class MissionError(AlligatrError):
         super().__init__(first + more)
 
 
+class GuardError(AlligatrError):
+    """A guard failed to compile.
+
+    Raised by :func:`alligatr.mission.guards.compile_guard`; the loader turns it into a
+    diagnostic at the guard's place in the mission file.
+
+    Attributes:
+        code: The diagnostic code (``E300`` to ``E307``).
+        message: What is wrong.
+        hint: How to fix it.
+        offset: 0-based character offset into the guard's text where the problem starts.
+    """
+
+    def __init__(self, code: str, message: str, hint: str, offset: int = 0) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+        self.hint = hint
+        self.offset = offset
+
+
 class PluginError(AlligatrError):
     """A plugin could not be found, loaded, built or run.
 

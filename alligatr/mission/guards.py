@@ -27,6 +27,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from alligatr.errors import GuardError as GuardError  # re-exported: the guards raise it
 from alligatr.mission.signals import BOOL, BoolType, GType, NumType, SignalTable
 from alligatr.units import (
     MAX_MAGNITUDE,
@@ -46,24 +47,6 @@ MAX_NUMBER_CHARS = 40
 
 Value = bool | float | None
 Evaluator = Callable[["Snapshot"], Value]
-
-
-class GuardError(Exception):
-    """A guard failed to compile.
-
-    Attributes:
-        code: The diagnostic code (``E300`` to ``E306``).
-        message: What is wrong.
-        hint: How to fix it.
-        offset: 0-based character offset into the guard's text where the problem starts.
-    """
-
-    def __init__(self, code: str, message: str, hint: str, offset: int = 0) -> None:
-        super().__init__(message)
-        self.code = code
-        self.message = message
-        self.hint = hint
-        self.offset = offset
 
 
 @dataclass(frozen=True)
