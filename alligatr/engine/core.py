@@ -36,8 +36,7 @@ from alligatr.api import DroneState, MotionContext, Setpoint, TargetView, Vehicl
 from alligatr.engine.machine import PhaseMachine
 from alligatr.engine.vote import PhaseVote
 from alligatr.errors import FAULT_TEXT_LIMIT, describe_exception, plugins_fault
-from alligatr.mission.guards import Decision as _Decide
-from alligatr.mission.guards import GuardState, Snapshot, compile_decision
+from alligatr.mission.guards import GuardState, PhaseDecider, Snapshot, compile_decision
 from alligatr.mission.model import Mission, Transition
 from alligatr.mission.signals import TELEMETRY_STALE_S
 from alligatr.safety import FENCE_MARGIN_M, FENCE_VERTICAL_MARGIN_M, clamp
@@ -134,12 +133,12 @@ class Engine:
         self.faults: Counter[str] = Counter()
         self.changes: list[Change] = []
         self._guard_states: list[GuardState] = []
-        self._decision: _Decide
-        self._fresh_decision: _Decide
+        self._decision: PhaseDecider
+        self._fresh_decision: PhaseDecider
         self._transitions: tuple[Transition, ...] = ()
         # Each phase's transitions and its two generated decisions, built once, up front (as
         # the machine is): entering a phase on a tick only looks them up.
-        self._armed: dict[str, tuple[tuple[Transition, ...], _Decide, _Decide]] = {}
+        self._armed: dict[str, tuple[tuple[Transition, ...], PhaseDecider, PhaseDecider]] = {}
         for name in mission.phases:
             transitions = mission.transitions_from(name)
             guards = [t.guard for t in transitions]

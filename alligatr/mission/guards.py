@@ -268,7 +268,7 @@ class Guard:
         self._code: _Code | None = None
         # compile_decision's cache, kept on the first guard of each list it compiled: the
         # guards in the key stay alive with it, so their ids cannot be reused.
-        self._decisions: dict[tuple[float, ...], tuple[tuple[Guard, ...], Decision]] = {}
+        self._decisions: dict[tuple[float, ...], tuple[tuple[Guard, ...], PhaseDecider]] = {}
 
     def __repr__(self) -> str:
         return f"Guard({self.source!r})"
@@ -359,11 +359,13 @@ _GENERATED_GLOBALS: dict[str, object] = {
     "__builtins__": {}, "_fresh": _stamp_is_fresh, "_num": _as_number, "_div": _divide,
     "abs": abs, "min": min, "max": max, "type": type, "float": float}
 
-Decision = Callable[[Snapshot, Sequence[GuardState]], "int | None"]
+#: What compile_decision makes of a phase's guards: ``decide(snapshot, states)`` is the index
+#: of the first guard that is true, or None.
+PhaseDecider = Callable[[Snapshot, Sequence[GuardState]], "int | None"]
 
 
 def compile_decision(guards: Sequence[Guard], *, fresh_within_s: float | None = None
-                     ) -> Decision:
+                     ) -> PhaseDecider:
     """One function that evaluates ``guards`` in order: the index of the first true one.
 
     Equivalent to calling each guard with its state (``guards[i](snapshot, states[i])``, every
@@ -395,7 +397,7 @@ def compile_decision(guards: Sequence[Guard], *, fresh_within_s: float | None = 
     return decide
 
 
-def _generate(guards: Sequence[Guard], fresh_within_s: float | None) -> Decision:
+def _generate(guards: Sequence[Guard], fresh_within_s: float | None) -> PhaseDecider:
     reads: dict[str, tuple[str, bool, float | None]] = {}
     for g in guards:
         assert g._code is not None
