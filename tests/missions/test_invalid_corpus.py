@@ -492,7 +492,7 @@ def test_e211_too_many_safety_transitions(tmp_path: Path,
 
 
 def test_w307_guard_analysis_incomplete(monkeypatch: pytest.MonkeyPatch) -> None:
-    from alligatr.mission import check
+    from alligatr.mission.check import transitions
 
     lines = [f"      - {{to: {'ab'[i % 2]}, when: 'drone.x < {i + 1} m'}}" for i in range(12)]
     text = (PREAMBLE + "phases:\n  start:\n    motion: goto_center\n    transitions:\n"
@@ -500,12 +500,12 @@ def test_w307_guard_analysis_incomplete(monkeypatch: pytest.MonkeyPatch) -> None
             "joint_done}]}\n  b: {motion: goto_center, transitions: [{to: done, when: "
             "joint_done}]}\n" + DONE)
     found = validate_text(text, "t.yaml").diagnostics
-    assert [d.code for d in found].count("W302") == check.MAX_OVERLAPS
+    assert [d.code for d in found].count("W302") == transitions.MAX_OVERLAPS
     [stop] = [d for d in found if d.code == "W307"]
     assert where(stop) == ("W307", 9, 3)  # the phase whose overlaps were not all looked for
     assert stop.hint
     # Where the analysis runs out of steps, the W307 stands at the transition it stopped at.
-    monkeypatch.setattr(check, "PHASE_STEPS", 200)
+    monkeypatch.setattr(transitions, "PHASE_STEPS", 200)
     [stop] = [d for d in validate_text(text, "t.yaml").diagnostics if d.code == "W307"]
     assert stop.message.startswith("the guard analysis of phase 'start' stopped at its limit "
                                    "of 200 steps, at its transition to ")

@@ -126,7 +126,7 @@ def test_a_rule_with_both_only_and_except_is_an_error():
 
 
 def test_guards_with_too_many_combinations_are_left_unanalysed():
-    from alligatr.mission.check import MAX_COMBINATIONS, _Analysis
+    from alligatr.mission.check.analysis import MAX_COMBINATIONS, Analysis
     from alligatr.mission.guards import compile_guard
     from alligatr.mission.signals import SignalTable
 
@@ -134,10 +134,10 @@ def test_guards_with_too_many_combinations_are_left_unanalysed():
     ranges = " and ".join(f"(1 m < drone.{a} < 2 m or 3 m < drone.{a} < 4 m)"
                           for a in ("x", "y", "altitude", "home_distance"))
     big = compile_guard(f"rgv_a.stopped and rgv_a.moving and {ranges}", table)
-    analysis = _Analysis(table, big.logic)
+    analysis = Analysis(table, big.logic)
     assert not analysis.decided
     assert not analysis.never_true()  # undecided claims nothing
-    small = _Analysis(table, compile_guard("rgv_a.stopped and rgv_a.moving", table).logic)
+    small = Analysis(table, compile_guard("rgv_a.stopped and rgv_a.moving", table).logic)
     assert small.decided
     assert small.never_true()
     assert MAX_COMBINATIONS < 10_000
@@ -338,11 +338,11 @@ def widening(n, dests=("b", "c")):
 
 def counting_analyses(monkeypatch):
     """Count the analyses made and the assignments they enumerate."""
-    from alligatr.mission import check
+    from alligatr.mission.check import transitions
 
     counts = {"analyses": 0, "assignments": 0}
 
-    class Counting(check._Analysis):
+    class Counting(transitions.Analysis):
         def __init__(self, *args, **kwargs):
             counts["analyses"] += 1
             super().__init__(*args, **kwargs)
@@ -352,12 +352,12 @@ def counting_analyses(monkeypatch):
                 counts["assignments"] += 1
                 yield values
 
-    monkeypatch.setattr(check, "_Analysis", Counting)
+    monkeypatch.setattr(transitions, "Analysis", Counting)
     return counts
 
 
 def test_a_phase_of_400_overlapping_transitions_is_analysed_with_bounded_work(monkeypatch):
-    from alligatr.mission.check import MAX_OVERLAPS
+    from alligatr.mission.check.transitions import MAX_OVERLAPS
 
     counts = counting_analyses(monkeypatch)
     found = validate_text(widening(400), "t.yaml").diagnostics
@@ -373,9 +373,9 @@ def test_a_phase_of_400_overlapping_transitions_is_analysed_with_bounded_work(mo
 
 def test_where_a_phase_uses_its_steps_the_analysis_says_so_and_goes_on_with_the_next(
         monkeypatch):
-    from alligatr.mission import check
+    from alligatr.mission.check import transitions
 
-    monkeypatch.setattr(check, "PHASE_STEPS", 3_000)
+    monkeypatch.setattr(transitions, "PHASE_STEPS", 3_000)
     # Mutually exclusive ranges of one signal: no overlap stops the search early.
     text = phase_with(*(f"drone.x > {i} m and drone.x < {i + 1} m" for i in range(60)),
                       dests=["b", "c"] * 30)
@@ -396,9 +396,9 @@ def test_where_a_phase_uses_its_steps_the_analysis_says_so_and_goes_on_with_the_
 
 
 def test_where_the_mission_uses_its_steps_the_phases_after_it_are_named(monkeypatch):
-    from alligatr.mission import check
+    from alligatr.mission.check import transitions
 
-    monkeypatch.setattr(check, "ANALYSIS_STEPS", 3_000)
+    monkeypatch.setattr(transitions, "ANALYSIS_STEPS", 3_000)
     text = phase_with(*(f"drone.x > {i} m and drone.x < {i + 1} m" for i in range(60)),
                       dests=["b", "c"] * 30)
     [stop] = [d for d in validate_text(text, "t.yaml").diagnostics if d.code == "W307"]
@@ -441,7 +441,7 @@ def _guards():
 
 def _reference(mission):
     """The analysis as it was: each guard enumerated with every earlier one, pair by pair."""
-    from alligatr.mission.check import _Analysis
+    from alligatr.mission.check.analysis import Analysis
     from alligatr.mission.signals import SignalTable
 
     table = SignalTable(mission.targets, {})
@@ -449,7 +449,7 @@ def _reference(mission):
     for rule in mission.safety:
         sample = next(t for ts in mission.safety_transitions.values() for t in ts
                       if t.name == rule.name)
-        if _Analysis(table, sample.guard.logic).never_true():
+        if Analysis(table, sample.guard.logic).never_true():
             found.add(("W303", rule.guard_span))
     for phase in mission.phases.values():
         ordered = mission.transitions_from(phase.name)
@@ -457,12 +457,12 @@ def _reference(mission):
         for j, t in enumerate(ordered):
             if t.safety:
                 continue
-            alone = _Analysis(table, t.guard.logic)
+            alone = Analysis(table, t.guard.logic)
             if alone.decided and alone.never_true():
                 found.add(("W303", t.guard_span))
                 dead.add(j)
                 continue
-            together = _Analysis(table, t.guard.logic, *(e.guard.logic for e in ordered[:j]))
+            together = Analysis(table, t.guard.logic, *(e.guard.logic for e in ordered[:j]))
             if j and together.decided and not together.first_alone():
                 found.add(("W301", t.guard_span))
                 dead.add(j)
@@ -471,7 +471,7 @@ def _reference(mission):
             for j, second in own[k + 1:]:
                 if first.dest == second.dest or i in dead or j in dead:
                     continue
-                if _Analysis(table, first.guard.logic, second.guard.logic).both_true():
+                if Analysis(table, first.guard.logic, second.guard.logic).both_true():
                     found.add(("W302", second.guard_span))
     return found
 
@@ -480,7 +480,7 @@ def test_the_analysis_finds_what_enumerating_every_guard_together_finds():
     from hypothesis import HealthCheck, assume, given, settings
     from hypothesis import strategies as st
 
-    from alligatr.mission.check import _Analysis
+    from alligatr.mission.check.analysis import Analysis
     from alligatr.mission.signals import SignalTable
 
     @settings(max_examples=150, deadline=None,
@@ -497,7 +497,7 @@ def test_the_analysis_finds_what_enumerating_every_guard_together_finds():
         mission = result.mission
         table = SignalTable(mission.targets, {})
         logics = [t.guard.logic for t in mission.transitions_from("a")]
-        assume(_Analysis(table, *logics).decided)  # the old way could decide every question
+        assume(Analysis(table, *logics).decided)  # the old way could decide every question
         found = {(d.code, d.span) for d in result.diagnostics if d.code in ("W301", "W302",
                                                                            "W303")}
         assert found == _reference(mission)
