@@ -30,7 +30,7 @@ from alligatr.engine.runner import RunOptions, RunResult, SimulatedRun
 from alligatr.errors import VehicleError
 from alligatr.mission.model import Operator
 from alligatr.mission.schema import resolve_params
-from alligatr.motions.builtin import Lawnmower
+from alligatr.motions import Lawnmower
 from alligatr.report import format_summary
 from alligatr.sim.autopilot import SimAutopilot
 from alligatr.sim.link import LossyLink

@@ -14,7 +14,7 @@ from alligatr.clock import ManualClock
 from alligatr.engine.runner import Overruns, RunOptions, RunResult, SimulatedRun
 from alligatr.errors import Interrupted
 from alligatr.localizers import ArucoScaleLocalizer
-from alligatr.motions.builtin import Lawnmower
+from alligatr.motions import Lawnmower
 from alligatr.report import format_summary
 from alligatr.validation import load
 

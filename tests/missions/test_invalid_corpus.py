@@ -537,7 +537,7 @@ def _position(text: str, needle: str, offset: int = 0) -> tuple[int, int]:
 
 
 def test_e403_ambiguous_plugin_and_pin(tmp_path: Path) -> None:
-    orbit = "alligatr.motions.builtin:Orbit"
+    orbit = "alligatr.motions.orbit:Orbit"
     registry = Registry([
         md.distribution("alligatr"),
         _fake_distribution(tmp_path, "orbits_one", {"orbit": orbit}),

@@ -553,7 +553,7 @@ def test_plugins_json_lists_each_plugin_with_distribution_and_description(
         BUILTIN_MOTIONS)
     assert motions["figure8"]["distribution"] == "alligatr-figure8"
     assert motions["figure8"]["value"] == "alligatr_figure8:FigureEight"
-    assert motions["orbit"]["value"] == "alligatr.motions.builtin:Orbit"
+    assert motions["orbit"]["value"] == "alligatr.motions.orbit:Orbit"
     assert all(isinstance(r["description"], str) and r["description"]
                for r in motions.values())
     assert not any(r["ambiguous"] for r in motions.values())

@@ -18,7 +18,7 @@ from alligatr.errors import PluginError, Span
 from alligatr.geometry import nearest, rect_corners, wrap_angle
 from alligatr.mission.model import Field, Sensor
 from alligatr.mission.schema import check_schema, resolve_params
-from alligatr.motions.builtin import (
+from alligatr.motions import (
     Climb,
     GotoCenter,
     Hold,

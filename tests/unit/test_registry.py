@@ -1005,7 +1005,7 @@ def test_the_run_s_own_interrupt_goes_through_a_plugin() -> None:
 SLOW_FIRST_STEP = '''
 import time
 
-from alligatr.motions.builtin import Hold
+from alligatr.motions import Hold
 
 
 class Plugin(Hold):
