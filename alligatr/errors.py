@@ -169,6 +169,20 @@ class CaptureError(AlligatrError):
     """A camera, video file, stream or pipeline would not open; the message says how to fix it."""
 
 
+# A ValueError too: callers that resolve quantities (the runner's plugin parameters, the
+# operator's prompt) catch ValueError, and a bad quantity is a bad value.
+class UnitError(AlligatrError, ValueError):
+    """A quantity could not be read; ``hint`` says how to write it.
+
+    Raised by :func:`alligatr.units.parse_quantity`, which re-exports it.
+    """
+
+    def __init__(self, message: str, hint: str) -> None:
+        super().__init__(message)
+        self.message = message
+        self.hint = hint
+
+
 #: How long a fault's one-line description may be in a run's log.
 FAULT_TEXT_LIMIT = 160
 

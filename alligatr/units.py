@@ -12,6 +12,9 @@ import math
 import re
 from dataclasses import dataclass
 
+# Defined with the other errors; importable from here, beside parse_quantity that raises it.
+from alligatr.errors import UnitError as UnitError
+
 
 @dataclass(frozen=True)
 class Dimension:
@@ -135,15 +138,6 @@ class Quantity:
 
     value: float
     dimension: Dimension
-
-
-class UnitError(ValueError):
-    """A quantity could not be read; ``hint`` says how to write it."""
-
-    def __init__(self, message: str, hint: str) -> None:
-        super().__init__(message)
-        self.message = message
-        self.hint = hint
 
 
 def units_for(dimension: Dimension) -> list[str]:

@@ -30,10 +30,10 @@ import jsonschema
 from jsonschema import Draft202012Validator
 from jsonschema.exceptions import ValidationError
 
-from alligatr.errors import Diagnostic
+from alligatr.errors import Diagnostic, UnitError
 from alligatr.mission.names import NAME_PATTERN, is_name, name_hint, name_problem
 from alligatr.mission.yamlsrc import Path_, SourceMap
-from alligatr.units import DIMENSIONS_BY_NAME, UnitError, format_quantity, parse_quantity
+from alligatr.units import DIMENSIONS_BY_NAME, format_quantity, parse_quantity
 
 Schema = Mapping[str, Any]
 
