@@ -6,6 +6,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from alligatr.mission import yamlsrc
+from alligatr.mission.yamlsrc import compose as composing
 
 
 def parse(text):
@@ -384,18 +385,18 @@ def _shape(node, seen=None):
 def _composed(compose, text):
     try:
         return [_shape(n) for n in compose(text)]
-    except (yaml.YAMLError, RecursionError, yamlsrc._TooDeep) as exc:
+    except (yaml.YAMLError, RecursionError, composing.TooDeep) as exc:
         return (type(exc), str(exc))  # _TooDeep's is where the nesting went too deep
 
 
 def _pyyaml(text):
-    return yamlsrc._compose_with(yamlsrc._PyYAML, text)  # PyYAML's own, with the depth bound
+    return composing._compose_with(composing._PyYAML, text)  # PyYAML's own, with the depth bound
 
 
 def test_every_mission_of_the_repository_is_composed_as_pyyaml_composes_it():
     for path in YAML_FILES:
         text = path.read_text(encoding="utf-8")
-        assert _composed(yamlsrc._compose_all, text) == _composed(_pyyaml, text), path
+        assert _composed(composing.compose_all, text) == _composed(_pyyaml, text), path
 
 
 # What libyaml reads otherwise than PyYAML (and so is left to PyYAML), and what it refuses.
@@ -414,13 +415,13 @@ def test_any_text_is_composed_as_pyyaml_composes_it(file, edits):
     for where, piece, cut in edits:
         at = int(where * len(text))
         text = text[:at] + piece + text[at + cut:]
-    assert _composed(yamlsrc._compose_all, text) == _composed(_pyyaml, text)
+    assert _composed(composing.compose_all, text) == _composed(_pyyaml, text)
 
 
 def test_without_libyaml_a_mission_reads_the_same(monkeypatch):
     text = (REPO / "missions" / "alligatr.yaml").read_text(encoding="utf-8")
     fast = parse(text)
-    monkeypatch.setattr(yamlsrc, "_LIBYAML", None)
+    monkeypatch.setattr(composing, "_LIBYAML", None)
     slow = parse(text)
     assert (slow.data, slow.diagnostics) == (fast.data, fast.diagnostics)
     assert slow.source.values == fast.source.values
@@ -429,23 +430,23 @@ def test_without_libyaml_a_mission_reads_the_same(monkeypatch):
 
 
 def test_libyaml_composes_what_it_reads_as_pyyaml_does_and_pyyaml_the_rest(monkeypatch):
-    if yamlsrc._LIBYAML is None:
+    if composing._LIBYAML is None:
         pytest.skip("PyYAML was built without libyaml")
     used = []
-    compose = yamlsrc._compose_with
-    monkeypatch.setattr(yamlsrc, "_compose_with",
+    compose = composing._compose_with
+    monkeypatch.setattr(composing, "_compose_with",
                         lambda loader, text: used.append(loader) or compose(loader, text))
     parse((REPO / "missions" / "alligatr.yaml").read_text(encoding="utf-8"))
-    assert used == [yamlsrc._LIBYAML]
+    assert used == [composing._LIBYAML]
     used.clear()
     parse("a: {use: , b: 1}\n")  # an empty value, whose place libyaml puts a column early
-    assert used == [yamlsrc._LIBYAML, yamlsrc._PyYAML]
+    assert used == [composing._LIBYAML, composing._PyYAML]
     used.clear()
     parse("a:\tb\n")  # a tab, which only libyaml takes as a separator
-    assert used == [yamlsrc._PyYAML]
+    assert used == [composing._PyYAML]
     used.clear()
     assert parse("a: {b: c?d}\n").diagnostics[0].code == "E004"  # PyYAML's word for it
-    assert used == [yamlsrc._LIBYAML, yamlsrc._PyYAML]
+    assert used == [composing._LIBYAML, composing._PyYAML]
     used.clear()
     parse("description: what if it stops?\n")  # a ? where both read it alike
-    assert used == [yamlsrc._LIBYAML]
+    assert used == [composing._LIBYAML]
