@@ -98,11 +98,11 @@ def test_an_impossible_value_beside_an_unusual_one_is_told_once_as_the_error():
 
 def test_each_guard_text_is_compiled_once_and_each_transition_has_a_guard_of_its_own(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    from alligatr.mission import loader
+    from alligatr.mission import builder
 
     compiled: list[str] = []
-    compile_guard = loader.compile_guard
-    monkeypatch.setattr(loader, "compile_guard",
+    compile_guard = builder.compile_guard
+    monkeypatch.setattr(builder, "compile_guard",
                         lambda text, table: compiled.append(text) or compile_guard(text, table))
     mission = load(REFERENCE)
     # The boundary rule stands in five phases and the time limit in seven: each compiled once.
