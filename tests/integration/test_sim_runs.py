@@ -13,7 +13,7 @@ from alligatr.api import Detection, MotionContext, Setpoint
 from alligatr.clock import ManualClock
 from alligatr.engine.runner import Overruns, RunOptions, RunResult, SimulatedRun
 from alligatr.errors import Interrupted
-from alligatr.motions.builtin import Lawnmower
+from alligatr.motions import Lawnmower
 from alligatr.perception.localizers import ArucoScaleLocalizer
 from alligatr.report import format_summary
 from alligatr.validation import load
