@@ -111,7 +111,7 @@ def arducopter_markdown() -> str:
         return text.replace("|", "\\|")
     lines = [reference.GENERATED.rstrip(), "", "# The simulated autopilot and ArduCopter", "",
              "`alligatr-fsm autopilot` (and every MAVLink test) flies against "
-             "`alligatr/sim/autopilot.py`, whose flight logic (`alligatr/sim/arducopter.py`) "
+             "`alligatr/sim/autopilot/`, whose flight logic (`alligatr/sim/arducopter/`) "
              "follows ArduCopter's source: ArduPilot's master at commit 90700977c5, "
              "ArduCopter 4.7.0-dev. Each row is one behaviour, where ArduCopter's source has it "
              "(files under the ArduPilot repository), and the test that holds the simulation "

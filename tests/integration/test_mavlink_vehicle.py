@@ -793,7 +793,7 @@ def test_serial_urls_split_into_device_and_baud() -> None:
 
 def _heartbeat_of(component: int, *, autopilot: int, kind: int) -> bytes:
     """A MAVLink 2 HEARTBEAT from ``component`` of system 1, disarmed, custom mode 0."""
-    from alligatr.sim.autopilot import mavlink2
+    from alligatr.sim.autopilot.routing import mavlink2
 
     encoder = mavlink2.MAVLink(None, srcSystem=1, srcComponent=component)
     return bytes(encoder.heartbeat_encode(kind, autopilot, 0, 0, 3).pack(encoder))
