@@ -21,7 +21,7 @@ if TYPE_CHECKING:
         ground_truth,
         renderer_for,
     )
-    from alligatr.sim.scene import Clutter, Scene, Vehicle, alligatr_scene, scatter_clutter
+    from alligatr.sim.scene import Clutter, Scene, VehicleLook, alligatr_scene, scatter_clutter
 
 _EXPORTS = {
     "Renderer": "alligatr.sim.render",
@@ -32,7 +32,7 @@ _EXPORTS = {
     "renderer_for": "alligatr.sim.render",
     "Clutter": "alligatr.sim.scene",
     "Scene": "alligatr.sim.scene",
-    "Vehicle": "alligatr.sim.scene",
+    "VehicleLook": "alligatr.sim.scene",
     "alligatr_scene": "alligatr.sim.scene",
     "scatter_clutter": "alligatr.sim.scene",
 }
@@ -42,7 +42,7 @@ __all__ = [
     "Renderer",
     "Rendering",
     "Scene",
-    "Vehicle",
+    "VehicleLook",
     "VehicleTruth",
     "alligatr_scene",
     "camera_rotation",

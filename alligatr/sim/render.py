@@ -54,7 +54,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from alligatr.sim.scene import Clutter, Scene, Vehicle
+from alligatr.sim.scene import Clutter, Scene, VehicleLook
 
 F64 = npt.NDArray[np.float64]
 F32 = npt.NDArray[np.float32]
@@ -541,7 +541,7 @@ def _marker_dictionary(name: str) -> cv2.aruco.Dictionary:
     return cv2.aruco.getPredefinedDictionary(code)
 
 
-def _build_sprite(vehicle: Vehicle) -> _Sprite:
+def _build_sprite(vehicle: VehicleLook) -> _Sprite:
     dictionary = _marker_dictionary(vehicle.marker_dictionary)
     count = int(dictionary.bytesList.shape[0])
     if vehicle.marker_id >= count:
@@ -577,14 +577,14 @@ def _build_sprite(vehicle: Vehicle) -> _Sprite:
                    (nw * res / 2, nl * res / 2))
 
 
-def _world_from_local(vehicle: Vehicle) -> F64:
+def _world_from_local(vehicle: VehicleLook) -> F64:
     """Vehicle-local (right, forward, 1) to world (x, y, 1)."""
     c, s = math.cos(vehicle.heading_rad), math.sin(vehicle.heading_rad)
     # forward = (c, s); right = forward turned 90 degrees clockwise = (s, -c)
     return np.array([[s, c, vehicle.x_m], [-c, s, vehicle.y_m], [0, 0, 1]])
 
 
-def _vehicle_points(vehicle: Vehicle) -> F64:
+def _vehicle_points(vehicle: VehicleLook) -> F64:
     """World points (z = 0): the centre, four marker corners, four body corners."""
     half = vehicle.marker_side_m / 2
     bw, bl = vehicle.width_m / 2, vehicle.length_m / 2
@@ -628,7 +628,7 @@ class Renderer:
 
     # -- caches
 
-    def _sprite(self, vehicle: Vehicle) -> _Sprite:
+    def _sprite(self, vehicle: VehicleLook) -> _Sprite:
         key = (vehicle.length_m, vehicle.width_m, vehicle.color_bgr, vehicle.marker_id,
                vehicle.marker_dictionary, vehicle.marker_side_m)
         sprite = self._sprites.get(key)
@@ -670,7 +670,7 @@ class Renderer:
 
     def truth(self, K: npt.ArrayLike, distortion: npt.ArrayLike, size: tuple[int, int],
               position_enu: npt.ArrayLike, R_world_to_cam: npt.ArrayLike,
-              vehicles: Sequence[Vehicle] | None = None) -> tuple[VehicleTruth, ...]:
+              vehicles: Sequence[VehicleLook] | None = None) -> tuple[VehicleTruth, ...]:
         """Ground truth for a camera pose, without rendering (arguments as :meth:`render`)."""
         k, d, wh = _check_camera(K, distortion, size)
         _, r, t = _check_pose(position_enu, R_world_to_cam)
@@ -680,7 +680,7 @@ class Renderer:
 
     def render(self, K: npt.ArrayLike, distortion: npt.ArrayLike, size: tuple[int, int],
                position_enu: npt.ArrayLike, R_world_to_cam: npt.ArrayLike,
-               rng: np.random.Generator, *, vehicles: Sequence[Vehicle] | None = None,
+               rng: np.random.Generator, *, vehicles: Sequence[VehicleLook] | None = None,
                noise_sigma: float = 2.0, blur_px: float = 0.7,
                exposure: float = 1.0) -> Rendering:
         """Render one frame.
@@ -754,7 +754,7 @@ class Renderer:
                              borderMode=cv2.BORDER_REFLECT))
 
     def _draw_vehicle(self, image: U8, camera: _Camera, r: F64, t: F64, img_from_world: F64,
-                      vehicle: Vehicle) -> None:
+                      vehicle: VehicleLook) -> None:
         sprite = self._sprite(vehicle)
         world_from_local = _world_from_local(vehicle)
         bw, bl = sprite.body_half_m
@@ -826,7 +826,7 @@ def _fill_sky(image: U8, camera: _Camera, r: F64) -> None:
     image[s >= limit] = SKY_BGR
 
 
-def _truth(camera: _Camera, r: F64, t: F64, vehicle: Vehicle) -> VehicleTruth:
+def _truth(camera: _Camera, r: F64, t: F64, vehicle: VehicleLook) -> VehicleTruth:
     pixels, ideal, _ = camera.project(r, t, _vehicle_points(vehicle))
     seen = camera.in_view(pixels, ideal)
 

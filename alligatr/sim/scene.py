@@ -35,8 +35,12 @@ def _check_positive(what: str, **values: float) -> None:
 
 
 @dataclass(frozen=True)
-class Vehicle:
-    """A ground vehicle seen from above: a coloured body with an ArUco marker on its roof.
+class VehicleLook:
+    """A ground vehicle's look from above: a coloured body with an ArUco marker on its roof.
+
+    What the camera sees of it, not how it moves: a simulated run moves
+    :class:`alligatr.sim.world.GroundVehicle` and draws each with the look of the same marker
+    (:meth:`moved`).
 
     The renderer draws it flat on the ground plane (its height is ignored). The marker lies
     flat and centred on the roof, its top edge (OpenCV corners 0 to 1) towards the front, with
@@ -80,7 +84,7 @@ class Vehicle:
             raise ValueError(f"{what}: marker_id={self.marker_id} is negative")
         _check_bgr(what, self.color_bgr)
 
-    def moved(self, x_m: float, y_m: float, heading_rad: float | None = None) -> Vehicle:
+    def moved(self, x_m: float, y_m: float, heading_rad: float | None = None) -> VehicleLook:
         """The same vehicle at another place (and heading), for a moving target."""
         return dataclasses.replace(self, x_m=x_m, y_m=y_m, heading_rad=(
             self.heading_rad if heading_rad is None else heading_rad))
@@ -141,7 +145,7 @@ class Scene:
 
     size_m: tuple[float, float] = (FIELD_SIDE_M, FIELD_SIDE_M)
     texture_seed: int = 0
-    vehicles: Sequence[Vehicle] = ()
+    vehicles: Sequence[VehicleLook] = ()
     clutter: Sequence[Clutter] = ()
     ground_res_m: float = 0.03
     margin_m: float = 25.0
@@ -166,14 +170,14 @@ class Scene:
         """What the ground raster depends on: equal keys share one raster."""
         return (self.size_m, self.texture_seed, self.clutter, self.ground_res_m, self.margin_m)
 
-    def with_vehicles(self, vehicles: Sequence[Vehicle]) -> Scene:
+    def with_vehicles(self, vehicles: Sequence[VehicleLook]) -> Scene:
         """The same ground with other vehicles (or the same ones moved)."""
         return Scene(self.size_m, self.texture_seed, vehicles, self.clutter,
                      self.ground_res_m, self.margin_m)
 
 
 def scatter_clutter(rng: np.random.Generator, size_m: tuple[float, float],
-                    vehicles: Sequence[Vehicle], *, count: int = 24,
+                    vehicles: Sequence[VehicleLook], *, count: int = 24,
                     clear_m: float = 1.5) -> tuple[Clutter, ...]:
     """Clutter that fools a naive colour-blob detector, spread over the field.
 
@@ -252,10 +256,10 @@ def alligatr_scene(seed: int = 0, *, clutter_count: int = 24) -> Scene:
     rng = np.random.default_rng(seed)
     side = FIELD_SIDE_M
     vehicles = [
-        Vehicle(float(rng.uniform(5, side - 5)), float(rng.uniform(5, side - 5)),
+        VehicleLook(float(rng.uniform(5, side - 5)), float(rng.uniform(5, side - 5)),
                 float(rng.uniform(-math.pi, math.pi)), color_bgr=(40, 40, 190), marker_id=1,
                 name="rgv_a"),
-        Vehicle(float(rng.uniform(5, side - 5)), float(rng.uniform(5, side - 5)),
+        VehicleLook(float(rng.uniform(5, side - 5)), float(rng.uniform(5, side - 5)),
                 float(rng.uniform(-math.pi, math.pi)), color_bgr=(170, 90, 30), marker_id=2,
                 name="rgv_b"),
     ]

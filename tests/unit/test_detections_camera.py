@@ -16,7 +16,7 @@ from alligatr.camera import PRESETS, CameraModel
 from alligatr.localizers import ArucoScaleLocalizer, PinholeLocalizer
 from alligatr.sim.detections import BLOB_CONFIDENCE, DetectionsCamera
 from alligatr.sim.render import Renderer, camera_rotation
-from alligatr.sim.scene import Scene, Vehicle
+from alligatr.sim.scene import Scene, VehicleLook
 from alligatr.sim.world import GroundVehicle
 
 DEG = math.pi / 180.0
@@ -238,7 +238,7 @@ def test_marker_corners_are_the_renderers_ground_truth(pose, heading, aim):
         return
     [truth] = TRUTH.truth(WIDE_BARREL.camera_matrix, WIDE_BARREL.dist_coeffs,
                           (WIDE.width_px, WIDE.height_px), pose[:3], camera_rotation(*pose[3:]),
-                          vehicles=[Vehicle(target[0], target[1], heading, marker_id=5)])
+                          vehicles=[VehicleLook(target[0], target[1], heading, marker_id=5)])
     [det] = _camera(WIDE_BARREL, min_marker_px=1.0).frame(
         0.0, pose, [GroundVehicle("a", 5, target[0], target[1], heading_rad=heading)])
     assert det.corners_px is not None

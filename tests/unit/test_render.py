@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from alligatr.sim.render import Renderer, camera_rotation, ground_truth, render
-from alligatr.sim.scene import Clutter, Scene, Vehicle, alligatr_scene, scatter_clutter
+from alligatr.sim.scene import Clutter, Scene, VehicleLook, alligatr_scene, scatter_clutter
 
 FT = 0.3048
 ALTITUDE = 30 * FT
@@ -85,7 +85,7 @@ def aruco_detector(min_side_px: float) -> cv2.aruco.ArucoDetector:
 def test_frame_is_bgr_uint8_of_the_camera_size(renderer, size):
     out = renderer.render(intrinsics(102, 67, size), NO_LENS, size, (*CENTRE, ALTITUDE),
                           camera_rotation(0, 0, 0), np.random.default_rng(1),
-                          vehicles=[Vehicle(*CENTRE)])
+                          vehicles=[VehicleLook(*CENTRE)])
     assert out.image.shape == (size[1], size[0], 3)
     assert out.image.dtype == np.uint8
     assert out.image.std() > 5  # a textured field, not a flat fill
@@ -95,7 +95,7 @@ def test_same_seed_gives_the_same_frame_and_another_seed_other_noise(renderer):
     def frame(seed):
         return renderer.render(WIDE, NO_LENS, SIZE, (*CENTRE, ALTITUDE),
                                camera_rotation(0.02, -0.01, 0.3), np.random.default_rng(seed),
-                               vehicles=[Vehicle(*CENTRE)]).image
+                               vehicles=[VehicleLook(*CENTRE)]).image
 
     a, b, c = frame(5), frame(5), frame(6)
     assert np.array_equal(a, b)
@@ -108,7 +108,7 @@ def test_exposure_scales_brightness_and_blur_softens_edges(renderer):
     def frame(**post):
         return renderer.render(NARROW, NO_LENS, SIZE, (*CENTRE, ALTITUDE),
                                camera_rotation(0, 0, 0), np.random.default_rng(0),
-                               vehicles=[Vehicle(*CENTRE)], **{"noise_sigma": 0.0,
+                               vehicles=[VehicleLook(*CENTRE)], **{"noise_sigma": 0.0,
                                                                "blur_px": 0.0} | post).image
 
     sharp, dim, soft = frame(), frame(exposure=0.5), frame(blur_px=1.5)
@@ -119,7 +119,7 @@ def test_exposure_scales_brightness_and_blur_softens_edges(renderer):
 
 
 def test_the_one_call_form_and_ground_truth_agree_with_the_renderer():
-    scene = Scene((10.0, 10.0), texture_seed=3, vehicles=[Vehicle(5.0, 5.0, 0.4, name="a")],
+    scene = Scene((10.0, 10.0), texture_seed=3, vehicles=[VehicleLook(5.0, 5.0, 0.4, name="a")],
                   margin_m=5.0)
     pose = (5.5, 4.0, ALTITUDE), camera_rotation(0.05, 0.0, 1.0)
     first = render(scene, NARROW, NO_LENS, SIZE, *pose, np.random.default_rng(2))
@@ -142,7 +142,7 @@ def test_the_one_call_form_and_ground_truth_agree_with_the_renderer():
     (1.0, 0.0, (6.0, 2.0), 60.0),  # far up: the sprite is drawn from a small mip level
 ])
 def test_body_colour_appears_where_the_truth_says(renderer, heading, yaw, offset, altitude):
-    vehicle = Vehicle(CENTRE[0] + offset[0], CENTRE[1] + offset[1], heading, **BIG)
+    vehicle = VehicleLook(CENTRE[0] + offset[0], CENTRE[1] + offset[1], heading, **BIG)
     out = clean(renderer, [vehicle], position=(*CENTRE, altitude), R=camera_rotation(0, 0, yaw))
     u, v = mask_centroid(colour_mask(out.image))
     truth = out.truth[0]
@@ -154,7 +154,7 @@ def test_body_colour_appears_where_the_truth_says(renderer, heading, yaw, offset
 def test_pixels_count_from_the_top_left_pixels_corner(renderer, K):
     # Straight below a level camera, the body is centred on the principal point, which is
     # (W / 2, H / 2) in the API's pixels: OpenCV's centroid is half a pixel less.
-    out = clean(renderer, [Vehicle(*CENTRE, 0.0, **BIG)], K=K)
+    out = clean(renderer, [VehicleLook(*CENTRE, 0.0, **BIG)], K=K)
     assert out.truth[0].body_px == pytest.approx((SIZE[0] / 2, SIZE[1] / 2), abs=1e-9)
     assert math.dist(mask_centroid(colour_mask(out.image)), out.truth[0].body_px) < 0.25
 
@@ -166,7 +166,7 @@ def test_pixels_count_from_the_top_left_pixels_corner(renderer, K):
     (math.pi / 2, 0.0, 2.0, "right"),  # nose north: north is along u
 ])
 def test_anchor_orientation(renderer, yaw, east, north, expect):
-    vehicle = Vehicle(CENTRE[0] + east, CENTRE[1] + north, **BIG)
+    vehicle = VehicleLook(CENTRE[0] + east, CENTRE[1] + north, **BIG)
     out = clean(renderer, [vehicle], R=camera_rotation(0, 0, yaw))
     cx, cy = WIDE[0, 2], WIDE[1, 2]
     u, v = mask_centroid(colour_mask(out.image))
@@ -183,7 +183,7 @@ def test_anchor_orientation(renderer, yaw, east, north, expect):
     (0.0, 10.0, -1, 0),  # nose up: the lens looks ahead, the nadir moves back (u < cx)
 ])
 def test_tilt_shifts_the_vehicle_the_right_way(renderer, roll, pitch, du_sign, dv_sign):
-    out = clean(renderer, [Vehicle(*CENTRE, **BIG)],  # straight below the drone
+    out = clean(renderer, [VehicleLook(*CENTRE, **BIG)],  # straight below the drone
                 R=camera_rotation(math.radians(roll), math.radians(pitch), 0.0))
     u, v = mask_centroid(colour_mask(out.image))
     fx, fy, cx, cy = WIDE[0, 0], WIDE[1, 1], WIDE[0, 2], WIDE[1, 2]
@@ -196,7 +196,7 @@ def test_barrel_distortion_pulls_off_centre_points_in_and_undistort_puts_them_ba
     # OpenCV's model: x_d = x (1 + k1 r^2 + ...). With k1 < 0 (barrel) a point appears closer
     # to the principal point than through a pinhole; cv2.undistortPoints moves it back out.
     barrel = np.array([-0.25, 0.05, 0.0005, -0.0005, 0.0])
-    vehicle = Vehicle(CENTRE[0] + 5.0, CENTRE[1] - 2.5, 0.3, marker_id=7)
+    vehicle = VehicleLook(CENTRE[0] + 5.0, CENTRE[1] - 2.5, 0.3, marker_id=7)
     pinhole = np.array(clean(renderer, [vehicle], K=NARROW).truth[0].marker_corners_px)
     out = renderer.render(NARROW, barrel, SIZE, (*CENTRE, ALTITUDE), camera_rotation(0, 0, 0),
                           np.random.default_rng(3), vehicles=[vehicle])
@@ -224,7 +224,7 @@ def test_a_distorting_lens_keeps_the_body_where_the_truth_says(renderer):
     # Near the centre the lens is almost linear over the vehicle, so the colour's centroid is
     # the image of the body's centre (further out, barrel compresses the outer half more).
     lens = np.array([-0.1, 0.01, 0.0, 0.0, 0.0])
-    vehicle = Vehicle(CENTRE[0] + 1.5, CENTRE[1] + 1.0, 0.5, **BIG)
+    vehicle = VehicleLook(CENTRE[0] + 1.5, CENTRE[1] + 1.0, 0.5, **BIG)
     out = clean(renderer, [vehicle], dist=lens)
     assert math.dist(mask_centroid(colour_mask(out.image)), out.truth[0].body_px) < 1.0
 
@@ -242,7 +242,7 @@ def test_aruco_reads_the_marker_at_30_ft_with_corners_on_the_truth(renderer, K, 
     detector = aruco_detector(min_side_px=0.3 / (ALTITUDE / K[0, 0]) / 2)
     errors = []
     for _ in range(10):
-        vehicle = Vehicle(CENTRE[0] + rng.uniform(-2, 2), CENTRE[1] + rng.uniform(-1, 1),
+        vehicle = VehicleLook(CENTRE[0] + rng.uniform(-2, 2), CENTRE[1] + rng.uniform(-1, 1),
                           rng.uniform(-math.pi, math.pi), marker_id=int(rng.integers(0, 50)))
         R = camera_rotation(*rng.uniform(-0.05, 0.05, 2), rng.uniform(-math.pi, math.pi))
         out = renderer.render(K, NO_LENS, SIZE, (*CENTRE, ALTITUDE), R, rng, vehicles=[vehicle])
@@ -260,7 +260,7 @@ def test_aruco_reads_the_marker_at_30_ft_with_corners_on_the_truth(renderer, K, 
 
 def test_marker_corners_follow_opencv_order_with_the_top_towards_the_front(renderer):
     # Heading north, camera nose north: the vehicle's front is along +u (image right).
-    out = clean(renderer, [Vehicle(*CENTRE, math.pi / 2)], K=NARROW,
+    out = clean(renderer, [VehicleLook(*CENTRE, math.pi / 2)], K=NARROW,
                 R=camera_rotation(0, 0, math.pi / 2))
     tl, tr, br, bl = np.array(out.truth[0].marker_corners_px)
     assert tl[0] > bl[0] + 10
@@ -272,7 +272,7 @@ def test_marker_corners_follow_opencv_order_with_the_top_towards_the_front(rende
 
 
 def test_clutter_has_the_body_colour_but_not_its_size():
-    vehicle = Vehicle(8.0, 10.0, 0.0, color_bgr=RED)
+    vehicle = VehicleLook(8.0, 10.0, 0.0, color_bgr=RED)
     decoy = Clutter(12.5, 10.0, 2.5 * 0.6, 2.5 * 0.45, 0.0, RED, "rectangle", 0.0, "decoy")
     scene = Scene((20.0, 20.0), texture_seed=7, vehicles=[vehicle], clutter=[decoy],
                   margin_m=15.0)
@@ -311,8 +311,8 @@ def test_scattered_clutter_mimics_the_vehicles():
 
 
 def test_vehicle_outside_the_footprint_is_not_in_view_and_not_drawn(renderer):
-    far = Vehicle(CENTRE[0] + 40.0, CENTRE[1])
-    edge = Vehicle(CENTRE[0] + ALTITUDE * WIDE[0, 2] / WIDE[0, 0], CENTRE[1], 0.0, name="edge")
+    far = VehicleLook(CENTRE[0] + 40.0, CENTRE[1])
+    edge = VehicleLook(CENTRE[0] + ALTITUDE * WIDE[0, 2] / WIDE[0, 0], CENTRE[1], 0.0, name="edge")
     out = clean(renderer, [far, edge])
     assert not out.truth[0].marker_in_view
     assert not out.truth[0].body_in_view
@@ -328,7 +328,7 @@ def test_a_point_far_outside_a_barrel_lens_is_not_folded_into_view(renderer):
     # r (1 - 0.2 r^2) peaks at r = 1.29 and comes back through zero: at r = 2.3 a point far
     # outside the field of view lands near the image centre, mirrored.
     lens = np.array([-0.2, 0.0, 0.0, 0.0, 0.0])
-    far = Vehicle(CENTRE[0] + 2.3 * ALTITUDE, CENTRE[1])
+    far = VehicleLook(CENTRE[0] + 2.3 * ALTITUDE, CENTRE[1])
     out = clean(renderer, [far], K=NARROW, dist=lens)
     u, v = out.truth[0].body_px
     assert 0 < u < SIZE[0]
@@ -339,7 +339,7 @@ def test_a_point_far_outside_a_barrel_lens_is_not_folded_into_view(renderer):
 
 
 def test_looking_above_the_horizon_paints_sky(renderer):
-    out = clean(renderer, [Vehicle(*CENTRE)], R=camera_rotation(0.0, math.radians(75), 0.0))
+    out = clean(renderer, [VehicleLook(*CENTRE)], R=camera_rotation(0.0, math.radians(75), 0.0))
     sky = np.all(out.image == (235, 215, 195), axis=2)
     assert sky[:, -50:].all()  # nose up: the sky is ahead, along +u
     assert not sky[:, :50].any()
@@ -366,11 +366,11 @@ def test_malformed_cameras_and_poses_are_refused(renderer, kwargs, message):
 
 def test_unknown_markers_are_refused(renderer):
     with pytest.raises(ValueError, match="unknown ArUco dictionary"):
-        clean(renderer, [Vehicle(*CENTRE, marker_dictionary="DICT_9X9_1")])
+        clean(renderer, [VehicleLook(*CENTRE, marker_dictionary="DICT_9X9_1")])
     with pytest.raises(ValueError, match="not in DICT_4X4_50"):
-        clean(renderer, [Vehicle(*CENTRE, marker_id=50)])
+        clean(renderer, [VehicleLook(*CENTRE, marker_id=50)])
     with pytest.raises(ValueError, match="does not fit"):
-        Vehicle(*CENTRE, width_m=0.3)
+        VehicleLook(*CENTRE, width_m=0.3)
 
 
 def test_camera_rotation_is_a_rotation_with_the_anchor_axes():

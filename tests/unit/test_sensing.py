@@ -19,7 +19,7 @@ from alligatr.errors import Interrupted
 from alligatr.localizers import ArucoScaleLocalizer, PinholeLocalizer
 from alligatr.sensing import Fault, SensorPipeline, merge_detections, overruns_cut_short
 from alligatr.sim.render import Renderer, camera_rotation
-from alligatr.sim.scene import Scene, Vehicle, scatter_clutter
+from alligatr.sim.scene import Scene, VehicleLook, scatter_clutter
 
 FT = 0.3048
 SIZE = (1280, 720)
@@ -340,8 +340,8 @@ BIAS_M = 2.5
 @pytest.fixture(scope="module")
 def rendered():
     """Two vehicles 3.6 and 2.5 m off the nadir of a slightly tilted drone, with decoys."""
-    vehicles = [Vehicle(18.5, 16.0, 0.3, marker_id=1, name="rgv_a"),
-                Vehicle(13.0, 13.5, 2.0, color_bgr=(170, 90, 30), marker_id=2, name="rgv_b")]
+    vehicles = [VehicleLook(18.5, 16.0, 0.3, marker_id=1, name="rgv_a"),
+                VehicleLook(13.0, 13.5, 2.0, color_bgr=(170, 90, 30), marker_id=2, name="rgv_b")]
     rng = np.random.default_rng(0)
     clutter = scatter_clutter(rng, (30.0, 30.0), vehicles, count=24, clear_m=2.0)
     scene = Scene((30.0, 30.0), texture_seed=0, vehicles=vehicles, clutter=clutter,
