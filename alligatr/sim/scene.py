@@ -257,11 +257,11 @@ def alligatr_scene(seed: int = 0, *, clutter_count: int = 24) -> Scene:
     side = FIELD_SIDE_M
     vehicles = [
         VehicleLook(float(rng.uniform(5, side - 5)), float(rng.uniform(5, side - 5)),
-                float(rng.uniform(-math.pi, math.pi)), color_bgr=(40, 40, 190), marker_id=1,
-                name="rgv_a"),
+                    float(rng.uniform(-math.pi, math.pi)), color_bgr=(40, 40, 190), marker_id=1,
+                    name="rgv_a"),
         VehicleLook(float(rng.uniform(5, side - 5)), float(rng.uniform(5, side - 5)),
-                float(rng.uniform(-math.pi, math.pi)), color_bgr=(170, 90, 30), marker_id=2,
-                name="rgv_b"),
+                    float(rng.uniform(-math.pi, math.pi)), color_bgr=(170, 90, 30), marker_id=2,
+                    name="rgv_b"),
     ]
     clutter = scatter_clutter(rng, (side, side), vehicles, count=clutter_count)
     return Scene((side, side), seed, vehicles, clutter)

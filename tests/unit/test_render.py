@@ -243,7 +243,7 @@ def test_aruco_reads_the_marker_at_30_ft_with_corners_on_the_truth(renderer, K, 
     errors = []
     for _ in range(10):
         vehicle = VehicleLook(CENTRE[0] + rng.uniform(-2, 2), CENTRE[1] + rng.uniform(-1, 1),
-                          rng.uniform(-math.pi, math.pi), marker_id=int(rng.integers(0, 50)))
+                              rng.uniform(-math.pi, math.pi), marker_id=int(rng.integers(0, 50)))
         R = camera_rotation(*rng.uniform(-0.05, 0.05, 2), rng.uniform(-math.pi, math.pi))
         out = renderer.render(K, NO_LENS, SIZE, (*CENTRE, ALTITUDE), R, rng, vehicles=[vehicle])
         assert out.truth[0].marker_in_view
