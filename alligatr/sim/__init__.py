@@ -1,9 +1,20 @@
-"""Simulation: synthetic scenes and the frames a camera would take of them.
+"""Simulation: synthetic scenes and the frames a camera would take of them, and the rest.
 
 :mod:`alligatr.sim.scene` is pure data (no OpenCV); :mod:`alligatr.sim.render` draws it.
 Names are imported on first use, so reading a scene never loads OpenCV. The one-call
-``render`` function is not re-exported here, where its name would clash with its module's:
+``render`` function is not re-exported here, where its name would clash with its package's:
 ``from alligatr.sim.render import render``.
+
+The package:
+
+- ``scene``: what the camera looks at: the field, the vehicles' looks, the clutter.
+- ``render``: the renderer of camera frames of a scene (a package, one stage a module).
+- ``world``: the ground vehicles' motion in a simulated run.
+- ``detections``: the mock camera's detections without pixels.
+- ``drone``: the simulated quadcopter's kinematics (GUIDED's position controller).
+- ``arducopter``: ArduCopter's flight logic, as its source has it (a package, no sockets).
+- ``autopilot``: the simulated ArduCopter on MAVLink 2 sockets (a package, the message layer).
+- ``link``: a bad radio link for MAVLink over UDP.
 """
 
 from __future__ import annotations
