@@ -169,6 +169,21 @@ class CaptureError(AlligatrError):
     """A camera, video file, stream or pipeline would not open; the message says how to fix it."""
 
 
+# -- diagrams (alligatr.graph)
+
+
+class GraphvizMissing(AlligatrError, RuntimeError):
+    """Graphviz's ``dot`` is not installed, so DOT cannot be turned into an image.
+
+    Raised by :func:`alligatr.graph.render`. A ``RuntimeError`` too, as it was before it
+    joined this hierarchy.
+    """
+
+    HINT = ("install it with apt-get install graphviz (Debian, Ubuntu, Jetson), "
+            "brew install graphviz (macOS) or choco install graphviz (Windows); "
+            ".dot and --format mermaid work without it")
+
+
 #: How long a fault's one-line description may be in a run's log.
 FAULT_TEXT_LIMIT = 160
 
