@@ -1,0 +1,190 @@
+"""The argument parser, and :func:`main`, which hands each command to its module."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from collections.abc import Sequence
+
+from alligatr import __version__
+from alligatr.cli.autopilot import run_autopilot
+from alligatr.cli.graph import GRAPH_FORMATS, draw
+from alligatr.cli.output import EXIT_INTERNAL, EXIT_INTERRUPTED, guarded
+from alligatr.cli.plugins import list_plugins
+from alligatr.cli.run import run
+from alligatr.cli.show import show
+from alligatr.cli.signals import list_signals
+from alligatr.cli.validate import validate
+from alligatr.errors import interrupt_off, interrupt_on
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``alligatr-fsm`` parser: its options and each command's, with their help."""
+    parser = argparse.ArgumentParser(
+        prog="alligatr-fsm",
+        description="Declarative mission state machines for autonomous drones.",
+    )
+    parser.add_argument("--version", action="version", version=f"alligatr {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    v = sub.add_parser("validate", help="check mission files like a compiler",
+                       description="Check mission files: YAML, schema, units, guards, the "
+                       "phase graph and plugins. Exit 0 valid, 1 invalid, 2 usage.")
+    v.add_argument("files", nargs="+", metavar="FILE", help="mission files (.yaml)")
+    v.add_argument("--format", choices=("text", "json"), default="text",
+                   help="text for people (default), json for tools")
+    v.add_argument("--strict", action="store_true", help="treat warnings as errors")
+    v.add_argument("-q", "--quiet", action="store_true",
+                   help="print problems only, not the summary of valid files")
+    v.add_argument("--debug", action="store_true",
+                   help="show tracebacks behind plugin failures")
+
+    sh = sub.add_parser("show", help="list a mission's phases and transitions",
+                        description="Validate a mission, then list its phases in order: each "
+                        "with its motion, the data it collects and its transitions in the order "
+                        "they are checked (safety rules first).")
+    sh.add_argument("file", metavar="FILE", help="a mission file (.yaml)")
+    sh.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
+
+    gr = sub.add_parser(
+        "graph", help="draw a mission's state diagram",
+        description="Draw the mission's phases and transitions from the validated mission. The "
+        "format follows the output file's suffix (.svg, .png, .pdf, .dot, .mmd); without -o, DOT "
+        "goes to standard output. SVG, PNG and PDF need Graphviz's dot.")
+    gr.add_argument("file", metavar="MISSION", help="a mission file (.yaml)")
+    gr.add_argument("-o", "--output", metavar="OUT", help="the file to write")
+    gr.add_argument("--format", choices=GRAPH_FORMATS,
+                    help="the output format, if not the output file's suffix")
+    gr.add_argument("--phase", metavar="NAME",
+                    help="draw one phase's conditionals, in the order they are checked")
+    gr.add_argument("--highlight", metavar="NAME", help="mark one phase as current")
+    gr.add_argument("--expand", action="store_true",
+                    help="draw every safety transition instead of one box per rule")
+    gr.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
+
+    p = sub.add_parser("plugins", help="list installed plugins by kind",
+                       description="List the plugins installed in this environment, by kind, "
+                       "with the distribution each comes from.")
+    p.add_argument("--format", choices=("text", "json"), default="text")
+    p.add_argument("--debug", action="store_true", help="show tracebacks of broken plugins")
+
+    r = sub.add_parser(
+        "run", help="fly a mission (on the mock vehicle in a simulated world)",
+        description="Validate a mission, then fly it. With the mock vehicle (the default, so "
+        "nothing flies by accident) the drone, the ground vehicles and the cameras are "
+        "simulated, reproducibly for a seed. Prints each phase change as it happens and a "
+        "summary at the end. Exit 0 when the mission completes within its time limit with all "
+        "its data, 1 when it does not (or the mission is invalid), 2 for a usage error, 3 when "
+        "the vehicle fails (nothing answers, a refusal), 130 when interrupted with Ctrl-C or "
+        "a signal (after the summary). While a live or paced run flies, each line typed is an "
+        "operator command: start, hover, resume, abort, manual (or a unique prefix).")
+    r.add_argument("file", metavar="MISSION", help="a mission file (.yaml)")
+    r.add_argument("--vehicle", default="mock", metavar="NAME",
+                   help="the vehicle plugin: mock (default) or mavlink (an ArduCopter autopilot, "
+                   "real or simulated, with --connect)")
+    r.add_argument("--connect", metavar="URL",
+                   help="the autopilot's link for --vehicle mavlink, as pymavlink takes it: "
+                   "/dev/ttyTHS1:57600, udpin:0.0.0.0:14550, tcp:127.0.0.1:5760")
+    r.add_argument("--vehicle-param", action="append", default=[], metavar="NAME=VALUE",
+                   help="a parameter of the vehicle plugin, as a mission writes it: "
+                   "setpoint_rate=20Hz, link_timeout='2 s', on one option each (alligatr-fsm "
+                   "plugins lists them; docs/flying.md explains the mavlink vehicle's)")
+    r.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="with --vehicle mavlink: how long to wait for the autopilot's first "
+                   "heartbeat (default 10 s)")
+    r.add_argument("--wait-start", action="store_true",
+                   help="connect and check the vehicle, then wait for the operator's start "
+                   "(typed at this terminal, or MAV_CMD_MISSION_START from a ground station) "
+                   "before arming")
+    r.add_argument("--preflight", choices=("refuse", "warn"), default="refuse",
+                   help="with --vehicle mavlink: refuse to arm (default) or only warn when the "
+                   "autopilot's failsafe and fence parameters contradict the mission")
+    r.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
+    r.add_argument("--camera", choices=("detections", "render", "sim", "capture"),
+                   default="detections",
+                   help="detections: project the vehicles into pixels (fast, default); render: "
+                   "draw every frame and run the mission's detectors on it; sim: detections "
+                   "seen from the pose a live vehicle reports (the same as detections); "
+                   "capture: real cameras (--source) on a live vehicle")
+    r.add_argument("--source", action="append", default=[], metavar="SENSOR=SPEC",
+                   help="with --camera capture, a sensor's camera: a device index (0), "
+                   "/dev/video0, a video file, or a GStreamer pipeline (with '!'); once per "
+                   "sensor")
+    r.add_argument("--speed", default="max", metavar="X",
+                   help="simulated seconds per second: 1 (real time), 10, ... or max (default)")
+    r.add_argument("--detection-failure", type=float, default=0.0, metavar="P",
+                   help="probability a camera misses a vehicle in view, per frame (default 0)")
+    r.add_argument("--false-positive", type=float, default=0.0, metavar="Q",
+                   help="probability of a false detection, per frame (default 0)")
+    r.add_argument("--quiet", action="store_true", help="print the summary only")
+    r.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
+
+    a = sub.add_parser(
+        "autopilot", help="run the simulated ArduCopter, to fly missions against over MAVLink",
+        description="Run the simulated ArduCopter autopilot (alligatr.sim.autopilot) on a "
+        "socket until Ctrl-C: MAVLink 2, ArduCopter's mode numbers, arming, take-off, GUIDED "
+        "position targets, RTL and LAND. Fly a mission against it with: alligatr-fsm run "
+        "MISSION --vehicle mavlink --connect tcp:127.0.0.1:5760")
+    a.add_argument("--listen", default="tcpin:127.0.0.1:5760", metavar="URL",
+                   help="where to listen, as pymavlink takes it (default tcpin:127.0.0.1:5760)")
+    a.add_argument("--speed", default="1", metavar="X",
+                   help="simulated seconds per second: 1 (real time, default), 10, ... or max")
+    a.add_argument("--ekf-ready", type=float, default=5.0, metavar="S",
+                   help="seconds after boot before its position estimate is ready (default 5; "
+                   "ArduPilot's SITL takes about 41)")
+    a.add_argument("--imu-settle", type=float, default=4.0, metavar="S",
+                   help="seconds after boot before its two IMUs agree and arming may pass "
+                   "(default 4; SITL about 20)")
+    a.add_argument("--start-up", type=float, default=0.0, metavar="S",
+                   help="seconds after boot before its start-up ends (default 0: already "
+                   "running; SITL about 2): until then its heartbeat says BOOT, it refuses to "
+                   "arm, and forgets the streams asked for")
+    a.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                   help="set one of its parameters before it boots (repeatable), e.g. "
+                   "FS_GCS_ENABLE=0 or DISARM_DELAY=5; docs/arducopter.md lists them")
+    a.add_argument("--gcs", metavar="URL",
+                   help="a second link for a ground station, routed to and from the companion "
+                   "as ArduPilot does: udpout:127.0.0.1:14550 reaches QGroundControl or "
+                   "MAVProxy on their default port")
+
+    s = sub.add_parser("signals", help="list the signals and functions guards may use",
+                       description="Print the signal catalogue: every name a guard may read.")
+    s.add_argument("--format", choices=("text", "json", "markdown"), default="text")
+    return parser
+
+
+def _guarded(args: argparse.Namespace) -> int:
+    """A command other than run, with its stdout guarded (see :func:`output.guarded`)."""
+    command = args.command
+    if command == "autopilot":
+        return guarded(command, lambda out: run_autopilot(args, out, sys.stderr))
+    body = {"validate": validate, "show": show, "graph": draw, "plugins": list_plugins,
+            "signals": list_signals}[command]
+    return guarded(command, lambda out: body(args, out))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; returns the exit code (the console script exits with it)."""
+    args = build_parser().parse_args(argv)
+    debug = bool(getattr(args, "debug", False))
+    saved = interrupt_on() if args.command != "run" else None  # run has its own (all signals)
+    try:
+        if args.command == "run":
+            return run(args, sys.stdout, sys.stderr)  # guards its own stdout
+        return _guarded(args)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # a bug in alligatr, never the user's mistake
+        if debug:
+            traceback.print_exc()
+        else:
+            print(f"alligatr-fsm: internal error: {type(exc).__name__}: {exc}\n"
+                  "  this is a bug in alligatr; run again with --debug and report the output",
+                  file=sys.stderr)
+        return EXIT_INTERNAL
+    finally:
+        if saved is not None:
+            interrupt_off(saved)
