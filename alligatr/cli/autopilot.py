@@ -6,7 +6,7 @@ import argparse
 from typing import TextIO
 
 from alligatr.cli.options import parse_speed, split_pair
-from alligatr.cli.output import EXIT_OK, EXIT_USAGE
+from alligatr.cli.output import EXIT_OK, EXIT_USAGE, usage
 
 
 def run_autopilot(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
@@ -14,9 +14,9 @@ def run_autopilot(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     import math
     import time
 
-    speed = parse_speed(args.speed, err, "autopilot")
-    if speed is False:
-        return EXIT_USAGE
+    speed = parse_speed(args.speed)
+    if isinstance(speed, str):
+        return usage("autopilot", speed, err)
     for option, value in (("--ekf-ready", args.ekf_ready), ("--imu-settle", args.imu_settle),
                           ("--start-up", args.start_up)):
         if not (value >= 0.0 and math.isfinite(value)):
@@ -29,9 +29,9 @@ def run_autopilot(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
 
     params: dict[str, float] = {}
     for item in args.param:
-        pair = split_pair(item, "--param", "NAME=VALUE, such as FS_GCS_ENABLE=0", err, "autopilot")
-        if pair is None:
-            return EXIT_USAGE
+        pair = split_pair(item, "--param", "NAME=VALUE, such as FS_GCS_ENABLE=0")
+        if isinstance(pair, str):
+            return usage("autopilot", pair, err)
         name, text = pair
         try:
             number = float(text)

@@ -1,14 +1,16 @@
-"""Option values more than one command reads: ``--speed``, ``NAME=VALUE`` pairs, YAML scalars."""
+"""Option values more than one command reads: ``--speed``, ``NAME=VALUE`` pairs, YAML scalars.
+
+Each parser returns the value, or, when the option is wrong, the message that says why
+(without the ``alligatr-fsm COMMAND:`` its caller puts first: :func:`output.usage`).
+"""
 
 from __future__ import annotations
-
-from typing import TextIO
 
 MIN_SPEED, MAX_SPEED = 0.001, 1e6  # simulated seconds per real second
 
 
-def parse_speed(text: str, err: TextIO, command: str) -> float | bool | None:
-    """``--speed``: a positive number, None for ``max``, False (reported) when invalid."""
+def parse_speed(text: str) -> float | str | None:
+    """``--speed``: a positive number, None for ``max``, or what is wrong with it (a message)."""
     if text == "max":
         return None
     try:
@@ -16,19 +18,16 @@ def parse_speed(text: str, err: TextIO, command: str) -> float | bool | None:
     except ValueError:
         speed = -1.0
     if not MIN_SPEED <= speed <= MAX_SPEED:
-        print(f"alligatr-fsm {command}: --speed {text!r}: expected a number from {MIN_SPEED:g} "
-              f"to {MAX_SPEED:.0f}, or max", file=err)
-        return False
+        return (f"--speed {text!r}: expected a number from {MIN_SPEED:g} to {MAX_SPEED:.0f}, "
+                "or max")
     return speed
 
 
-def split_pair(item: str, option: str, expected: str, err: TextIO,
-               command: str = "run") -> tuple[str, str] | None:
-    """``NAME=VALUE`` of a repeated option, stripped; None (said why) when it is not one."""
+def split_pair(item: str, option: str, expected: str) -> tuple[str, str] | str:
+    """``NAME=VALUE`` of a repeated option, stripped; or what is wrong with it (a message)."""
     name, sep, value = item.partition("=")
     if not sep or not name.strip() or not value.strip():
-        print(f"alligatr-fsm {command}: {option} {item!r}: expected {expected}", file=err)
-        return None
+        return f"{option} {item!r}: expected {expected}"
     return name.strip(), value.strip()
 
 

@@ -7,8 +7,8 @@ import contextlib
 import signal
 import sys
 import threading
-from collections.abc import Iterator
-from typing import TextIO
+from collections.abc import Iterator, Mapping
+from typing import TYPE_CHECKING, Any, NamedTuple, TextIO
 
 from alligatr.cli.options import parse_speed, scalar, split_pair
 from alligatr.cli.output import (
@@ -19,8 +19,12 @@ from alligatr.cli.output import (
     EXIT_USAGE,
     Output,
     print_diagnostics,
+    usage,
 )
 from alligatr.errors import Interrupted, handling_interrupts
+
+if TYPE_CHECKING:
+    from alligatr.registry import Registry
 
 _MAX_TIMEOUT_S = 86400.0
 
@@ -35,6 +39,7 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
 
 
 def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    """Check the options, validate the mission, fly it and sum it up; the exit code."""
     from alligatr.engine.runner import RunOptions, SimulatedRun
     from alligatr.errors import CaptureError, PluginError, VehicleError
     from alligatr.operator import read_terminal
@@ -42,50 +47,11 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     from alligatr.report import RunPrinter
     from alligatr.validation import validate_path
 
-    parsed = parse_speed(args.speed, err, "run")
-    if parsed is False:
-        return EXIT_USAGE
-    speed = parsed if isinstance(parsed, float) else None
-    if not (_probability(args.detection_failure, "--detection-failure", err)
-            and _probability(args.false_positive, "--false-positive", err)):
-        return EXIT_USAGE
-    vehicle_params: dict[str, object] = {}
-    if args.vehicle == "mavlink":
-        if not args.connect:
-            print("alligatr-fsm run: --vehicle mavlink needs --connect URL (the autopilot's "
-                  "link, such as tcp:127.0.0.1:5760)", file=err)
-            return EXIT_USAGE
-        timeout = 10.0 if args.timeout is None else args.timeout
-        if not 0.0 < timeout <= _MAX_TIMEOUT_S:
-            print(f"alligatr-fsm run: --timeout {args.timeout!r}: expected a number of seconds "
-                  f"above 0 and at most {_MAX_TIMEOUT_S:g} (a day)", file=err)
-            return EXIT_USAGE
-        vehicle_params = {"connect": args.connect, "heartbeat_timeout": f"{timeout} s",
-                          "preflight": args.preflight}
-    elif args.vehicle != "mock":
-        print(f"alligatr-fsm run: --vehicle {args.vehicle!r}: expected mock or mavlink",
-              file=err)
-        return EXIT_USAGE
-    elif args.connect:
-        print("alligatr-fsm run: --connect is for --vehicle mavlink", file=err)
-        return EXIT_USAGE
-    elif args.timeout is not None:
-        print("alligatr-fsm run: --timeout is for --vehicle mavlink (the wait for the "
-              "autopilot's heartbeat)", file=err)
-        return EXIT_USAGE
-    for item in args.vehicle_param:
-        pair = split_pair(item, "--vehicle-param", "NAME=VALUE, such as setpoint_rate=20Hz", err)
-        if pair is None:
-            return EXIT_USAGE
-        vehicle_params[pair[0]] = scalar(pair[1])
-    if args.vehicle != "mock" and args.camera == "render":
-        print("alligatr-fsm run: --camera render flies on the mock vehicle only; with a live "
-              "vehicle use --camera sim", file=err)
-        return EXIT_USAGE
-    sources = _sources(args, err)
-    if sources is None:
-        return EXIT_USAGE
     registry = Registry()
+    checked = _check_options(args, registry)
+    if isinstance(checked, str):
+        return usage("run", checked, err)
+    speed, vehicle_params, sources = checked
     r = validate_path(args.file, registry)
     print_diagnostics(r.file, r.diagnostics, err, debug=args.debug)
     if r.mission is None:
@@ -99,11 +65,9 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
                          false_positive=args.false_positive, vehicle=args.vehicle,
                          vehicle_params=vehicle_params, wait_start=args.wait_start,
                          sources=sources)
-    unknown = sorted(set(sources) - set(r.mission.sensors))
-    if unknown:
-        print(f"alligatr-fsm run: --source {unknown[0]}=...: the mission has no sensor "
-              f"{unknown[0]!r}; its sensors are {', '.join(r.mission.sensors)}", file=err)
-        return EXIT_USAGE
+    problem = _match_sources(sources, r.mission.sensors)
+    if problem:
+        return usage("run", problem, err)
     try:
         run = SimulatedRun(r.mission, options, registry, on_change=printer.change,
                            on_fault=printer.fault, on_tick=printer.tick,
@@ -135,44 +99,196 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     return EXIT_OK if result.success else EXIT_INVALID
 
 
-def _probability(value: float, flag: str, err: TextIO) -> bool:
+class _Checked(NamedTuple):
+    """The options of a run that need no mission, checked."""
+
+    speed: float | None  # simulated seconds per second; None: as fast as possible
+    vehicle_params: dict[str, object]
+    sources: dict[str, str]  # sensor -> camera spec, for --camera capture
+
+
+def _check_options(args: argparse.Namespace, registry: Registry) -> _Checked | str:
+    """The options that need no mission, checked one after another; or the first problem.
+
+    The vehicle's options are checked against the ``--vehicle`` plugin's class. A plugin that
+    is installed but will not load is not checked: the run reports its failure, as for any
+    plugin the mission names.
+    """
+    speed = parse_speed(args.speed)
+    if isinstance(speed, str):
+        return speed
+    problem = (_check_probability(args.detection_failure, "--detection-failure")
+               or _check_probability(args.false_positive, "--false-positive"))
+    if problem:
+        return problem
+    vehicle = _find_vehicle(args.vehicle, registry)
+    if isinstance(vehicle, str):
+        return vehicle
+    params = _collect_vehicle_params(args, vehicle)
+    if isinstance(params, str):
+        return params
+    simulated = None if vehicle is None else _is_simulated(vehicle)
+    problem = _check_camera(args.camera, simulated)
+    if problem:
+        return problem
+    sources = _parse_sources(args, simulated)
+    if isinstance(sources, str):
+        return sources
+    return _Checked(speed, params, sources)
+
+
+def _check_probability(value: float, flag: str) -> str | None:
+    """None when ``value`` is a probability; else what is wrong with ``flag``."""
     import math
 
     if not (math.isfinite(value) and 0.0 <= value <= 1.0):
-        print(f"alligatr-fsm run: {flag} {value!r}: expected a probability from 0 to 1",
-              file=err)
-        return False
-    return True
+        return f"{flag} {value!r}: expected a probability from 0 to 1"
+    return None
 
 
-def _sources(args: argparse.Namespace, err: TextIO) -> dict[str, str] | None:
-    """``--source SENSOR=SPEC`` options as a mapping; None (said why) when they are wrong."""
+def _find_vehicle(name: str, registry: Registry) -> type[Any] | str | None:
+    """The ``--vehicle`` plugin's class, found among the installed vehicle plugins.
+
+    Returns:
+        The class; None when the plugin is installed but will not load (or two distributions
+        offer the name); a message (the installed names, the closest first) when no vehicle
+        plugin has the name.
+    """
+    from alligatr.errors import PluginError
+    from alligatr.mission.suggest import Suggestions
+
+    installed = list(registry.available("vehicles"))
+    if name not in installed:
+        close = Suggestions().closest(name, installed)
+        hint = f"did you mean {close!r}? " if close else ""
+        return (f"--vehicle {name!r}: no vehicle plugin of that name is installed\n"
+                f"  hint: {hint}installed: {', '.join(installed) or 'none'}")
+    try:
+        return registry.load(registry.find("vehicles", name))
+    except PluginError:
+        return None
+
+
+def _is_simulated(vehicle: type[Any]) -> bool:
+    """Whether the run steps the vehicle's physics (:class:`alligatr.api.SimulatedVehicle`)."""
+    from alligatr.api import SimulatedVehicle
+
+    return issubclass(vehicle, SimulatedVehicle)
+
+
+def _collect_vehicle_params(args: argparse.Namespace,
+                            vehicle: type[Any] | None) -> dict[str, object] | str:
+    """The vehicle's parameters from the options: its link's, then ``--vehicle-param``'s.
+
+    Returns the parameters (as a mission writes them), or the first problem (a message).
+    """
+    params: dict[str, object] = {}
+    if vehicle is not None:  # (one that will not load fails the run, whatever its options)
+        link = _collect_link_params(args, vehicle.params_schema)
+        if isinstance(link, str):
+            return link
+        params.update(link)
+    for item in args.vehicle_param:
+        pair = split_pair(item, "--vehicle-param", "NAME=VALUE, such as setpoint_rate=20Hz")
+        if isinstance(pair, str):
+            return pair
+        params[pair[0]] = scalar(pair[1])
+    return params
+
+
+def _collect_link_params(args: argparse.Namespace,
+                         schema: Mapping[str, Any]) -> dict[str, object] | str:
+    """``--connect``, ``--timeout`` and ``--preflight`` as the vehicle's parameters.
+
+    Each is for a vehicle plugin whose ``params_schema`` has the parameter it sets
+    (``connect``, ``heartbeat_timeout``, ``preflight``), as the mavlink vehicle's has.
+    ``--preflight`` (with its default) goes to every plugin that has the parameter and is
+    ignored by the others.
+
+    Returns the parameters, or the first problem (a message).
+    """
+    connect = _take_connect(args.connect, args.vehicle, schema)
+    if isinstance(connect, str):
+        return connect
+    timeout = _take_timeout(args.timeout, schema)
+    if isinstance(timeout, str):
+        return timeout
+    params = {**connect, **timeout}
+    if "preflight" in schema.get("properties", {}):
+        params["preflight"] = args.preflight
+    return params
+
+
+def _take_connect(url: str | None, vehicle: str,
+                  schema: Mapping[str, Any]) -> dict[str, object] | str:
+    """``--connect`` as the ``connect`` parameter, if the vehicle has one; or the problem.
+
+    A problem: ``--connect`` for a vehicle without the parameter, or none for one that
+    requires it.
+    """
+    if "connect" not in schema.get("properties", {}):
+        return "--connect is for --vehicle mavlink" if url else {}
+    if url:
+        return {"connect": url}
+    if "connect" in schema.get("required", ()):
+        return (f"--vehicle {vehicle} needs --connect URL (the autopilot's link, such as "
+                "tcp:127.0.0.1:5760)")
+    return {}
+
+
+def _take_timeout(timeout_s: float | None, schema: Mapping[str, Any]) -> dict[str, object] | str:
+    """``--timeout`` as the ``heartbeat_timeout`` parameter, if the vehicle has one.
+
+    A problem: a timeout for a vehicle without the parameter, or one out of range.
+    """
+    if timeout_s is None:
+        return {}
+    if "heartbeat_timeout" not in schema.get("properties", {}):
+        return "--timeout is for --vehicle mavlink (the wait for the autopilot's heartbeat)"
+    if not 0.0 < timeout_s <= _MAX_TIMEOUT_S:
+        return (f"--timeout {timeout_s!r}: expected a number of seconds above 0 and at most "
+                f"{_MAX_TIMEOUT_S:g} (a day)")
+    return {"heartbeat_timeout": f"{timeout_s} s"}
+
+
+def _check_camera(camera: str, simulated: bool | None) -> str | None:
+    """None when ``--camera`` suits the vehicle; else why not (render needs a simulated one)."""
+    if camera == "render" and simulated is False:
+        return ("--camera render flies on the mock vehicle only; with a live vehicle use "
+                "--camera sim")
+    return None
+
+
+def _parse_sources(args: argparse.Namespace, simulated: bool | None) -> dict[str, str] | str:
+    """``--source SENSOR=SPEC`` options as a mapping; or what is wrong with them (a message)."""
     if args.camera != "capture":
         if args.source:
-            print("alligatr-fsm run: --source is for --camera capture", file=err)
-            return None
+            return "--source is for --camera capture"
         return {}
-    if args.vehicle == "mock":
-        print("alligatr-fsm run: --camera capture needs a live vehicle (--vehicle mavlink): "
-              "real frames come at the wall clock's pace", file=err)
-        return None
+    if simulated:
+        return ("--camera capture needs a live vehicle (--vehicle mavlink): real frames come at "
+                "the wall clock's pace")
     sources: dict[str, str] = {}
     for item in args.source:
-        pair = split_pair(item, "--source", "SENSOR=SPEC, such as primary=0 or primary=/dev/video0",
-                     err)
-        if pair is None:
-            return None
+        pair = split_pair(item, "--source", "SENSOR=SPEC, such as primary=0 or primary=/dev/video0")
+        if isinstance(pair, str):
+            return pair
         sensor, spec = pair
         if sensor in sources:
-            print(f"alligatr-fsm run: --source {sensor}=... is given twice: one camera per "
-                  "sensor", file=err)
-            return None
+            return f"--source {sensor}=... is given twice: one camera per sensor"
         sources[sensor] = spec
     if not sources:
-        print("alligatr-fsm run: --camera capture needs --source SENSOR=SPEC for at least one "
-              "sensor", file=err)
-        return None
+        return "--camera capture needs --source SENSOR=SPEC for at least one sensor"
     return sources
+
+
+def _match_sources(sources: Mapping[str, str], sensors: Mapping[str, object]) -> str | None:
+    """None when every ``--source`` names one of the mission's ``sensors``; else the problem."""
+    unknown = sorted(set(sources) - set(sensors))
+    if unknown:
+        return (f"--source {unknown[0]}=...: the mission has no sensor {unknown[0]!r}; its "
+                f"sensors are {', '.join(sensors)}")
+    return None
 
 
 @contextlib.contextmanager

@@ -47,7 +47,7 @@ def test_the_reference_mission_flies_to_completion_and_says_so() -> None:
     (["--detection-failure", "1.5"], "--detection-failure 1.5: expected a probability"),
     (["--false-positive", "nan"], "--false-positive nan"),
     (["--vehicle", "mavlink"], "--vehicle mavlink needs --connect URL"),
-    (["--vehicle", "px4"], "--vehicle 'px4': expected mock or mavlink"),
+    (["--vehicle", "px4"], "--vehicle 'px4': no vehicle plugin of that name is installed"),
     (["--connect", "tcp:127.0.0.1:5760"], "--connect is for --vehicle mavlink"),
     (["--vehicle", "mavlink", "--connect", "tcp:127.0.0.1:5760", "--camera", "render"],
      "--camera render flies on the mock vehicle only"),
