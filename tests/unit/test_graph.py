@@ -2,14 +2,21 @@
 
 On the reference mission and on small missions made here: the nodes and edges of the mission
 and phase diagrams, the DOT and Mermaid text written from them, and the source digest. Nothing
-here needs Graphviz's ``dot`` (tests/integration/test_graph_cli.py renders for real).
+here needs Graphviz's ``dot`` but the fallback's rendering tests (``graphviz_dot``);
+tests/integration/test_graph_cli.py renders for real. The tests of the DOT backend without the
+``graphviz`` package make it unimportable for one test; those that compare with the package
+skip without it (tests/integration/test_without_graphviz.py runs this file so).
 """
 
 from __future__ import annotations
 
 import html
+import logging
 import re
+import subprocess
+import sys
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,7 +24,7 @@ import pytest
 import yaml
 from support import DONE, PREAMBLE
 
-from alligatr import graph
+from alligatr import errors, graph
 from alligatr.graph import (
     HIGHLIGHT_FILL,
     INITIAL_NODE,
@@ -33,6 +40,7 @@ from alligatr.graph import (
     to_dot,
     to_mermaid,
 )
+from alligatr.graph import dot as dot_backend
 from alligatr.mission.model import Mission
 from alligatr.validation import load, validate_text
 
@@ -778,3 +786,118 @@ def test_render_without_dot_on_path_raises_graphviz_missing(
     with pytest.raises(GraphvizMissing, match="SVG"):
         graph.render(to_dot(compact), "svg")
     assert "apt-get install graphviz" in GraphvizMissing.HINT
+
+
+# -- the DOT backend without the graphviz package ------------------------------------------
+
+# Identifiers the DOT language wants quoted (a keyword, a dash, a quote, a space), bare
+# numerals, an edge end with a port, and labels that are HTML strings or plain text.
+ODD = Diagram(
+    'odd "names"',
+    (Node("node", "node", ("x < 5 m and y >= 3 m",)), Node("a-b", "a b"),
+     Node("-1.5", "numeral", kind="decision", safety=True), Node('say "hi"', "quote"),
+     Node("Digraph", "keyword", kind="rule"), Node("x", "", kind="initial"),
+     Node('a\\"b\\\\"c', "escaped quotes", kind="stay")),
+    (Edge("node", "a-b", ("1. drone.x < 5 m", "focus := rgv_a")),
+     Edge("a-b", "-1.5", back=True), Edge("-1.5", 'say "hi"', safety=True),
+     Edge("x", "node:port"), Edge("Digraph", "node")),
+    order=("node", "a-b"), rows=(("-1.5", "Digraph"),), colors={"node": "#0b5394"})
+
+
+def dot_cases(mission: Mission, small: Mission) -> dict[str, Diagram]:
+    return {**mermaid_cases(mission), "small": mission_diagram(small),
+            "small expanded": mission_diagram(small, expand=True), "odd": ODD}
+
+
+def block_graphviz(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make ``import graphviz`` fail for the rest of the test, as if it were not installed."""
+    monkeypatch.setitem(sys.modules, "graphviz", None)
+
+
+@pytest.fixture
+def without_graphviz(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
+    block_graphviz(monkeypatch)
+    dot_backend._warn_fallback.cache_clear()  # the warning is logged once per process
+    yield
+    dot_backend._warn_fallback.cache_clear()
+
+
+@pytest.mark.parametrize("case", ["compact", "expanded", "highlighted",
+                                  *(f"phase {p}" for p in PHASES), "small", "small expanded",
+                                  "odd"])
+def test_without_the_graphviz_package_to_dot_writes_the_same_dot(
+        mission: Mission, small: Mission, monkeypatch: pytest.MonkeyPatch, case: str) -> None:
+    pytest.importorskip("graphviz", reason="compares with the graphviz package's DOT")
+    diagram = dot_cases(mission, small)[case]
+    expected = to_dot(diagram)
+    block_graphviz(monkeypatch)
+
+    assert to_dot(diagram) == expected
+
+
+def test_without_the_graphviz_package_a_warning_is_logged_once(
+        without_graphviz: None, compact: Diagram, caplog: pytest.LogCaptureFixture) -> None:
+    with caplog.at_level(logging.WARNING, logger="alligatr.graph"):
+        to_dot(compact)
+        to_dot(compact)
+
+    (record,) = caplog.records
+    assert record.name == "alligatr.graph"
+    assert record.levelno == logging.WARNING
+    assert "graphviz Python package is not importable" in record.getMessage()
+
+
+def test_the_graph_logger_prints_nothing_unless_logging_is_configured() -> None:
+    code = ("import logging, sys; sys.modules['graphviz'] = None; "
+            "from alligatr import graph; from alligatr.validation import load; "
+            "graph.to_dot(graph.mission_diagram(load('missions/alligatr.yaml')))")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60, check=False)
+
+    assert (done.returncode, done.stdout, done.stderr) == (0, "", "")
+
+
+def test_without_the_graphviz_package_render_runs_dot_to_the_same_svg(
+        graphviz_dot: str, compact: Diagram, monkeypatch: pytest.MonkeyPatch) -> None:
+    pytest.importorskip("graphviz", reason="compares with the graphviz package's SVG")
+    source = to_dot(compact)
+    expected = graph.render(source, "svg")
+    block_graphviz(monkeypatch)
+
+    svg = graph.render(source, "svg")
+
+    assert svg == expected
+    assert svg_digest(svg) == source_digest(source)
+
+
+def test_without_the_graphviz_package_a_failing_dot_raises_runtime_error(
+        graphviz_dot: str, without_graphviz: None, capfd: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(RuntimeError, match=r"^dot failed: b'"):
+        graph.render("digraph {", "svg")
+    assert "syntax error" in capfd.readouterr().err  # dot's own message, passed on
+
+
+def test_without_the_graphviz_package_or_dot_render_raises_graphviz_missing(
+        without_graphviz: None, compact: Diagram, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("PATH", str(tmp_path))
+
+    with pytest.raises(GraphvizMissing, match=r"^rendering PNG needs Graphviz's dot, which is "
+                                              r"not installed$"):
+        graph.render(to_dot(compact), "png")
+
+
+def test_graphviz_missing_is_an_alligatr_error_and_a_runtime_error() -> None:
+    assert GraphvizMissing is errors.GraphvizMissing
+    assert issubclass(GraphvizMissing, errors.AlligatrError)
+    assert issubclass(GraphvizMissing, RuntimeError)
+
+
+def test_the_model_and_mermaid_import_no_graphviz() -> None:
+    code = ("import sys; from alligatr import graph; from alligatr.validation import load; "
+            "graph.to_mermaid(graph.mission_diagram(load('missions/alligatr.yaml'))); "
+            "print('graphviz' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=60, check=True)
+
+    assert done.stdout == "False\n"
