@@ -21,7 +21,6 @@ EXIT_INTERRUPTED = 130  # Ctrl-C, as shells report SIGINT
 SHOWN_PER_KIND, SHOWN_PER_CODE = 5, 20
 
 
-
 def usage(command: str, message: str, err: TextIO) -> int:
     """Say what is wrong with ``command``'s options, on ``err``; returns :data:`EXIT_USAGE`."""
     print(f"alligatr-fsm {command}: {message}", file=err)
