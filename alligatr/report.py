@@ -10,19 +10,20 @@ import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING, TextIO
 
+from alligatr.api import RunObserver
 from alligatr.budgets import format_s
 
 if TYPE_CHECKING:
     from alligatr.engine.core import Change, Decision
-    from alligatr.engine.runner import RunResult, SimulatedRun
     from alligatr.operator import Record
+    from alligatr.run import Run, RunResult
 
 __all__ = ["RunPrinter", "format_summary"]
 
 KIND_LABELS = ("coarse", "fine", "joint")
 
 
-def _target_line(run: SimulatedRun, name: str) -> str:
+def _target_line(run: Run, name: str) -> str:
     track = run.tracker.tracks[name]
     if track.x_m is None or track.y_m is None:
         return f"{name} not seen"
@@ -31,13 +32,16 @@ def _target_line(run: SimulatedRun, name: str) -> str:
     return f"{name} ({track.x_m:.1f}, {track.y_m:.1f}){tail}"
 
 
-class RunPrinter:
-    """Prints a run as it goes.
+class RunPrinter(RunObserver):
+    """Prints a run as it goes: the run's observer for the terminal.
 
     Args:
         out: Where to print.
         live: Print each phase change and fault as it happens.
         status: Keep a one-line status at the bottom (a terminal only).
+
+    Attributes:
+        prompt: A line for the operator, printed after the first (what to type to start).
     """
 
     def __init__(self, out: TextIO, *, live: bool = True, status: bool = False) -> None:
@@ -47,23 +51,24 @@ class RunPrinter:
         self._status_shown = False
         self._ticks = 0
         self._faults_shown = 0
+        self.prompt = ""
 
     def _clear(self) -> None:
         if self._status_shown:
             self.out.write("\r\x1b[2K")
             self._status_shown = False
 
-    def start(self, run: SimulatedRun) -> None:
-        """The run's first line."""
-        if not self.live:
-            return
-        o = run.options
-        print(f"flying {run.mission.name!r} on the {o.vehicle} vehicle, seed {o.seed}, "
-              f"{o.camera} camera, {run.clock.pace}; starting in {run.mission.initial}",
-              file=self.out,
-              flush=True)
+    def on_start(self, run: Run) -> None:
+        """The run's first line, then the prompt."""
+        if self.live:
+            o = run.options
+            print(f"flying {run.mission.name!r} on the {o.vehicle} vehicle, seed {o.seed}, "
+                  f"{o.camera} camera, {run.clock.pace}; starting in {run.mission.initial}",
+                  file=self.out, flush=True)
+        if self.prompt:
+            self.say(self.prompt)
 
-    def change(self, change: Change, run: SimulatedRun) -> None:
+    def on_change(self, change: Change, run: Run) -> None:
         """One phase change."""
         if not self.live:
             return
@@ -75,7 +80,7 @@ class RunPrinter:
         print(f"[{at:7.1f} s] {change.source} -> {change.dest}{focus}: {why} | "
               f"{targets}", file=self.out, flush=True)
 
-    def fault(self, line: str) -> None:
+    def on_fault(self, line: str) -> None:
         """A plugin fault (the first 20 are printed; all are counted in the summary)."""
         self._faults_shown += 1
         if not self.live or self._faults_shown > 20:
@@ -83,14 +88,14 @@ class RunPrinter:
         self._clear()
         print(f"  fault: {line}", file=self.out, flush=True)
 
-    def event(self, line: str) -> None:
+    def on_vehicle_event(self, line: str) -> None:
         """Something the vehicle reports (a mode change, a refusal, the link)."""
         if not self.live:
             return
         self._clear()
         print(f"  vehicle: {line}", file=self.out, flush=True)
 
-    def operator(self, record: Record) -> None:
+    def on_operator(self, record: Record) -> None:
         """An operator command, carried out or refused (always shown: it answers a person)."""
         self._clear()
         verdict = "done" if record.accepted else "refused"
@@ -102,12 +107,12 @@ class RunPrinter:
         self._clear()
         print(f"  {line}", file=self.out, flush=True)
 
-    def tick(self, decision: Decision, run: SimulatedRun) -> None:
+    def on_tick(self, decision: Decision, run: Run) -> None:
         """A planner tick: refreshes the status line on a terminal."""
         self._ticks += 1
         if not self.status or self._ticks % 2:
             return
-        state = run.vehicle.state()
+        state = run.state  # the tick's own: a simulated vehicle's reports draw noise
         alt = f" alt {state.z_m:5.1f} m" if state is not None else ""
         data = " ".join(
             f"{n}:{t.data_s['coarse']:.0f}/{t.data_s['fine']:.0f}/{t.data_s['joint']:.0f}s"
@@ -118,7 +123,7 @@ class RunPrinter:
         self.out.flush()
         self._status_shown = True
 
-    def summary(self, result: RunResult, run: SimulatedRun) -> None:
+    def summary(self, result: RunResult, run: Run) -> None:
         """The end of the run."""
         self._clear()
         print(format_summary(result, run), file=self.out, flush=True)
@@ -131,7 +136,7 @@ def _suspended(kinds: Mapping[str, float]) -> str:
     return f" (of it {', '.join(parts)})" if parts else ""
 
 
-def format_summary(result: RunResult, run: SimulatedRun) -> str:
+def format_summary(result: RunResult, run: Run) -> str:
     """The run's summary: outcome, phases, data and errors per target, faults."""
     m = run.mission
     rate = result.duration_s / result.wall_s if result.wall_s > 0 else math.inf

@@ -40,11 +40,12 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
 
 def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """Check the options, validate the mission, fly it and sum it up; the exit code."""
-    from alligatr.engine.runner import RunOptions, SimulatedRun
+    from alligatr.api import SimulatedVehicle
     from alligatr.errors import CaptureError, PluginError, VehicleError
     from alligatr.operator import read_terminal
     from alligatr.registry import Registry
     from alligatr.report import RunPrinter
+    from alligatr.run import Run, RunOptions
     from alligatr.validation import validate_path
 
     registry = Registry()
@@ -69,21 +70,19 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     if problem:
         return usage("run", problem, err)
     try:
-        run = SimulatedRun(r.mission, options, registry, on_change=printer.change,
-                           on_fault=printer.fault, on_tick=printer.tick,
-                           on_event=printer.event, on_operator=printer.operator)
+        run = Run(r.mission, options, registry, observers=[printer])
     except PluginError as exc:
         if exc.kind == "vehicles" and args.vehicle_param:  # the command line's, not the file's
             print(f"alligatr-fsm run: --vehicle-param: {exc}", file=err)
             return EXIT_USAGE
         print(f"{r.file}: {exc}", file=err)
         return EXIT_INVALID
-    printer.start(run)
-    if (args.vehicle != "mock" or speed is not None or args.wait_start) and sys.stdin:
+    live = not isinstance(run.vehicle, SimulatedVehicle)
+    if (live or speed is not None or args.wait_start) and sys.stdin:
         # A run a person can follow takes their commands, a line each, from this terminal.
         read_terminal(sys.stdin, run.inbox, printer.say)
         if args.wait_start:
-            printer.say("waiting for the operator: type start (or abort)")
+            printer.prompt = "waiting for the operator: type start (or abort)"
     try:
         with _signals_interrupt():
             result = run.run()

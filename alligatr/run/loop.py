@@ -115,6 +115,9 @@ class Run:
         inbox: Where operator commands go (:class:`~alligatr.operator.Inbox`, thread-safe):
             the terminal's; a vehicle's own (a ground station's) come from the vehicle.
         time_us: The run's time, microseconds on its clock.
+        state: The vehicle's state as the last tick read it (observers read this one: a
+            simulated vehicle draws fresh noise for every report, so a report read for
+            display would change the run).
 
     Raises:
         PluginError: A plugin the mission names cannot be built.
@@ -131,6 +134,7 @@ class Run:
         self.registry = registry = registry or Registry()
         self.inbox = Inbox()
         self.time_us = self._start_us = 0
+        self.state: VehicleState | None = None
         self.vehicle = assembly.build_vehicle(registry, o)
         self._vehicle = FlownVehicle(self.vehicle)
         self.world = assembly.build_world(mission, o)
@@ -272,6 +276,7 @@ class Run:
         state = vehicle.state()
         if self.operator.operate(now, state):
             state = vehicle.state()  # a hand-over changes the mode
+        self.state = state
         decision = self.engine.tick(now, state)
         self._count_suspended(decision, now)
         # before the vehicle's events: what a stall made it do comes after
