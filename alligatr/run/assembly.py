@@ -36,9 +36,10 @@ if TYPE_CHECKING:
     from alligatr.perception.camera import CameraModel
     from alligatr.perception.pipeline import SensorPipeline
     from alligatr.run.faults import FaultLog
+    from alligatr.sim.scoring import GroundTruth
 
-__all__ = ["build", "build_clock", "build_pipelines", "build_source", "build_vehicle",
-           "build_world", "seeded"]
+__all__ = ["build", "build_clock", "build_pipelines", "build_source", "build_truth",
+           "build_vehicle", "build_world", "seeded"]
 
 
 def seeded(seed: int, what: str) -> random.Random:
@@ -154,6 +155,16 @@ def build_source(mission: Mission, options: RunOptions, vehicle: Vehicle, world:
         cameras_for(mission, cameras, lambda what: seeded(options.seed, what),
                     detection_failure=options.detection_failure,
                     false_positive=options.false_positive), world, truth)
+
+
+def build_truth(options: RunOptions, world: Any) -> GroundTruth | None:
+    """Who keeps the ground truth: the simulated world, unless the cameras are real.
+
+    Real cameras see real vehicles, which have no truth to score the estimates against.
+    """
+    from alligatr.sim.scoring import GroundTruth
+
+    return None if options.camera == "capture" else GroundTruth(world)
 
 
 def build_clock(options: RunOptions, vehicle: Vehicle, world: Any) -> RunClock:

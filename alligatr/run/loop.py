@@ -127,8 +127,6 @@ class Run:
     def __init__(self, mission: Mission, options: RunOptions | None = None,
                  registry: Registry | None = None, *, observers: Iterable[RunObserver] = (),
                  plugin_clock: Callable[[], float] = time.perf_counter) -> None:
-        from alligatr.sim.scoring import GroundTruth
-
         self.mission = mission
         self.options = o = options or RunOptions()
         self.registry = registry = registry or Registry()
@@ -139,12 +137,8 @@ class Run:
         self._vehicle = FlownVehicle(self.vehicle)
         self.world = assembly.build_world(mission, o)
         self.budgets = o.budgets or Budgets.per_tick(mission.planner.rate_hz)
-        extra: list[RunObserver] = []
-        self.truth: GroundTruth | None = None
-        if o.camera != "capture":  # real cameras see real vehicles, which have no truth
-            self.truth = GroundTruth(self.world)
-            extra.append(self.truth)
-        self.observers = Observers([*extra, *observers])
+        self.truth = assembly.build_truth(o, self.world)
+        self.observers = Observers([*([self.truth] if self.truth else []), *observers])
         self.faults = FaultLog(lambda: self.time_us / _US, self.observers.on_fault,
                                self._vehicle.status)
         motions = {name: TimedMotion(p.motion.name, assembly.build(registry, p.motion),

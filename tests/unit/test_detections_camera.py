@@ -8,7 +8,7 @@ import random
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from alligatr.api import VehicleAttitude
@@ -230,6 +230,7 @@ def test_noise_free_detections_localize_onto_the_vehicle(pose, cam, heading, aim
 @settings(max_examples=40, deadline=None)
 @given(pose=poses, heading=st.floats(-math.pi, math.pi),
        aim=st.tuples(st.floats(0.2, 0.8), st.floats(0.2, 0.8)))
+@example(pose=(0.0, 0.0, 3.0, -0.5, 0.5, 0.0), heading=0.0, aim=(0.203125, 0.25))
 def test_marker_corners_are_the_renderers_ground_truth(pose, heading, aim):
     # The renderer draws the marker's top edge (corners 0 to 1) towards the vehicle's front;
     # the mock must report the corners the aruco detector would find in its image.
@@ -244,10 +245,12 @@ def test_marker_corners_are_the_renderers_ground_truth(pose, heading, aim):
     assert det.corners_px is not None
     np.testing.assert_allclose(det.corners_px, truth.marker_corners_px, atol=1e-6)
     # The centroid is where the diagonals cross, as the aruco detector has it: the centre's
-    # image but for the lens's bending of the diagonals (under a tenth of a pixel here).
-    assert (det.u_px, det.v_px) == pytest.approx(_diagonals_cross(truth.marker_corners_px),
-                                                 abs=1e-6)
-    assert (det.u_px, det.v_px) == pytest.approx(truth.marker_px, abs=0.2)
+    # image but for the lens's bending of the diagonals, which grows with the marker's size
+    # in the image (0.2 px for a 137 px marker 3 m below, tilted 29 degrees, near the edge).
+    corners = truth.marker_corners_px
+    assert (det.u_px, det.v_px) == pytest.approx(_diagonals_cross(corners), abs=1e-6)
+    side_px = max(math.dist(corners[i], corners[i - 1]) for i in range(4))
+    assert (det.u_px, det.v_px) == pytest.approx(truth.marker_px, abs=max(0.2, 0.002 * side_px))
 
 
 @pytest.mark.parametrize("yaw", [0.0, 1.0, -2.5])
