@@ -144,6 +144,11 @@ class CapturedFrames(FrameSource):
         self._notes: list[str] = []
         self._failed: set[str] = set()
 
+    @property
+    def captures(self) -> dict[str, Any]:
+        """Each sensor's open :class:`~alligatr.perception.capture.CaptureSource`."""
+        return {sensor: source for sensor, (source, _) in self._open.items()}
+
     def open(self) -> None:
         """Start each sensor's camera and its detection worker.
 

@@ -428,29 +428,33 @@ def _field_image(k: int) -> np.ndarray:
 
 
 def test_a_run_on_the_autopilot_localizes_what_a_real_camera_sees(tmp_path: Path) -> None:
-    from alligatr.engine.runner import RunOptions, SimulatedRun
-    from alligatr.run.sources import POSE_GAP_S as _POSE_GAP_S
+    from alligatr.api import RunObserver
+    from alligatr.run import Callbacks, Run, RunOptions
+    from alligatr.run.sources import POSE_GAP_S, CapturedFrames
     from alligatr.sim.autopilot import SimAutopilot
     from alligatr.validation import load
 
     video = _write_video(tmp_path / "field.avi", [_field_image(k) for k in range(90)])
     mission = load(Path(__file__).resolve().parents[2] / "missions" / "alligatr.yaml")
     faults: list[str] = []
-    with SimAutopilot("tcpin:127.0.0.1:0", ekf_ready_s=0.5) as ap:
-        ap.start(speed=1.0)  # real time: the frames come at the wall clock's pace
-        run = SimulatedRun(mission, RunOptions(
-            vehicle="mavlink", camera="capture", sources={"primary": str(video)},
-            vehicle_params={"connect": f"tcp:127.0.0.1:{ap.port}"}), on_fault=faults.append)
-        source: list[CaptureSource] = []
+    source: list[CaptureSource] = []
 
-        def on_tick(decision: object, r: SimulatedRun) -> None:
+    class EndOfVideo(RunObserver):
+        def on_tick(self, decision: object, run: Run) -> None:
+            assert isinstance(run.source, CapturedFrames)
             if not source:
-                source.append(r._captures["primary"][0])
+                source.append(run.source.captures["primary"])
             if source[0].ended:
                 raise KeyboardInterrupt  # the video is over: end as Ctrl-C does
-        run.on_tick = on_tick  # type: ignore[assignment]
+
+    with SimAutopilot("tcpin:127.0.0.1:0", ekf_ready_s=0.5) as ap:
+        ap.start(speed=1.0)  # real time: the frames come at the wall clock's pace
+        run = Run(mission, RunOptions(
+            vehicle="mavlink", camera="capture", sources={"primary": str(video)},
+            vehicle_params={"connect": f"tcp:127.0.0.1:{ap.port}"}),
+            observers=[Callbacks(on_fault=faults.append), EndOfVideo()])
         result = run.run()
-        start = run._start_us / 1e6
+        start = run.start_s
     assert result.interrupted
     tracks = run.tracker.tracks
     for name in ("rgv_a", "rgv_b"):
@@ -462,7 +466,7 @@ def test_a_run_on_the_autopilot_localizes_what_a_real_camera_sees(tmp_path: Path
     assert tracks["rgv_a"].last_seen_s is not None
     # (A frame up to the pose gap before the first tick takes the first tick's pose: a machine
     # slow to start the run's loop sees one there.)
-    assert start - _POSE_GAP_S <= tracks["rgv_a"].last_seen_s <= start + result.duration_s
+    assert start - POSE_GAP_S <= tracks["rgv_a"].last_seen_s <= start + result.duration_s
     assert source[0].frames == 90
 
 
