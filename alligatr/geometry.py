@@ -1,4 +1,8 @@
-"""Plane and box geometry in the field frame (ENU metres). Pure math, no mission types."""
+"""Plane and box geometry in the field frame (ENU metres). Pure math, no mission types.
+
+:class:`FieldFrame` places the field frame on an autopilot's LOCAL_NED frame (north, east,
+down): the MAVLink vehicle's one conversion, here so that it needs no pymavlink.
+"""
 
 from __future__ import annotations
 
@@ -56,3 +60,47 @@ def rect_corners(width_m: float, length_m: float) -> list[tuple[float, float]]:
 def nearest(points: list[tuple[float, float]], x: float, y: float) -> tuple[float, float]:
     """The point of ``points`` nearest to (x, y); ties go to the earlier point."""
     return min(points, key=lambda p: (p[0] - x) ** 2 + (p[1] - y) ** 2)
+
+
+@dataclass(frozen=True)
+class FieldFrame:
+    """The mission's field frame on the autopilot's LOCAL_NED frame: the one conversion.
+
+    LOCAL_NED is north, east, down from the EKF origin; the field frame is x, y along the
+    field's sides and z up, from its south-west corner (the mission's frame). ``origin`` is
+    where the EKF origin lies in the field frame; ``heading_rad`` is the bearing of the
+    field's y axis from true north, clockwise (0: the field's sides run north-south and
+    east-west, its x axis east).
+
+    Attributes:
+        origin: The EKF origin's field coordinates ``(x, y)``, metres.
+        heading_rad: The field's y axis, clockwise from north.
+    """
+
+    origin: tuple[float, float]
+    heading_rad: float = 0.0
+
+    def to_field(self, north_m: float, east_m: float, down_m: float
+                 ) -> tuple[float, float, float]:
+        """A LOCAL_NED point as field coordinates ``(x, y, z up)``."""
+        dx, dy = self.vector_to_field(north_m, east_m)
+        return self.origin[0] + dx, self.origin[1] + dy, -down_m
+
+    def to_ned(self, x_m: float, y_m: float, z_m: float) -> tuple[float, float, float]:
+        """A field point as LOCAL_NED ``(north, east, down)`` from the EKF origin."""
+        dx, dy = x_m - self.origin[0], y_m - self.origin[1]
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        return dy * c - dx * s, dy * s + dx * c, -z_m
+
+    def vector_to_field(self, north: float, east: float) -> tuple[float, float]:
+        """A horizontal NED vector (a displacement, a velocity) along the field's axes."""
+        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
+        return east * c - north * s, north * c + east * s
+
+    def yaw_to_field(self, yaw_ned_rad: float) -> float:
+        """A NED yaw (from north, clockwise) as a field yaw (from the x axis, counter-)."""
+        return math.remainder(math.pi / 2.0 - yaw_ned_rad + self.heading_rad, 2.0 * math.pi)
+
+    def yaw_to_ned(self, yaw_rad: float) -> float:
+        """A field yaw as a NED yaw."""
+        return math.remainder(math.pi / 2.0 - yaw_rad + self.heading_rad, 2.0 * math.pi)

@@ -22,7 +22,7 @@ What it does:
 - **Frames.** The autopilot's LOCAL_NED frame (north, east, down from its EKF origin) and the
   mission's field frame (x, y along the field's sides, z up from the pad's ground) differ by
   the EKF origin's place in the field (``origin``, or surveyed at start: the copter stands on
-  the pad) and the mission's ``field.heading``: converted in :class:`FieldFrame`, and
+  the pad) and the mission's ``field.heading``: converted in :class:`~alligatr.geometry.FieldFrame`, and
   nowhere else.
 - **Pre-flight.** :meth:`MavlinkVehicle.connect` waits for the position estimate (no
   LOCAL_POSITION_NED before the EKF origin is set), then reads back the failsafe and fence
@@ -107,13 +107,14 @@ from pymavlink import mavutil
 from alligatr.api import Setpoint, VehicleState
 from alligatr.clock import SYSTEM, Clock
 from alligatr.errors import VehicleError
+from alligatr.geometry import FieldFrame
 from alligatr.mission.schema import quantity_property
 from alligatr.operator import Request, from_mavlink
 
 if TYPE_CHECKING:
     from alligatr.mission.model import Mission
 
-__all__ = ["POSITION_AND_YAW", "POSITION_ONLY", "FieldFrame", "MavlinkVehicle"]
+__all__ = ["POSITION_AND_YAW", "POSITION_ONLY", "MavlinkVehicle"]
 
 _FT = 0.3048
 _MAV = mavutil.mavlink
@@ -231,50 +232,6 @@ def _passes(reason: str) -> bool:
 def _result_name(result: int) -> str:
     entry = _MAV.enums["MAV_RESULT"].get(result)
     return entry.name.removeprefix("MAV_RESULT_") if entry is not None else f"result {result}"
-
-
-@dataclass(frozen=True)
-class FieldFrame:
-    """The mission's field frame on the autopilot's LOCAL_NED frame: the one conversion.
-
-    LOCAL_NED is north, east, down from the EKF origin; the field frame is x, y along the
-    field's sides and z up, from its south-west corner (the mission's frame). ``origin`` is
-    where the EKF origin lies in the field frame; ``heading_rad`` is the bearing of the
-    field's y axis from true north, clockwise (0: the field's sides run north-south and
-    east-west, its x axis east).
-
-    Attributes:
-        origin: The EKF origin's field coordinates ``(x, y)``, metres.
-        heading_rad: The field's y axis, clockwise from north.
-    """
-
-    origin: tuple[float, float]
-    heading_rad: float = 0.0
-
-    def to_field(self, north_m: float, east_m: float, down_m: float
-                 ) -> tuple[float, float, float]:
-        """A LOCAL_NED point as field coordinates ``(x, y, z up)``."""
-        dx, dy = self.vector_to_field(north_m, east_m)
-        return self.origin[0] + dx, self.origin[1] + dy, -down_m
-
-    def to_ned(self, x_m: float, y_m: float, z_m: float) -> tuple[float, float, float]:
-        """A field point as LOCAL_NED ``(north, east, down)`` from the EKF origin."""
-        dx, dy = x_m - self.origin[0], y_m - self.origin[1]
-        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
-        return dy * c - dx * s, dy * s + dx * c, -z_m
-
-    def vector_to_field(self, north: float, east: float) -> tuple[float, float]:
-        """A horizontal NED vector (a displacement, a velocity) along the field's axes."""
-        c, s = math.cos(self.heading_rad), math.sin(self.heading_rad)
-        return east * c - north * s, north * c + east * s
-
-    def yaw_to_field(self, yaw_ned_rad: float) -> float:
-        """A NED yaw (from north, clockwise) as a field yaw (from the x axis, counter-)."""
-        return math.remainder(math.pi / 2.0 - yaw_ned_rad + self.heading_rad, 2.0 * math.pi)
-
-    def yaw_to_ned(self, yaw_rad: float) -> float:
-        """A field yaw as a NED yaw."""
-        return math.remainder(math.pi / 2.0 - yaw_rad + self.heading_rad, 2.0 * math.pi)
 
 
 class MavlinkVehicle:

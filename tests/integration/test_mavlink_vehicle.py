@@ -28,6 +28,7 @@ from alligatr.clock import ManualClock
 from alligatr.engine.core import Decision
 from alligatr.engine.runner import RunOptions, RunResult, SimulatedRun
 from alligatr.errors import VehicleError
+from alligatr.geometry import FieldFrame
 from alligatr.mission.model import Operator
 from alligatr.mission.schema import resolve_params
 from alligatr.motions.builtin import Lawnmower
@@ -35,7 +36,7 @@ from alligatr.report import format_summary
 from alligatr.sim.autopilot import SimAutopilot
 from alligatr.sim.link import LossyLink
 from alligatr.validation import load
-from alligatr.vehicles.mavlink import FieldFrame, MavlinkVehicle
+from alligatr.vehicles.mavlink import MavlinkVehicle
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = load(ROOT / "missions" / "alligatr.yaml")
