@@ -201,7 +201,7 @@ class Commands(Link):
                 self._clock.wait_for(self._lock, functools.partial(self._reasons_since, sent),
                                      _REASON_WAIT_S)
                 # The rest of the burst: 50 ms on the clock, whoever notifies meanwhile.
-                self._clock.wait_for(self._lock, lambda: self._closed, 0.05)
+                self._clock.wait_for(self._lock, lambda: self._control.closed, 0.05)
                 reasons = self._reasons_since(sent)
             why = f" ({'; '.join(reasons)})" if reasons else " (it gave no reason)"
             raise Refused(f"{what} refused by the autopilot: {_result_name(result)}{why}",

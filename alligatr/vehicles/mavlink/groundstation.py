@@ -95,7 +95,7 @@ class GroundStation(Link):
         ``severity`` is ``info``, ``warning`` or ``error``; a text longer than 50 characters
         goes as MAVLink 2 chunks that ground stations join.
         """
-        if self._link_lost_wall is not None:
+        if self._control.link_lost_since is not None:
             return  # nobody hears it
         level = {"info": _MAV.MAV_SEVERITY_INFO, "warning": _MAV.MAV_SEVERITY_WARNING,
                  "error": _MAV.MAV_SEVERITY_ERROR}[severity]
@@ -114,7 +114,7 @@ class GroundStation(Link):
 
     def telemetry(self, values: Mapping[str, float]) -> None:
         """Send each value as a NAMED_VALUE_FLOAT (names of up to 10 characters)."""
-        if self._link_lost_wall is not None:
+        if self._control.link_lost_since is not None:
             return  # nobody hears it
         boot_ms = int(self.time_s * 1000.0) & 0xFFFFFFFF
         for name, value in values.items():

@@ -32,8 +32,7 @@ from pymavlink import mavutil
 from alligatr.clock import SYSTEM, Clock
 from alligatr.errors import VehicleError
 from alligatr.vehicles.mavlink.commands import Commands, Refused
-from alligatr.vehicles.mavlink.control import Takeoff, taker
-from alligatr.vehicles.mavlink.link import GUIDED
+from alligatr.vehicles.mavlink.control import GUIDED, Control, Takeoff, taker
 
 __all__ = ["Launch"]
 
@@ -66,20 +65,12 @@ class Launch(Commands):
         self.takeoff_timeout_s = float(params.get("takeoff_timeout", 30.0))
         self.takeoff_tolerance_m = float(params.get("takeoff_tolerance", 0.5))
         self.takeoff = bool(params.get("takeoff", True))
-        self._launched = False
-        self._taken_over = False
-        self._takeoff: Takeoff | None = None  # a take-off climbing: no setpoint until done
-        self._own_disarm = False  # this computer disarmed the copter (a failed take-off)
-        # What took the copter from the mission (the clock's time and the mode then).
-        # A disarm seen after the launch: when, the mode, during the take-off, the height.
-        self._disarmed: tuple[float, str, bool, float] | None = None
-        self._left_guided: tuple[float, str] | None = None  # a mode change not ours
 
     @property
     def taking_off(self) -> bool:
         """The take-off is climbing: no setpoint goes out until it is in the air."""
         with self._lock:
-            return self._takeoff is not None
+            return self._control.control is Control.TAKING_OFF
 
     def _in_the_air(self) -> bool:
         """Whether the autopilot says the copter flies (call under the lock).
@@ -95,14 +86,12 @@ class Launch(Commands):
 
     def _still_ours(self) -> bool:
         """Whether the launch may go on: no mode change since its GUIDED (under the lock)."""
-        return not self._taken_over and self._mode == GUIDED
+        return not self._control.taken and self._mode == GUIDED
 
     def _launch(self, altitude_m: float) -> None:
         self._set_mode(GUIDED)
-        with self._lock:
-            # From the launch's GUIDED on, a mode change is the pilot's (or a failsafe's).
-            self._launched = True
-            self._taken_over = False
+        # From the launch's GUIDED on, a mode change is the pilot's (or a failsafe's).
+        self._control.begin_launch()
         if not self._armed:
             self._arm()
         with self._lock:
@@ -127,7 +116,8 @@ class Launch(Commands):
             if not self._still_ours():  # taken during the command: the take-off is theirs
                 self._events.append(f"take-off accepted, but the copter is in {self._mode}")
                 return
-            self._takeoff = Takeoff(altitude_m, base, now, now + self.takeoff_timeout_s)
+            self._control.start_takeoff(
+                Takeoff(altitude_m, base, now, now + self.takeoff_timeout_s))
             self._events.append(f"taking off to {altitude_m:.1f} m: no setpoint until it is "
                                 "in the air there")
 
@@ -136,7 +126,7 @@ class Launch(Commands):
         with self._lock:
             if self._in_the_air():  # never a disarm in the air, whatever the height says
                 return "not disarmed: the autopilot says it is in the air"
-            self._own_disarm = True
+            self._control.note_own_disarm()
         try:
             self._command(_MAV.MAV_CMD_COMPONENT_ARM_DISARM, "disarming", 0.0)
         except VehicleError as exc:
@@ -159,12 +149,10 @@ class Launch(Commands):
                 with self._lock:
                     self._events.append(f"arming refused ({'; '.join(refused.reasons)}): "
                                         "trying again")
-                    self._clock.wait_for(self._lock, lambda: self._closed, _ARM_RETRY_S)
+                    self._clock.wait_for(self._lock, lambda: self._control.closed, _ARM_RETRY_S)
         self._wait(lambda: self._armed, self.command_timeout_s * (self.retries + 1),
                    "the autopilot acknowledged arming but reports itself disarmed")
-        with self._lock:
-            self._own_disarm = False
-            self._disarmed = None
+        self._control.note_armed()
 
     def _not_taken(self, what: str) -> None:
         """Raise if the copter left the launch's GUIDED: the pilot (or a failsafe) has it."""
@@ -172,7 +160,8 @@ class Launch(Commands):
             if self._still_ours():
                 return
             mode = self._mode
-            at = self._left_guided[0] if self._left_guided is not None else self._clock.now()
+            left = self._control.left_guided
+            at = left[0] if left is not None else self._clock.now()
             who = taker(self._all_texts, at)
         raise VehicleError(f"not {what}: {who} took the copter to {mode} during the launch")
 
@@ -243,12 +232,13 @@ class Launch(Commands):
 
     def _took(self, kind: str) -> None:
         """Watch the take-off with each position and landed state (under the lock)."""
-        if kind in ("LOCAL_POSITION_NED", "EXTENDED_SYS_STATE") and self._takeoff is not None:
+        if (kind in ("LOCAL_POSITION_NED", "EXTENDED_SYS_STATE")
+                and self._control.takeoff is not None):
             self._watch_takeoff()
 
     def _watch_takeoff(self) -> None:
         """The take-off is done once in the air at its height (call under the lock)."""
-        t = self._takeoff
+        t = self._control.takeoff
         position = self._latest.get("LOCAL_POSITION_NED")
         if t is None or position is None:
             return
@@ -261,13 +251,13 @@ class Launch(Commands):
         else:
             in_air = True  # an autopilot without it: the height alone
         if in_air and climbed >= t.altitude_m - self.takeoff_tolerance_m:
-            self._takeoff = None
+            self._control.finish_takeoff()
             self._events.append(f"take-off done: in the air at {climbed:.1f} m")
             self._lock.notify_all()
 
     def _takeoff_state(self) -> str:
         """How the take-off stands, for a message (call under the lock)."""
-        t = self._takeoff
+        t = self._control.takeoff
         climbed = self._height_m() - (t.base_m if t is not None else 0.0)
         state = self._latest.get("EXTENDED_SYS_STATE")
         names = {_MAV.MAV_LANDED_STATE_ON_GROUND: "on the ground",

@@ -37,19 +37,17 @@ from pymavlink import mavutil
 
 from alligatr.clock import SYSTEM, Clock
 from alligatr.errors import VehicleError
+from alligatr.vehicles.mavlink.control import ControlState
 
-__all__ = ["GUIDED", "MODE_NAMES", "MODE_NUMBERS", "Link", "serial_device"]
+__all__ = ["MODE_NAMES", "MODE_NUMBERS", "Link", "serial_device"]
 
 _MAV = mavutil.mavlink
-
-GUIDED = "GUIDED"
 
 #: ArduCopter's flight modes by number (pymavlink's table), and numbers by name.
 MODE_NAMES: Mapping[int, str] = dict(mavutil.mode_mapping_acm)
 MODE_NUMBERS: Mapping[str, int] = {name: number for number, name in MODE_NAMES.items()}
 
 _SEQ_FRESH_S = 0.5  # the autopilot's messages come far more often than this while it talks
-_LINK_TELL_S = 10.0  # a lost link is said again this often while it lasts
 
 
 def _quiet_pymavlink() -> None:
@@ -97,6 +95,8 @@ class Link:
         self.baud = int(params.get("baud", 57600))
         self.system_id = int(params.get("system_id", 1))
         self.component_id = int(params.get("component_id", 191))
+        self.link_timeout_s = float(params.get("link_timeout", 3.0))
+        self.link_lost_timeout_s = float(params.get("link_lost_timeout", 60.0))
         self._conn: Any = None
         # Every read and write of the link goes under _io (never held while waiting): pymavlink
         # connections are not thread-safe, and a reconnecting one must not be entered twice.
@@ -126,12 +126,9 @@ class Link:
         self._all_texts: list[tuple[float, int, str]] = []
         # What the run is told (under _lock): mode changes, takeovers, refusals ...
         self._events: list[str] = []
-        self.link_timeout_s = float(params.get("link_timeout", 3.0))
-        self.link_lost_timeout_s = float(params.get("link_lost_timeout", 60.0))
-        self._link_lost_wall: float | None = None
-        self._link_told = -math.inf  # when the lost link was last said
-        self._fresh_after_wall = -math.inf
-        self._closed = False
+        # Who has the copter, and the link's loss among what keeps the mission off it: every
+        # layer reads it under _lock, and changes it only by its transitions.
+        self._control = ControlState(self._lock)
 
     def _open(self) -> None:
         """Open the link and start its reader.
@@ -355,19 +352,11 @@ class Link:
             return self._autopilot_s(self._clock.now())
 
     def _check_link(self) -> None:
-        now = self._clock.now()
-        if (self._link_lost_wall is None and self._heartbeat_wall > -math.inf
-                and now - self._heartbeat_wall > self.link_timeout_s):
-            self._link_lost_wall = self._heartbeat_wall
-            self._link_told = now
-            self._events.append(f"link lost: no heartbeat for {self.link_timeout_s:g} s; not "
-                                "commanding (the copter holds its last target until the "
-                                "pilot or its failsafes act)")
-        elif self._link_lost_wall is not None and now - self._link_told >= _LINK_TELL_S - 1e-6:
-            self._link_told = now  # said again while it lasts: silence is not an answer
-            self._events.append(
-                f"link still lost: no heartbeat for {now - self._link_lost_wall:.0f} s (the "
-                f"run ends at {self.link_lost_timeout_s:g} s)")
+        """Whether the link is lost, told to the run (call under the lock)."""
+        told = self._control.check_link(self._clock.now(), self._heartbeat_wall,
+                                        self.link_timeout_s, self.link_lost_timeout_s)
+        if told:
+            self._events.append(told)
 
     # -- what the other layers do with the messages -----------------------------------------
 
@@ -380,4 +369,4 @@ class Link:
         raise NotImplementedError
 
     def _took(self, kind: str) -> None:
-        """A time-stamped message of ``kind`` was kept (called by the reader under the lock)."""
+        """A message of ``kind`` was kept as the latest (called by the reader under the lock)."""

@@ -33,8 +33,9 @@ from alligatr.api import Setpoint
 from alligatr.clock import SYSTEM, Clock
 from alligatr.errors import VehicleError
 from alligatr.geometry import FieldFrame
+from alligatr.vehicles.mavlink.control import GUIDED, Control
 from alligatr.vehicles.mavlink.launch import Launch
-from alligatr.vehicles.mavlink.link import GUIDED, MODE_NUMBERS
+from alligatr.vehicles.mavlink.link import MODE_NUMBERS
 
 __all__ = ["POSITION_AND_YAW", "POSITION_ONLY", "Setpoints"]
 
@@ -68,35 +69,31 @@ class Setpoints(Launch):
         self._setpoint_wall: float | None = None
         self._held_back_wall = -math.inf
         self._refused = False
-        self._handed_to = ""  # the mode this computer handed the copter to, if it did
-        self._failure = ""  # why the flight cannot go on (a take-off that did not climb)
-        self._handing_to = ""  # a hand-over of the mode under way: its heartbeat is ours ...
-        self._handing_until = math.inf  # ... until this long after it gave up on its ack
-        self._watchdog = ""  # the planner's watchdog handed the copter over: why
 
     def _may_command(self) -> str:
         """Why no setpoint may go out now, or "" (call under the lock)."""
         self._check_link()
-        if self._conn is None or self._closed:
+        c = self._control
+        if self._conn is None or c.closed:
             return "the vehicle is closed"
-        if self._failure:
-            return self._failure
-        if self._link_lost_wall is not None:
+        if c.failure:
+            return c.failure
+        if c.link_lost_since is not None:
             return "the link is lost"
         position = self._latest.get("LOCAL_POSITION_NED")
-        if position is None or position[1] < self._fresh_after_wall:
+        if position is None or position[1] < c.fresh_after:
             return "waiting for a fresh position"
         if self._clock.now() - position[1] > self.telemetry_timeout_s:
             return f"the position estimate is older than {self.telemetry_timeout_s:g} s"
-        if self._handed_to:
-            return f"the copter was handed to {self._handed_to}"
+        if c.handed_to:
+            return f"the copter was handed to {c.handed_to}"
         if self._mode != GUIDED:
             return f"the copter is in {self._mode}, not GUIDED"
-        if self._taken_over:
+        if c.taken:
             return "the copter is back in GUIDED, but not resumed"
         if not self._armed:
             return "the copter is disarmed"
-        if self._takeoff is not None:
+        if c.control is Control.TAKING_OFF:
             return f"the take-off is climbing ({self._takeoff_state()})"
         return ""
 
@@ -176,7 +173,8 @@ class Setpoints(Launch):
                 continue  # a hand-over of the mode under way
             try:
                 with self._lock:
-                    if self._setpoint_wall is None or self._closed or not self._may_send():
+                    if (self._setpoint_wall is None or self._control.closed
+                            or not self._may_send()):
                         continue  # nothing to stream yet, or not allowed now
                     silent = self._clock.now() - max(self._setpoint_wall, self._held_back_wall)
                     stalled = silent > self.planner_timeout_s
@@ -187,9 +185,9 @@ class Setpoints(Launch):
                 self._mode_lock.release()
             if stalled and self._hand_over(self.on_crash, f"no setpoint from the planner for "
                                            f"{silent:.1f} s", retries=0, wait=False) == "":
-                with self._lock:  # for cause(): the summary of a run that ends so says it
-                    self._watchdog = (f"the watchdog left the copter in {self.on_crash} (no "
-                                      f"setpoint from the planner for {silent:.1f} s)")
+                # For cause(): the summary of a run that ends so says it.
+                self._control.note_watchdog(f"the watchdog left the copter in {self.on_crash} "
+                                            f"(no setpoint from the planner for {silent:.1f} s)")
 
     def resume(self) -> bool:
         """After a takeover: take the vehicle back, if the pilot has put it in GUIDED.
@@ -200,11 +198,7 @@ class Setpoints(Launch):
         with self._lock:
             if self._mode != GUIDED:
                 return False
-            if self._taken_over:
-                self._taken_over = False
-                self._handed_to = ""
-                self._left_guided = None  # the mission has the copter again
-                self._watchdog = ""
+            if self._control.resume():
                 self._events.append("resumed in GUIDED")
             return True
 
@@ -259,36 +253,34 @@ class Setpoints(Launch):
         if not self._mode_lock.acquire(timeout=3.0 * self.command_timeout_s if wait else 0.0):
             return "a hand-over is under way"
         try:
+            c = self._control
             with self._lock:
-                if self._closed:
+                if c.closed:
                     return "the vehicle is closed"
-                if self._link_lost_wall is not None:
-                    if self._armed and self._mode == GUIDED and not self._taken_over:
+                if c.link_lost_since is not None:
+                    if self._armed and self._mode == GUIDED and not c.taken:
                         self._events.append(f"{why}: could not leave it in {mode}: the link is "
                                             "lost (it holds its last target until the pilot "
                                             "or its failsafes act)")
                     return "the link is lost"
                 if not self._armed:
                     return "the copter is not armed"
-                if self._mode != GUIDED or self._taken_over:
+                if self._mode != GUIDED or c.taken:
                     return f"the copter is in {self._mode}: not ours to hand over"
                 # A heartbeat in the new mode may come before the acknowledgement, or after
                 # its last try: it is this computer's change, not the pilot's.
-                self._handing_to, self._handing_until = mode, math.inf
+                c.begin_hand_over(mode)
             try:
                 self._command(_MAV.MAV_CMD_DO_SET_MODE, f"mode {mode}",
                               _MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_NUMBERS[mode],
                               retries=retries)
             except VehicleError as exc:
                 with self._lock:
-                    if not self._taken_over:  # no heartbeat showed the change either
+                    if not c.taken:  # no heartbeat showed the change either
                         self._events.append(f"{why}: could not leave it in {mode} ({exc}): "
                                             f"it is in {self._mode}")
                 return str(exc)
-            with self._lock:
-                self._taken_over = True  # nothing more goes out: the copter is in mode's hands
-                self._handed_to = mode
-                self._takeoff = None
+            c.hand_over(mode)  # nothing more goes out: the copter is in mode's hands
             try:
                 self._wait(lambda: self._mode == mode, self.command_timeout_s, "")
                 shown = ""
@@ -300,6 +292,6 @@ class Setpoints(Launch):
         finally:
             with self._lock:
                 # A heartbeat of the change may still be on its way: ours for a while yet.
-                self._handing_until = self._clock.now() + 2.0 * self.command_timeout_s
+                self._control.end_hand_over(self._clock.now() + 2.0 * self.command_timeout_s)
                 self._held_back_wall = self._clock.now()  # the planner was held back meanwhile
             self._mode_lock.release()

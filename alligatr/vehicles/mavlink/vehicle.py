@@ -40,9 +40,9 @@ from alligatr.clock import SYSTEM, Clock
 from alligatr.errors import VehicleError
 from alligatr.geometry import FieldFrame
 from alligatr.mission.schema import quantity_property
-from alligatr.vehicles.mavlink.control import failsafe_texts, quoted, taker, texts_near
+from alligatr.vehicles.mavlink.control import GUIDED, failsafe_texts, quoted, taker, texts_near
 from alligatr.vehicles.mavlink.groundstation import GroundStation
-from alligatr.vehicles.mavlink.link import GUIDED, MODE_NAMES
+from alligatr.vehicles.mavlink.link import MODE_NAMES
 from alligatr.vehicles.mavlink.setpoints import Setpoints
 
 if TYPE_CHECKING:
@@ -60,7 +60,7 @@ def _seconds(default: str, description: str) -> dict[str, Any]:
 
 
 class MavlinkVehicle(GroundStation, Setpoints):
-    """An ArduCopter autopilot over MAVLink, flown in GUIDED (see the package).
+    """An ArduCopter autopilot over MAVLink, flown in GUIDED (see the module, and its layers).
 
     Args:
         params: SI units, as the schema below resolves them.
@@ -246,43 +246,30 @@ class MavlinkVehicle(GroundStation, Setpoints):
             else:
                 self._launch(self._mission.field.altitude_min_m)
         with self._lock:
-            self._launched = True
-            self._taken_over = self._taken_over or self._mode != GUIDED
+            self._control.end_launch(self._mode)
         self._spawn(self._setpoint_loop, "mavlink-setpoints")
 
     def _take_heartbeat(self, msg: Any, now: float) -> None:
         """The autopilot's heartbeat: the link, the mode and the arming (under the lock)."""
-        if self._link_lost_wall is not None:
-            self._events.append(f"link back after {now - self._link_lost_wall:.1f} s")
-            self._link_lost_wall = None
-            self._fresh_after_wall = now
+        lost_s = self._control.restore_link(now)
+        if lost_s is not None:
+            self._events.append(f"link back after {lost_s:.1f} s")
         self._heartbeat_wall = now
         mode = MODE_NAMES.get(msg.custom_mode, f"mode {msg.custom_mode}")
         if mode != self._mode:
             if self._mode:
                 self._events.append(f"mode {self._mode} -> {mode}")
             self._mode = mode
-            ours = (bool(self._handing_to) and mode == self._handing_to
-                    and now <= self._handing_until)
-            if self._launched and mode != GUIDED and not self._taken_over and ours:
-                # This computer's hand-over, whether or not its acknowledgement came: the
-                # copter is the new mode's (back in GUIDED, it waits for resume()).
-                self._taken_over = True
-                self._handed_to = mode
-                self._takeoff = None
-            if self._launched and mode != GUIDED and not self._taken_over and not ours:
-                self._taken_over = True
-                self._left_guided = (self._autopilot_s(now), mode)
-                if self._takeoff is not None:  # ArduCopter's take-off ends with GUIDED
-                    self._takeoff = None
-                who = taker(self._all_texts, self._left_guided[0])
+            # After the launch, out of GUIDED: this computer's hand-over (the copter is the
+            # new mode's; back in GUIDED, it waits for resume()), or a takeover.
+            at = self._autopilot_s(now)
+            if self._control.note_mode(mode, now, at):
+                who = taker(self._all_texts, at)
                 self._events.append(f"{who} has the vehicle ({mode}): no setpoints until it "
                                     "is back in GUIDED and resumed")
         armed = bool(msg.base_mode & _MAV.MAV_MODE_FLAG_SAFETY_ARMED)
-        if self._armed and not armed and self._launched and self._disarmed is None:
-            self._disarmed = (self._autopilot_s(now), mode, self._takeoff is not None,
-                              self._height_m())
-            self._takeoff = None
+        if self._armed and not armed:
+            self._control.note_disarm(self._autopilot_s(now), mode, self._height_m())
         self._armed = armed
 
     # -- the Vehicle protocol ---------------------------------------------------------------
@@ -320,9 +307,14 @@ class MavlinkVehicle(GroundStation, Setpoints):
                 roll_rad=float(a.roll), pitch_rad=float(a.pitch),
                 yaw_rad=frame.yaw_to_field(float(a.yaw)),
                 armed=self._armed, mode=self._mode,
-                guided=self._mode == GUIDED and not self._taken_over, battery=battery,
+                guided=self._mode == GUIDED and not self._control.taken, battery=battery,
                 altitude_sigma_m=self.altitude_sigma_m, attitude_sigma_rad=self.attitude_sigma_rad,
                 latitude_deg=lat, longitude_deg=lon, ages_s=ages)
+
+    @property
+    def _taken_over(self) -> bool:
+        """Whether the mission has lost the copter (suspended or handed over) until resumed."""
+        return self._control.taken
 
     def hold(self) -> None:
         """Hold where the drone is: a position target at its current estimate (if allowed)."""
@@ -338,29 +330,27 @@ class MavlinkVehicle(GroundStation, Setpoints):
         the autopilot disarmed during its take-off, or a link lost for ``link_lost_timeout``.
         Called by the run at every tick.
         """
+        c = self._control
         with self._lock:
-            if self._failure:
-                return self._failure
+            if c.failure:
+                return c.failure
             self._check_link()
-            lost = self._link_lost_wall
+            lost = c.link_lost_since
             if lost is not None and self._clock.now() - lost >= self.link_lost_timeout_s:
-                self._failure = (f"the link was lost for {self.link_lost_timeout_s:g} s (no "
-                                 "heartbeat): the copter is its pilot's and its failsafes'")
-                self._takeoff = None
-                return self._failure
-            disarmed, t = self._disarmed, self._takeoff
-            if disarmed is not None and disarmed[2] and not self._own_disarm:
+                c.fail(f"the link was lost for {self.link_lost_timeout_s:g} s (no heartbeat): "
+                       "the copter is its pilot's and its failsafes'")
+                return c.failure
+            disarmed, t = c.disarmed, c.takeoff
+            if disarmed is not None and disarmed[2] and not c.own_disarm:
                 said = texts_near(self._all_texts, disarmed[0])
-                self._failure = ("the autopilot disarmed the copter during the take-off"
-                                 + quoted(said))
-                return self._failure
+                c.fail("the autopilot disarmed the copter during the take-off" + quoted(said))
+                return c.failure
             if t is None or self._clock.now() < t.deadline:
                 return ""
             what = (f"the take-off did not climb to {t.altitude_m:.1f} m within "
                     f"{self.takeoff_timeout_s:g} s ({self._takeoff_state()})")
             on_pad = self._height_m() - t.base_m < _ON_PAD_M and not self._in_the_air()
-            self._failure = what  # nothing goes out while it is dealt with
-            self._takeoff = None
+            c.fail(what)  # nothing goes out while it is dealt with
         if on_pad:
             outcome = self._disarm_on_pad()
         else:
@@ -368,8 +358,8 @@ class MavlinkVehicle(GroundStation, Setpoints):
             outcome = f"left in {self.on_crash}" if not why else (
                 f"not left in {self.on_crash}: {why}")
         with self._lock:
-            self._failure = f"{what}; {outcome}"
-            return self._failure
+            c.fail(f"{what}; {outcome}")
+            return c.failure
 
     def cause(self) -> str:
         """What took the copter from the mission, in a sentence with the autopilot's words.
@@ -379,25 +369,26 @@ class MavlinkVehicle(GroundStation, Setpoints):
         the pilot that took it out of GUIDED (and has it still), the autopilot disarming it, a
         failed take-off, the link lost.
         """
+        c = self._control
         with self._lock:
-            if self._failure:
-                return self._failure
-            parts = [self._watchdog] if self._watchdog else []
-            if self._left_guided is not None:
-                at, mode = self._left_guided
+            if c.failure:
+                return c.failure
+            parts = [c.watchdog] if c.watchdog else []
+            if c.left_guided is not None:
+                at, mode = c.left_guided
                 words = failsafe_texts(self._all_texts, at)
                 parts.append(f"the autopilot's failsafe took the copter to {mode}{quoted(words)}"
                              if words else f"the pilot took the copter to {mode}")
-            if self._disarmed is not None and not self._own_disarm:
-                at, mode, during, height = self._disarmed
+            if c.disarmed is not None and not c.own_disarm:
+                at, mode, during, height = c.disarmed
                 where = ("during the take-off" if during
                          else f"on landing in {mode}" if mode in ("LAND", "RTL")
                          else "on the ground" if height < 0.5 else f"in the air at {height:.1f} m")
                 said = quoted(texts_near(self._all_texts, at))
                 parts.append(f"the autopilot disarmed it {where}{said}")
-            if self._link_lost_wall is not None:
+            if c.link_lost_since is not None:
                 parts.append(f"the link is lost (no heartbeat for "
-                             f"{self._clock.now() - self._link_lost_wall:.0f} s)")
+                             f"{self._clock.now() - c.link_lost_since:.0f} s)")
             return "; then ".join(parts)
 
     def events(self) -> list[str]:
@@ -409,7 +400,7 @@ class MavlinkVehicle(GroundStation, Setpoints):
 
     def close(self) -> None:
         """Stop the threads and close the link (the autopilot keeps flying its last target)."""
-        self._closed = True
+        self._control.close()
         self._stop.set()
         for request in self.operator_requests():  # never taken: the run has ended
             if request.reply is not None:
