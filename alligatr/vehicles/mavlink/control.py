@@ -47,20 +47,6 @@ GUIDED = "GUIDED"
 
 _LINK_TELL_S = 10.0  # a lost link is said again this often while it lasts
 
-#: Texts this close to an incident, in the autopilot's time, are its words: from this long
-#: before it (a failsafe speaks, then its mode change comes with the next heartbeat) ...
-_NEAR_BEFORE_S = 2.5
-_NEAR_AFTER_S = 1.0  # ... to this long after (texts queued behind the heartbeat)
-#: Texts that are never an incident's words: pre-arm and EKF chatter, and the arming itself.
-_NOT_WORDS = ("PreArm:", "EKF3", "AHRS", "Arming motors")
-#: Texts that name a failsafe or the fence: a mode change they come with was not the pilot's.
-_FAILSAFE_WORDS = ("failsafe", "breach", "fence")
-#: ... but not these, which follow a failsafe's end or a pilot's switch.
-_NOT_FAILSAFE_WORDS = ("cleared", "enabled", "disabled", "resolved")
-
-#: The autopilot's STATUSTEXTs as the reader keeps them: its time, the severity, the text.
-Texts = Sequence[tuple[float, int, str]]
-
 
 @dataclass
 class Takeoff:
@@ -70,36 +56,6 @@ class Takeoff:
     base_m: float  # the height at home, LOCAL_NED's
     since: float  # the clock's time of the command
     deadline: float
-
-
-def quoted(texts: list[str]) -> str:
-    """`` ('a'; 'b')`` for a sentence, or ""."""
-    return f" ({'; '.join(repr(t) for t in texts)})" if texts else ""
-
-
-def _near(t: float, at: float) -> bool:
-    return at - _NEAR_BEFORE_S <= t <= at + _NEAR_AFTER_S
-
-
-def taker(texts: Texts, at: float) -> str:
-    """Who took the copter at ``at``: a failsafe its texts name, else the pilot."""
-    words = failsafe_texts(texts, at)
-    return f"the autopilot's failsafe{quoted(words)}" if words else "the pilot"
-
-
-def failsafe_texts(texts: Texts, at: float) -> list[str]:
-    """The failsafe and fence texts near ``at``."""
-    return list(dict.fromkeys(
-        text for t, _, text in texts
-        if _near(t, at) and any(w in text.lower() for w in _FAILSAFE_WORDS)
-        and not any(w in text.lower() for w in _NOT_FAILSAFE_WORDS)))
-
-
-def texts_near(texts: Texts, at: float) -> list[str]:
-    """What the autopilot said near ``at``, but for its pre-arm chatter."""
-    return list(dict.fromkeys(
-        text for t, _, text in texts
-        if _near(t, at) and not text.startswith(_NOT_WORDS)))
 
 
 class Control(enum.Enum):
@@ -128,6 +84,19 @@ class ControlState:
     Every change is a transition below (the only writers of the attributes), each taking the
     vehicle's state lock: a re-entrant condition its callers mostly hold already, for they
     read the link's messages with it. No transition waits, on the link or on anything else.
+
+    Who has the copter moves so (the transition, and what causes it)::
+
+        MISSION -> TAKING_OFF        start_takeoff: the autopilot accepted the take-off
+        TAKING_OFF -> MISSION        finish_takeoff: in the air at its height;
+                                     note_disarm: the autopilot disarmed it; fail
+        MISSION, TAKING_OFF          note_mode: a mode not ours after the launch;
+          -> SUSPENDED               end_launch: not in GUIDED when the launch ended
+        MISSION, TAKING_OFF          note_mode: the mode of this computer's hand-over;
+          -> HANDED_OVER             hand_over: the autopilot acknowledged it (from
+                                     SUSPENDED too, a pilot's switch meanwhile)
+        SUSPENDED, HANDED_OVER       resume: back in GUIDED and the run resumed;
+          -> MISSION                 begin_launch: the launch's own GUIDED
 
     Attributes:
         control: Who has the copter; ``TAKING_OFF`` while :attr:`takeoff` is set.
@@ -357,3 +326,50 @@ class ControlState:
         if self.control is Control.TAKING_OFF:
             self.control = Control.MISSION
         self.takeoff = None
+
+
+# -- the autopilot's words around an incident ----------------------------------------------
+
+#: Texts this close to an incident, in the autopilot's time, are its words: from this long
+#: before it (a failsafe speaks, then its mode change comes with the next heartbeat) ...
+_NEAR_BEFORE_S = 2.5
+_NEAR_AFTER_S = 1.0  # ... to this long after (texts queued behind the heartbeat)
+#: Texts that are never an incident's words: pre-arm and EKF chatter, and the arming itself.
+_NOT_WORDS = ("PreArm:", "EKF3", "AHRS", "Arming motors")
+#: Texts that name a failsafe or the fence: a mode change they come with was not the pilot's.
+_FAILSAFE_WORDS = ("failsafe", "breach", "fence")
+#: ... but not these, which follow a failsafe's end or a pilot's switch.
+_NOT_FAILSAFE_WORDS = ("cleared", "enabled", "disabled", "resolved")
+
+#: The autopilot's STATUSTEXTs as the reader keeps them: its time, the severity, the text.
+Texts = Sequence[tuple[float, int, str]]
+
+
+def quoted(texts: list[str]) -> str:
+    """`` ('a'; 'b')`` for a sentence, or ""."""
+    return f" ({'; '.join(repr(t) for t in texts)})" if texts else ""
+
+
+def _near(t: float, at: float) -> bool:
+    return at - _NEAR_BEFORE_S <= t <= at + _NEAR_AFTER_S
+
+
+def taker(texts: Texts, at: float) -> str:
+    """Who took the copter at ``at``: a failsafe its texts name, else the pilot."""
+    words = failsafe_texts(texts, at)
+    return f"the autopilot's failsafe{quoted(words)}" if words else "the pilot"
+
+
+def failsafe_texts(texts: Texts, at: float) -> list[str]:
+    """The failsafe and fence texts near ``at``."""
+    return list(dict.fromkeys(
+        text for t, _, text in texts
+        if _near(t, at) and any(w in text.lower() for w in _FAILSAFE_WORDS)
+        and not any(w in text.lower() for w in _NOT_FAILSAFE_WORDS)))
+
+
+def texts_near(texts: Texts, at: float) -> list[str]:
+    """What the autopilot said near ``at``, but for its pre-arm chatter."""
+    return list(dict.fromkeys(
+        text for t, _, text in texts
+        if _near(t, at) and not text.startswith(_NOT_WORDS)))
