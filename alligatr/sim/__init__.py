@@ -1,4 +1,4 @@
-"""Simulation: synthetic scenes and the frames a camera would take of them, and the rest.
+"""Simulation: the world the drone flies over, its cameras, a simulated ArduCopter, the scoring.
 
 :mod:`alligatr.sim.scene` is pure data (no OpenCV); :mod:`alligatr.sim.render` draws it.
 Names are imported on first use, so reading a scene never loads OpenCV. The one-call
@@ -15,6 +15,7 @@ The package:
 - ``arducopter``: ArduCopter's flight logic, as its source has it (a package, no sockets).
 - ``autopilot``: the simulated ArduCopter on MAVLink 2 sockets (a package, the message layer).
 - ``link``: a bad radio link for MAVLink over UDP.
+- ``scoring``: a simulated run's ground truth, and each target's estimates scored against it.
 """
 
 from __future__ import annotations
