@@ -199,6 +199,13 @@ class CaptureError(AlligatrError):
     """A camera, video file, stream or pipeline would not open; the message says how to fix it."""
 
 
+class OutputError(AlligatrError):
+    """A command's output cannot be written there; the message says why, in one line.
+
+    Raised by :func:`alligatr.files.write_file`, which re-exports it.
+    """
+
+
 # A ValueError too: callers that resolve quantities (the runner's plugin parameters, the
 # operator's prompt) catch ValueError, and a bad quantity is a bad value.
 class UnitError(AlligatrError, ValueError):

@@ -21,13 +21,9 @@ import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
-from alligatr.errors import AlligatrError
+from alligatr.errors import OutputError
 
 __all__ = ["OutputError", "write_file"]
-
-
-class OutputError(AlligatrError):
-    """The output cannot be written there; the message says why, for one line."""
 
 
 def _same_file(a: Path, b: Path) -> bool:
