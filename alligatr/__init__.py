@@ -1,7 +1,8 @@
 """alligatr: declarative mission state machines for autonomous drones.
 
 A mission is a YAML file of phases, guarded transitions, motion primitives and sensors;
-:func:`load` reads and checks one, :func:`validate_path` reports every problem without raising.
+:func:`load` reads and checks one, :func:`validate_path` reports every problem without raising,
+and :class:`Run` flies it (on the simulated mock vehicle by default).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from alligatr._lazy import lazy_getattr
 __version__ = "0.1.0"
 
 if TYPE_CHECKING:  # what type checkers and editors see; at run time, __getattr__ below
+    from alligatr.api import RunObserver
     from alligatr.errors import (
         AlligatrError,
         Diagnostic,
@@ -25,6 +27,7 @@ if TYPE_CHECKING:  # what type checkers and editors see; at run time, __getattr_
     from alligatr.mission.loader import LoadResult, check_path, check_text, load_mission
     from alligatr.mission.model import Mission, Phase, Transition
     from alligatr.registry import Registry
+    from alligatr.run import Run, RunOptions, RunResult
     from alligatr.validation import load, validate_path, validate_text
 
 # The public names are imported on first use (PEP 562), so `alligatr-fsm --version` and tools
@@ -48,6 +51,10 @@ _EXPORTS = {
     "Phase": "alligatr.mission.model",
     "Transition": "alligatr.mission.model",
     "Registry": "alligatr.registry",
+    "Run": "alligatr.run",
+    "RunObserver": "alligatr.api",
+    "RunOptions": "alligatr.run",
+    "RunResult": "alligatr.run",
     "load": "alligatr.validation",
     "validate_path": "alligatr.validation",
     "validate_text": "alligatr.validation",
@@ -72,6 +79,10 @@ __all__ = [
     "Phase",
     "PluginError",
     "Registry",
+    "Run",
+    "RunObserver",
+    "RunOptions",
+    "RunResult",
     "Snapshot",
     "Span",
     "Transition",
