@@ -130,4 +130,4 @@ class RunObserver:
         """Each plugin fault as it is told, one line (repeats are counted, not told)."""
 
     def on_end(self, result: RunResult, run: Any) -> None:
-        """Once, with the run's result, before the vehicle is released."""
+        """Once, with the run's result, when the run returns one (not when it raises)."""

@@ -237,7 +237,7 @@ def test_a_simulated_third_vehicle_may_render(
 
     assert code == 1
     assert "could not be built: RuntimeError: built, not flown" in err
-    assert built(module) == [{}]
+    assert built(module) == [{"seed": 0}]  # a simulated vehicle with a seed gets the run's
 
 
 @pytest.mark.parametrize(("args", "message"), [
