@@ -11,11 +11,11 @@ import pytest
 
 from alligatr.api import Detection, MotionContext, Setpoint
 from alligatr.clock import ManualClock
-from alligatr.engine.runner import Overruns, RunOptions, RunResult, SimulatedRun
 from alligatr.errors import Interrupted
 from alligatr.motions import Lawnmower
 from alligatr.perception.localizers import ArucoScaleLocalizer
 from alligatr.report import format_summary
+from alligatr.run import Callbacks, Overruns, Run, RunOptions, RunResult
 from alligatr.validation import load
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -25,15 +25,15 @@ def test_rendered_frames_find_a_vehicle_by_its_marker_and_trail_it() -> None:
     # Seed 3 finds its first vehicle about 15 s in. Every frame of both cameras is drawn at
     # 1280 x 720 and goes through the mission's own detectors ([aruco, blob] and aruco).
     mission = load(ROOT / "missions" / "alligatr.yaml")
-    run = SimulatedRun(mission, RunOptions(seed=3, camera="render"))
     ticks = [0]
 
-    def stop_when_trailing(decision: object, _: object) -> None:
+    def stop_when_trailing(decision: object, run: Run) -> None:
         ticks[0] += 1
         if run.engine.phase == "trail" or ticks[0] >= 60:
             raise KeyboardInterrupt  # ends the run cleanly, as Ctrl-C does
 
-    run.on_tick = stop_when_trailing
+    run = Run(mission, RunOptions(seed=3, camera="render"),
+              observers=[Callbacks(on_tick=stop_when_trailing)])
     result = run.run()
     assert result.interrupted
     assert run.engine.phase == "trail", [(c.source, c.dest) for c in result.changes]
@@ -64,12 +64,7 @@ class _Failing:
 
 def test_a_localizer_that_always_fails_is_counted_and_the_run_goes_on() -> None:
     mission = load(ROOT / "missions" / "alligatr.yaml")
-    run = SimulatedRun(mission, RunOptions(seed=3))
-    pipeline = run.pipelines["secondary"]
-    pipeline.localizers = (("aruco_scale", _Failing()),)
-    pipeline._accepts = (None,)
     faults: list[str] = []
-    run.on_fault = faults.append
     ticks = [0]
 
     def stop(decision: object, _: object) -> None:
@@ -77,7 +72,11 @@ def test_a_localizer_that_always_fails_is_counted_and_the_run_goes_on() -> None:
         if ticks[0] >= 120:
             raise KeyboardInterrupt
 
-    run.on_tick = stop
+    run = Run(mission, RunOptions(seed=3),
+              observers=[Callbacks(on_fault=faults.append, on_tick=stop)])
+    pipeline = run.pipelines["secondary"]
+    pipeline.localizers = (("aruco_scale", _Failing()),)
+    pipeline._accepts = (None,)
     result = run.run()
     assert _Failing.calls > 0
     assert result.faults["aruco_scale"] == len(faults) == _Failing.calls
@@ -105,16 +104,9 @@ class _Slowed:
         return self.inner.locate(detections, pose, camera)
 
 
-def _slowed_run(took_s: float, ticks: int) -> tuple[SimulatedRun, RunResult, list[str], _Slowed]:
+def _slowed_run(took_s: float, ticks: int) -> tuple[Run, RunResult, list[str], _Slowed]:
     clock = ManualClock()
-    run = SimulatedRun(load(ROOT / "missions" / "alligatr.yaml"), RunOptions(seed=3),
-                       plugin_clock=clock.now)
-    slowed = _Slowed(clock, took_s)
-    pipeline = run.pipelines["secondary"]
-    pipeline.localizers = (("aruco_scale", slowed),)
-    pipeline._accepts = (slowed.accepts,)
     told: list[str] = []
-    run.on_fault = told.append
     count = [0]
 
     def stop(decision: object, _: object) -> None:
@@ -122,7 +114,12 @@ def _slowed_run(took_s: float, ticks: int) -> tuple[SimulatedRun, RunResult, lis
         if count[0] >= ticks:
             raise KeyboardInterrupt
 
-    run.on_tick = stop
+    run = Run(load(ROOT / "missions" / "alligatr.yaml"), RunOptions(seed=3),
+              observers=[Callbacks(on_fault=told.append, on_tick=stop)], plugin_clock=clock.now)
+    slowed = _Slowed(clock, took_s)
+    pipeline = run.pipelines["secondary"]
+    pipeline.localizers = (("aruco_scale", slowed),)
+    pipeline._accepts = (slowed.accepts,)
     return run, run.run(), told, slowed
 
 
@@ -160,13 +157,12 @@ Step = Callable[[Lawnmower, MotionContext], Setpoint]
 
 
 def _flown_with(monkeypatch: pytest.MonkeyPatch, step: Step, clock: ManualClock
-                ) -> tuple[SimulatedRun, RunResult, list[str]]:
+                ) -> tuple[Run, RunResult, list[str]]:
     """The reference mission, search flying ``step``, its plugin calls timed on ``clock``."""
     monkeypatch.setattr(Lawnmower, "step", step)
-    run = SimulatedRun(load(ROOT / "missions" / "alligatr.yaml"), RunOptions(seed=0),
-                       plugin_clock=clock.now)
     told: list[str] = []
-    run.on_fault = told.append
+    run = Run(load(ROOT / "missions" / "alligatr.yaml"), RunOptions(seed=0),
+              observers=[Callbacks(on_fault=told.append)], plugin_clock=clock.now)
     return run, run.run(), told
 
 
