@@ -36,9 +36,9 @@ from collections import deque  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from alligatr.engine.core import Engine  # noqa: E402
-from alligatr.engine.runner import RunOptions, SimulatedRun  # noqa: E402
+from alligatr.engine.core import Decision, Engine  # noqa: E402
 from alligatr.mission.guards import Snapshot  # noqa: E402
+from alligatr.run import Callbacks, Run, RunOptions  # noqa: E402
 from alligatr.validation import load  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,7 +49,12 @@ def record(seed: int) -> tuple[list[Snapshot], list[str]]:
     """Every tick's snapshot of one simulated mission, and the engine's phase after it."""
     snapshots: list[Snapshot] = []
     phases: list[str] = []
-    run = SimulatedRun(MISSION, RunOptions(seed=seed))
+
+    def phase_after(decision: Decision, _: object) -> None:
+        if not decision.suspended:
+            phases.append(decision.phase)
+
+    run = Run(MISSION, RunOptions(seed=seed), observers=[Callbacks(on_tick=phase_after)])
     original = run.engine.snapshot
 
     def keep(now: float, state: object) -> Snapshot:
@@ -58,11 +63,6 @@ def record(seed: int) -> tuple[list[Snapshot], list[str]]:
         return snap
 
     run.engine.snapshot = keep  # type: ignore[method-assign]
-    def phase_after(decision: object, _: object) -> None:
-        if not decision.suspended:  # type: ignore[attr-defined]
-            phases.append(decision.phase)  # type: ignore[attr-defined]
-
-    run.on_tick = phase_after
     run.run()
     assert len(phases) == len(snapshots)
     return snapshots, phases
@@ -190,7 +190,7 @@ def best_replay(replay: Callable[..., list[str]], make: Callable[[], object],
 
 def physics_only(seconds: float) -> float:
     """Wall seconds to step the mock vehicle and the world at 30 Hz for ``seconds``."""
-    run = SimulatedRun(MISSION, RunOptions(seed=0))
+    run = Run(MISSION, RunOptions(seed=0))
     run.vehicle.start(MISSION)
     dt = 1.0 / 30.0
     start = time.perf_counter()
@@ -230,7 +230,7 @@ def main() -> None:
 
     seeds = [args.seed] if args.quick else [args.seed, args.seed + 1, args.seed + 2]
     for seed in seeds:
-        run = SimulatedRun(MISSION, RunOptions(seed=seed))
+        run = Run(MISSION, RunOptions(seed=seed))
         start = time.perf_counter()
         result = run.run()
         wall = time.perf_counter() - start
