@@ -1,10 +1,10 @@
 """The scenario tests' harness: the reference mission's engine, driven by hand.
 
-:class:`Drive` builds the :class:`~alligatr.engine.core.Engine` exactly as
-:class:`~alligatr.engine.runner.SimulatedRun` does (one motion primitive per phase, built by
-the registry from the mission's parameters, and a :class:`~alligatr.tracking.Tracker`), and
-then ticks it at the mission's rate with hand-made vehicle states and synthetic observations:
-no world, no camera, no vehicle.
+:class:`Drive` builds the :class:`~alligatr.engine.core.Engine` exactly as a
+:class:`~alligatr.run.Run` does (one motion primitive per phase, built by the registry from the
+mission's parameters, and a :class:`~alligatr.tracking.Tracker`), and then ticks it at the
+mission's rate with hand-made vehicle states and synthetic observations: no world, no camera,
+no vehicle.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ Where = tuple[float, float] | Callable[[float], tuple[float, float]]
 
 
 def build_motions(mission: Mission, registry: Registry) -> dict[str, Any]:
-    """One motion primitive per phase, as SimulatedRun builds them."""
+    """One motion primitive per phase, as a Run builds them."""
     return {name: registry.build(registry.find("motions", p.motion.name), p.motion.params)
             for name, p in mission.phases.items()}
 

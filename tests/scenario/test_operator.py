@@ -15,7 +15,6 @@ import pytest
 from scenario.harness import MISSION_PATH
 
 from alligatr.engine.core import Decision
-from alligatr.engine.runner import RunOptions, RunResult, SimulatedRun
 from alligatr.mission.model import Mission
 from alligatr.operator import (
     COMMANDS,
@@ -28,6 +27,7 @@ from alligatr.operator import (
     read_terminal,
 )
 from alligatr.registry import PluginInfo, Registry
+from alligatr.run import Callbacks, Run, RunOptions, RunResult
 from alligatr.validation import load
 from alligatr.vehicles.mock import MockVehicle
 
@@ -40,7 +40,7 @@ def _mission() -> Mission:
 @dataclass
 class Played:
     result: RunResult
-    run: SimulatedRun
+    run: Run
     records: list[Record] = field(default_factory=list)
     ticks: list[tuple[Decision, tuple[float, float, float], str]] = field(default_factory=list)
 
@@ -51,7 +51,7 @@ def _play(script: dict[float, str], options: RunOptions | None = None,
     pending = dict(script)
     ticks: list[tuple[Decision, tuple[float, float, float], str]] = []
 
-    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+    def on_tick(decision: Decision, run: Run) -> None:
         state = run.vehicle.state()
         ticks.append((decision, (state.x_m, state.y_m, state.z_m), state.mode))
         command = pending.pop(decision.time_s, None)
@@ -59,8 +59,8 @@ def _play(script: dict[float, str], options: RunOptions | None = None,
             run.inbox.put(Request(command, "terminal"))
 
     records: list[Record] = []
-    run = SimulatedRun(_mission(), options or RunOptions(seed=0), on_tick=on_tick,
-                       on_operator=records.append)
+    run = Run(_mission(), options or RunOptions(seed=0),
+              observers=[Callbacks(on_tick=on_tick, on_operator=records.append)])
     for command in before or []:
         run.inbox.put(Request(command, "terminal"))
     result = run.run()
@@ -239,7 +239,7 @@ def test_a_plugins_repeated_faults_reach_the_ground_stations_counted_not_one_by_
         def load(self, info: PluginInfo) -> type:
             return Heard if info.kind == "vehicles" else super().load(info)
 
-    run = SimulatedRun(_mission(), RunOptions(seed=2), Plugins())  # last faults not yet told
+    run = Run(_mission(), RunOptions(seed=2), Plugins())  # last faults not yet told
     run.engine.motions["search"] = Raises()
     result = run.run()
     faults = [(t, text) for t, text, severity in texts if text.startswith("fault ")]

@@ -19,8 +19,8 @@ import pytest
 from scenario.harness import MISSION_PATH, inside_fence
 
 from alligatr.engine.core import Change, Decision
-from alligatr.engine.runner import RunOptions, RunResult, SimulatedRun
 from alligatr.mission.model import Mission
+from alligatr.run import Callbacks, Run, RunOptions, RunResult
 from alligatr.sim.world import GroundVehicle, World
 from alligatr.validation import load
 
@@ -39,8 +39,8 @@ class Recorded:
 def _record(mission: Mission, options: RunOptions) -> Recorded:
     changes: list[Change] = []
     decisions: list[Decision] = []
-    run = SimulatedRun(mission, options, on_change=lambda c, _: changes.append(c),
-                       on_tick=lambda d, _: decisions.append(d))
+    run = Run(mission, options, observers=[Callbacks(on_change=lambda c, _: changes.append(c),
+                                                     on_tick=lambda d, _: decisions.append(d))])
     return Recorded(run.run(), changes, decisions)
 
 
@@ -126,8 +126,8 @@ def test_the_mission_completes_on_19_of_20_seeds_with_half_the_detections_lost()
     # reach complete with every kind of data, inside the 8 minutes.
     mission = _mission()
     failed = [seed for seed in range(20)
-              if not SimulatedRun(mission, RunOptions(seed=seed, detection_failure=0.5,
-                                                      false_positive=0.05)).run().success]
+              if not Run(mission, RunOptions(seed=seed, detection_failure=0.5,
+                                             false_positive=0.05)).run().success]
     assert len(failed) <= 1, failed
 
 
