@@ -21,8 +21,8 @@ import pytest
 from pymavlink import mavutil
 
 from alligatr.engine.core import Decision
-from alligatr.engine.runner import RunOptions, SimulatedRun
 from alligatr.operator import Record
+from alligatr.run import Callbacks, Run, RunOptions
 from alligatr.sim.autopilot import SimAutopilot
 from alligatr.validation import load
 
@@ -100,7 +100,7 @@ def test_a_ground_station_sees_the_mission_and_commands_it(
     marks: dict[str, float] = {}
     records: list[Record] = []
 
-    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+    def on_tick(decision: Decision, run: Run) -> None:
         now, phase = ap.time_s, run.engine.phase
         step = len(marks)
         if step == 0 and phase == "search":
@@ -125,8 +125,9 @@ def test_a_ground_station_sees_the_mission_and_commands_it(
             gcs.command(_MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH)  # abort
             marks["abort"] = now
 
-    run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
-        "connect": f"tcp:127.0.0.1:{ap.port}"}), on_tick=on_tick, on_operator=records.append)
+    run = Run(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
+        "connect": f"tcp:127.0.0.1:{ap.port}"}),
+        observers=[Callbacks(on_tick=on_tick, on_operator=records.append)])
     result = run.run()
     time.sleep(0.3)  # the last acknowledgements and texts on their way
 
@@ -181,14 +182,14 @@ def test_with_wait_start_the_copter_arms_only_on_the_ground_stations_start(
         gcs.command(_MAV.MAV_CMD_MISSION_START)
     threading.Thread(target=operator, daemon=True).start()
 
-    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+    def on_tick(decision: Decision, run: Run) -> None:
         if run.engine.phase == "search" and "abort" not in seen:
             seen["abort"] = True
             gcs.command(_MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH)
 
-    run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink", wait_start=True,
-                                           vehicle_params={"connect": f"tcp:127.0.0.1:{ap.port}"}),
-                       on_tick=on_tick, on_operator=records.append)
+    run = Run(MISSION, RunOptions(seed=0, vehicle="mavlink", wait_start=True,
+                                  vehicle_params={"connect": f"tcp:127.0.0.1:{ap.port}"}),
+              observers=[Callbacks(on_tick=on_tick, on_operator=records.append)])
     result = run.run()
     time.sleep(0.3)
 
@@ -210,7 +211,7 @@ def test_pause_and_continue_sent_together_are_both_carried_out_and_answered(
     marks: dict[str, float] = {}
     records: list[Record] = []
 
-    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+    def on_tick(decision: Decision, run: Run) -> None:
         if "sent" not in marks and run.engine.phase == "search":
             gcs.command(_MAV.MAV_CMD_DO_PAUSE_CONTINUE, 0.0)
             gcs.command(_MAV.MAV_CMD_DO_PAUSE_CONTINUE, 1.0)  # the same command id, param1 1
@@ -219,8 +220,9 @@ def test_pause_and_continue_sent_together_are_both_carried_out_and_answered(
             gcs.command(_MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH)
             marks["abort"] = ap.time_s
 
-    run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
-        "connect": f"tcp:127.0.0.1:{ap.port}"}), on_tick=on_tick, on_operator=records.append)
+    run = Run(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
+        "connect": f"tcp:127.0.0.1:{ap.port}"}),
+        observers=[Callbacks(on_tick=on_tick, on_operator=records.append)])
     run.run()
     time.sleep(0.3)
     assert [(r.command, r.accepted) for r in records] == [

@@ -24,9 +24,9 @@ from integration.autopilots import Lockstep, Recording
 from alligatr.api import Setpoint
 from alligatr.clock import ManualClock
 from alligatr.engine.core import Decision
-from alligatr.engine.runner import RunOptions, RunResult, SimulatedRun
 from alligatr.errors import VehicleError
 from alligatr.mission.schema import resolve_params
+from alligatr.run import Callbacks, Run, RunOptions, RunResult
 from alligatr.sim import arducopter
 from alligatr.validation import load
 from alligatr.vehicles.mavlink import MavlinkVehicle
@@ -264,10 +264,10 @@ def test_a_take_off_that_does_not_climb_fails_in_time_and_disarms_on_the_pad(
 
 
 def _live_run(rec: Recording, mission: Any = MISSION, **vehicle_params: Any
-              ) -> tuple[SimulatedRun, RunResult, list[str]]:
+              ) -> tuple[Run, RunResult, list[str]]:
     events: list[str] = []
-    run = SimulatedRun(mission, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
-        "connect": rec.url, **vehicle_params}), on_event=events.append)
+    run = Run(mission, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
+        "connect": rec.url, **vehicle_params}), observers=[Callbacks(on_event=events.append)])
     return run, run.run(), events
 
 
@@ -312,15 +312,16 @@ def test_a_ground_station_failsafe_that_takes_the_copter_home_is_named_in_the_su
     rec.ap.start(speed=SPEED)
     heard = threading.Event()
 
-    def ground_station_once(decision: Decision, run: SimulatedRun) -> None:
+    def ground_station_once(decision: Decision, run: Run) -> None:
         if run.engine.phase == "search" and not heard.is_set():
             heard.set()
             with rec.ap._lock:
                 rec.ap.copter.heartbeat_from(255)
     try:
         events: list[str] = []
-        run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
-            "connect": rec.url}), on_event=events.append, on_tick=ground_station_once)
+        run = Run(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
+            "connect": rec.url}),
+            observers=[Callbacks(on_event=events.append, on_tick=ground_station_once)])
         result = run.run()
         assert heard.is_set()
         assert not result.success
@@ -339,15 +340,15 @@ def test_a_pilot_who_lands_the_copter_is_named_in_the_summary() -> None:
     rec.ap.start(speed=SPEED)
     switched = threading.Event()
 
-    def land_in_search(decision: Decision, run: SimulatedRun) -> None:
+    def land_in_search(decision: Decision, run: Run) -> None:
         if run.engine.phase == "search" and not switched.is_set():
             switched.set()
             rec.ap.operator_mode("LAND")
     try:
         events: list[str] = []
-        run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink",
-                                               vehicle_params={"connect": rec.url}),
-                           on_event=events.append, on_tick=land_in_search)
+        run = Run(MISSION, RunOptions(seed=0, vehicle="mavlink",
+                                      vehicle_params={"connect": rec.url}),
+                  observers=[Callbacks(on_event=events.append, on_tick=land_in_search)])
         result = run.run()
         assert not result.success
         assert re.fullmatch(
@@ -366,14 +367,14 @@ def test_a_run_out_of_time_says_so_and_who_has_the_copter() -> None:
     rec.ap.start(speed=SPEED * 2)
     taken = threading.Event()
 
-    def loiter(decision: Decision, run: SimulatedRun) -> None:
+    def loiter(decision: Decision, run: Run) -> None:
         if run.engine.phase != "takeoff" and not taken.is_set():
             taken.set()
             rec.ap.operator_mode("LOITER")
     try:
-        run = SimulatedRun(short, RunOptions(seed=0, vehicle="mavlink",
-                                             vehicle_params={"connect": rec.url}),
-                           on_tick=loiter)
+        run = Run(short, RunOptions(seed=0, vehicle="mavlink",
+                                    vehicle_params={"connect": rec.url}),
+                  observers=[Callbacks(on_tick=loiter)])
         result = run.run()
         assert not result.success
         assert re.fullmatch(

@@ -26,13 +26,14 @@ from integration.autopilots import Lockstep, Recording, wait_for
 from alligatr.api import MotionContext, Setpoint
 from alligatr.clock import ManualClock
 from alligatr.engine.core import Decision
-from alligatr.engine.runner import RunOptions, RunResult, SimulatedRun
 from alligatr.errors import VehicleError
 from alligatr.geometry import FieldFrame
 from alligatr.mission.model import Operator
 from alligatr.mission.schema import resolve_params
 from alligatr.motions import Lawnmower
 from alligatr.report import format_summary
+from alligatr.run import Callbacks, Run, RunOptions, RunResult
+from alligatr.run.clocks import AutopilotClock
 from alligatr.sim.autopilot import SimAutopilot
 from alligatr.sim.link import LossyLink
 from alligatr.validation import load
@@ -52,9 +53,9 @@ def autopilot() -> Iterator[Recording]:
     rec.ap.close()
 
 
-def _run(url: str, **callbacks: Any) -> tuple[SimulatedRun, RunResult]:
-    run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink",
-                                           vehicle_params={"connect": url}), **callbacks)
+def _run(url: str, **callbacks: Any) -> tuple[Run, RunResult]:
+    run = Run(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={"connect": url}),
+              observers=[Callbacks(**callbacks)])
     return run, run.run()
 
 
@@ -109,7 +110,7 @@ def test_a_whole_mission_flies_against_the_simulated_autopilot_over_tcp(
 
     assert result.success, (result.reason, events)
     assert result.final_phase == "complete"
-    assert run.live
+    assert isinstance(run.clock, AutopilotClock)  # a live run: on the autopilot's clock
     # It took off by itself (GUIDED, armed, NAV_TAKEOFF), then flew on position targets,
     # every one received in GUIDED.
     assert "mode STABILIZE -> GUIDED" in events
@@ -138,7 +139,7 @@ def test_a_pilot_takeover_stops_the_setpoints_until_guided_and_resumed(
     decisions: list[tuple[float, Decision]] = []
     events: list[str] = []
 
-    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+    def on_tick(decision: Decision, run: Run) -> None:
         now = decision.time_s
         decisions.append((now, decision))
         vehicle = run.vehicle
@@ -416,7 +417,7 @@ def test_the_link_dropped_mid_trail_stops_the_setpoints_until_it_is_back(
     decisions: list[tuple[float, Decision]] = []
     events: list[str] = []
 
-    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+    def on_tick(decision: Decision, run: Run) -> None:
         wall = time.monotonic()
         decisions.append((wall, decision))
         if "dropped" not in marks and run.engine.phase == "trail":
@@ -425,9 +426,9 @@ def test_the_link_dropped_mid_trail_stops_the_setpoints_until_it_is_back(
         elif "dropped" in marks and wall > marks["dropped"] + 8.0:
             raise KeyboardInterrupt
 
-    run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
+    run = Run(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
         "connect": f"udpout:127.0.0.1:{link.port}", "link_timeout": "1 s"}),
-        on_tick=on_tick, on_event=events.append)
+        observers=[Callbacks(on_tick=on_tick, on_event=events.append)])
     result = run.run()
 
     assert result.interrupted
@@ -450,13 +451,13 @@ def test_a_run_that_ends_badly_leaves_the_copter_in_its_on_crash_mode(
     # (ArduCopter never times a GUIDED target out) but handed to LOITER.
     events: list[str] = []
 
-    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+    def on_tick(decision: Decision, run: Run) -> None:
         if run.engine.phase == "search":
             raise ending("stop")
 
-    run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink",
-                                           vehicle_params={"connect": autopilot.url}),
-                       on_tick=on_tick, on_event=events.append)
+    run = Run(MISSION, RunOptions(seed=0, vehicle="mavlink",
+                                  vehicle_params={"connect": autopilot.url}),
+              observers=[Callbacks(on_tick=on_tick, on_event=events.append)])
     if ending is KeyboardInterrupt:
         assert run.run().interrupted
     else:
@@ -489,9 +490,10 @@ def test_a_motion_stalled_past_the_watchdog_is_the_named_cause_of_the_suspended_
     events: list[str] = []
     decisions: list[Decision] = []
     short = dataclasses.replace(MISSION, mission_time_s=20.0)
-    run = SimulatedRun(short, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
-        "connect": autopilot.url}), on_fault=faults.append, on_event=events.append,
-        on_tick=lambda decision, _: decisions.append(decision), plugin_clock=clock.now)
+    run = Run(short, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
+        "connect": autopilot.url}), observers=[Callbacks(
+            on_fault=faults.append, on_event=events.append,
+            on_tick=lambda decision, _: decisions.append(decision))], plugin_clock=clock.now)
     result = run.run()
 
     assert stalled == ["LOITER"]
@@ -868,7 +870,7 @@ def test_an_autopilot_that_goes_away_is_a_lost_link_quietly_not_a_stall(
     gaps: list[float] = []
     events: list[str] = []
 
-    def on_tick(decision: Decision, run: SimulatedRun) -> None:
+    def on_tick(decision: Decision, run: Run) -> None:
         wall = time.monotonic()
         if "gone" not in marks and run.engine.phase == "search":
             ap.stop()
@@ -880,8 +882,8 @@ def test_an_autopilot_that_goes_away_is_a_lost_link_quietly_not_a_stall(
                 raise KeyboardInterrupt
         marks["last"] = wall
 
-    run = SimulatedRun(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
-        "connect": rec.url}), on_tick=on_tick, on_event=events.append)
+    run = Run(MISSION, RunOptions(seed=0, vehicle="mavlink", vehicle_params={
+        "connect": rec.url}), observers=[Callbacks(on_tick=on_tick, on_event=events.append)])
     result = run.run()
     assert result.interrupted
     assert any(e.startswith("link lost") for e in events), events
