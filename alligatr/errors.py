@@ -206,7 +206,7 @@ class OutputError(AlligatrError):
     """
 
 
-# A ValueError too: callers that resolve quantities (the runner's plugin parameters, the
+# A ValueError too: callers that resolve quantities (the run's plugin parameters, the
 # operator's prompt) catch ValueError, and a bad quantity is a bad value.
 class UnitError(AlligatrError, ValueError):
     """A quantity could not be read; ``hint`` says how to write it.

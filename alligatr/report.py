@@ -1,6 +1,6 @@
 """What ``alligatr-fsm run`` prints: a line per phase change, a status line, the summary.
 
-The engine and the runner only emit events; this module turns them into text for people, so
+The engine and the run loop only emit events; this module turns them into text for people, so
 the same run can be printed, recorded or shown on a dashboard.
 """
 

@@ -14,7 +14,7 @@ __all__ = ["TimedMotion"]
 class TimedMotion:
     """A phase's motion primitive as the engine sees it: each call timed against its budget.
 
-    The engine reads no clock, so the runner times the primitive here, around each call the
+    The engine reads no clock, so the run times the primitive here, around each call the
     engine makes; what the call returns or raises passes through to the engine as it came
     (the engine contains it). An overrun goes to ``overran``, stamped with the run's ``now``.
     Anything else is the primitive's own (its attributes, as a test reads them).
