@@ -133,9 +133,13 @@ class FaultLog:
         kind = _KINDS.get(f.stage, "plugin")
         self.stall = (f"the {kind} {f.plugin!r} overran its {budget_s:g} s budget by "
                       f"{format_s(took_s - budget_s)} s ({f.stage} took {format_s(took_s)} s)")
+        # The vehicle may know it no longer has the copter before a heartbeat in the new
+        # mode arrives: then the mode it reports is still the guided one, and is not named.
+        left = ("was taken from the mission" if state.mode == "GUIDED"
+                else f"left GUIDED for {state.mode}")
         line = (f"{f.plugin}.{f.stage}: the planner waited {format_s(took_s)} s for it, and "
-                f"the copter left GUIDED for {state.mode} meanwhile: switch it back to GUIDED "
-                "and resume to give it back to the mission")
+                f"the copter {left} meanwhile: switch it back to GUIDED and resume to give it "
+                "back to the mission")
         self._tell(line)
         self._status(f"fault {line}", "warning")  # never held back by the count of faults
 

@@ -467,6 +467,11 @@ def test_a_run_that_ends_badly_leaves_the_copter_in_its_on_crash_mode(
     assert any(e.endswith(": left in LOITER") for e in events), events
 
 
+def _mode(run: Run) -> str | None:
+    state = run.vehicle.state()
+    return state.mode if state is not None else None
+
+
 def test_a_motion_stalled_past_the_watchdog_is_the_named_cause_of_the_suspended_end(
         autopilot: Recording, monkeypatch: pytest.MonkeyPatch) -> None:
     # Search's first step stalls the planner until the watchdog has handed the copter to
@@ -480,7 +485,9 @@ def test_a_motion_stalled_past_the_watchdog_is_the_named_cause_of_the_suspended_
 
     def step(self: Lawnmower, ctx: MotionContext) -> Setpoint:
         if not stalled:
-            _wait_for(lambda: ap.mode == "LOITER", 20.0)
+            # until the vehicle has the autopilot's word for it (its heartbeat in LOITER),
+            # not only the autopilot: on a loaded machine the heartbeat comes later
+            _wait_for(lambda: ap.mode == "LOITER" and _mode(run) == "LOITER", 20.0)
             stalled.append(ap.mode)
             clock.advance(10.0)
         return plain(self, ctx)
