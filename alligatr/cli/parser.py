@@ -82,8 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
         "operator command: start, hover, resume, abort, manual (or a unique prefix).")
     r.add_argument("file", metavar="MISSION", help="a mission file (.yaml)")
     r.add_argument("--vehicle", default="mock", metavar="NAME",
-                   help="the vehicle plugin: mock (default) or mavlink (an ArduCopter autopilot, "
-                   "real or simulated, with --connect)")
+                   help="the vehicle plugin: mock (default), mavlink (an ArduCopter autopilot, "
+                   "real or simulated, with --connect), or any other installed one "
+                   "(alligatr-fsm plugins lists them)")
     r.add_argument("--connect", metavar="URL",
                    help="the autopilot's link for --vehicle mavlink, as pymavlink takes it: "
                    "/dev/ttyTHS1:57600, udpin:0.0.0.0:14550, tcp:127.0.0.1:5760")
