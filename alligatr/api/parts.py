@@ -106,7 +106,11 @@ class RunObserver:
         """Once, before the vehicle is connected: ``run`` is the run about to fly."""
 
     def on_frame(self, sighting: Sighting) -> None:
-        """At each frame time, for every camera's sighting (a frame before its detection)."""
+        """At each frame time, for each sighting the frame source gives then.
+
+        A frame is told before its detection. Real cameras' sightings come at the tick
+        instead (:meth:`FrameSource.drain`), and are told only as observations.
+        """
 
     def on_observations(self, observations: Sequence[Observation], run: Any) -> None:
         """At each tick: the observations placed from the tick's frames, in time order."""

@@ -78,10 +78,11 @@ class Vehicle(Protocol):
     """A drone the engine flies. Entry-point group ``alligatr.vehicles``.
 
     The run calls :meth:`start` once (a :class:`Launchable` vehicle's ``connect`` and later
-    ``launch`` instead), then on every planner tick reads :meth:`state` and sends at most one
-    :meth:`command`; :meth:`hold` stops the drone where it is and :meth:`close` releases the
-    vehicle. A vehicle never raises for what the drone does (a refused command, a lost link):
-    it reports it in its state and in :meth:`events`.
+    ``launch`` instead), then reads :meth:`state` at every frame time and every planner
+    tick (again after an operator's command, and for the home check once the mission is
+    over), and sends at most one :meth:`command` a tick; :meth:`hold` stops the drone where
+    it is and :meth:`close` releases the vehicle. A vehicle never raises for what the drone
+    does (a refused command, a lost link): it reports it in its state and in :meth:`events`.
 
     What else a vehicle can do is declared by the small protocols below, looked for once,
     when the run is assembled: :class:`SimulatedVehicle` (the run steps its physics),
@@ -132,7 +133,7 @@ class SimulatedVehicle(Protocol):
     """
 
     def advance(self, dt_s: float) -> None:
-        """Called before every event of the run (frame or tick): step the physics by ``dt_s``."""
+        """Whenever the run's time moves on to its next frame or tick: step by ``dt_s``."""
 
     def truth(self) -> tuple[float, float, float, float, float, float]:
         """Where the drone really is: ``(x_m, y_m, z_m, roll_rad, pitch_rad, yaw_rad)``.

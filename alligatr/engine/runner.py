@@ -1,8 +1,11 @@
 """The run's former home, kept so that code written against it keeps working.
 
-The run loop is :mod:`alligatr.run` now; this module gives its names the places they had:
-:class:`SimulatedRun` is a :class:`~alligatr.run.Run` whose events go to functions
-(``on_change``, ``on_tick``, ...), as they did. New code imports from :mod:`alligatr.run`.
+The run loop is :mod:`alligatr.run` now. :class:`SimulatedRun` is a :class:`~alligatr.run.Run`
+whose events go to functions (``on_change``, ``on_tick``, ``on_fault``, ``on_event``,
+``on_operator``), given to the constructor or assigned later, as they were; ``operator_log``,
+``overruns`` and ``live`` read as they did. What it does not keep: the run's private parts
+(``faults`` is the run's :class:`~alligatr.run.faults.FaultLog`, its counts in ``counts``),
+and the printer's old method names. New code imports from :mod:`alligatr.run`.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from alligatr.mission.model import Mission
 from alligatr.operator import Record
 from alligatr.registry import Registry
 from alligatr.run import Callbacks, Overruns, Run, RunOptions, RunResult, TargetReport
+from alligatr.run.clocks import SteppedClock
 from alligatr.run.loop import HOME_GRACE_S, HOME_RADIUS_M, LANDED_FOR_S, TELEMETRY_PERIOD_S
 
 __all__ = ["HOME_GRACE_S", "HOME_RADIUS_M", "LANDED_FOR_S", "TELEMETRY_PERIOD_S", "Overruns",
@@ -50,6 +54,35 @@ class SimulatedRun(Run):
                  plugin_clock: Callable[[], float] = time.perf_counter) -> None:
         callbacks = Callbacks(on_change=on_change, on_fault=on_fault, on_tick=on_tick,
                               on_event=on_event, on_operator=on_operator)
+        self._callbacks = callbacks
         super().__init__(mission, options, registry, observers=[callbacks, *observers],
                          plugin_clock=plugin_clock)
+
+    # The functions, assignable after construction as they were.
+
+    on_change = property(lambda self: self._callbacks._change,
+                         lambda self, f: setattr(self._callbacks, "_change", f))
+    on_fault = property(lambda self: self._callbacks._fault,
+                        lambda self, f: setattr(self._callbacks, "_fault", f))
+    on_tick = property(lambda self: self._callbacks._tick,
+                       lambda self, f: setattr(self._callbacks, "_tick", f))
+    on_event = property(lambda self: self._callbacks._event,
+                        lambda self, f: setattr(self._callbacks, "_event", f))
+    on_operator = property(lambda self: self._callbacks._operator,
+                           lambda self, f: setattr(self._callbacks, "_operator", f))
+
+    @property
+    def operator_log(self) -> list[Record]:
+        """Every operator command and what came of it."""
+        return self.operator.log
+
+    @property
+    def overruns(self) -> dict[str, Overruns]:
+        """The plugins whose calls overran their budget."""
+        return self.faults.overruns
+
+    @property
+    def live(self) -> bool:
+        """Whether the vehicle keeps its own clock, which the run follows."""
+        return not isinstance(self.clock, SteppedClock)
 

@@ -43,8 +43,9 @@ class SteppedClock(RunClock):
         self.pace = "as fast as possible" if speed is None else f"{speed:g}x real time"
 
     def start_us(self) -> int:
-        """A simulation starts at 0."""
+        """A simulation starts at 0; the pace counts from now (not from a wait for start)."""
         self._now_us = 0
+        self._wall0 = self._wall()
         return 0
 
     def advance_to(self, time_us: int) -> None:

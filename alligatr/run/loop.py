@@ -157,6 +157,7 @@ class Run:
         self._sightings: list[Sighting] = []  # since the last tick
         self._failure = ""  # the vehicle's word that the flight cannot go on
         self._stopped = ""  # why the loop stopped: home, landed, limit, aborted, failure
+        self._finished_at: float | None = None  # when the mission reached a final phase
         self._armed_seen = False
         self._disarmed_at: float | None = None
         self._next_telemetry = -math.inf
@@ -175,41 +176,16 @@ class Run:
     def run(self) -> RunResult:
         """Fly until the mission ends and the drone is home (or the time runs out)."""
         wall0 = time.monotonic()
-        mission, vehicle = self.mission, self._vehicle
-        tick_us = round(_US / mission.planner.rate_hz)
-        frame_us = {n: round(_US / s.rate_hz) for n, s in mission.sensors.items()}
-        finished_at: float | None = None
         interrupted = False
         self.observers.on_start(self)
         try:
             # The vehicle is connected and checked, the cameras open, the operator says
             # start (with wait_start), and only then does it arm and take off: nothing that
             # can fail before the flight fails with the propellers turning.
-            vehicle.prepare(mission)  # VehicleError: nothing answers, a refusal
+            self._vehicle.prepare(self.mission)  # VehicleError: nothing answers, a refusal
             self.source.open()  # CaptureError: a camera that will not open
-            if self.options.wait_start and not self.operator.wait_for_start(self._events):
-                return self._result(time.monotonic() - wall0, None, False)  # aborted
-            vehicle.launch()
-            vehicle.status(f"alligatr: {mission.name} flying, phase {self.engine.phase}")
-            self.time_us = self._start_us = start_us = self.clock.start_us()
-            self.operator.start_s = start_us / _US
-            limit_us = start_us + round((mission.mission_time_s + HOME_GRACE_S) * _US)
-            for now_us, sensors, tick in schedule(start_us, tick_us, frame_us):
-                self.clock.advance_to(now_us)
-                self.time_us = now_us
-                if sensors:
-                    self._frames(sensors, now_us / _US)
-                if not tick:
-                    continue
-                over = self._tick(now_us / _US)
-                if self.engine.finished and finished_at is None:
-                    finished_at = now_us / _US
-                self._stopped = self._stop(now_us, limit_us, over, finished_at is not None)
-                if self._stopped:
-                    break
-            self.faults.flush()
-            if vehicle.finish():
-                self._events()
+            if not self.options.wait_start or self.operator.wait_for_start(self._events):
+                self._fly()  # (else the operator aborted before the launch)
         except BaseException as exc:
             if isinstance(exc, KeyboardInterrupt) and not plugins_fault(exc):
                 interrupted = True  # the operator's Ctrl-C, or a termination signal
@@ -226,9 +202,38 @@ class Run:
                                        f"{describe_exception(exc)}") from exc
                 raise
         finally:
-            vehicle.close()  # first: its stream and watchdog stop with it
+            self._vehicle.close()  # first: its stream and watchdog stop with it
             self.source.close()
-        return self._result(time.monotonic() - wall0, finished_at, interrupted)
+        result = self._result(time.monotonic() - wall0, self._finished_at, interrupted)
+        self.observers.on_end(result, self)
+        return result
+
+    def _fly(self) -> None:
+        """Launch, then the loop, moment by moment, until a reason to stop."""
+        mission, vehicle = self.mission, self._vehicle
+        tick_us = round(_US / mission.planner.rate_hz)
+        frame_us = {n: round(_US / s.rate_hz) for n, s in mission.sensors.items()}
+        vehicle.launch()
+        vehicle.status(f"alligatr: {mission.name} flying, phase {self.engine.phase}")
+        self.time_us = self._start_us = start_us = self.clock.start_us()
+        self.operator.start_s = start_us / _US
+        limit_us = start_us + round((mission.mission_time_s + HOME_GRACE_S) * _US)
+        for now_us, sensors, tick in schedule(start_us, tick_us, frame_us):
+            self.clock.advance_to(now_us)
+            self.time_us = now_us
+            if sensors:
+                self._frames(sensors, now_us / _US)
+            if not tick:
+                continue
+            over = self._tick(now_us / _US)
+            if self.engine.finished and self._finished_at is None:
+                self._finished_at = now_us / _US
+            self._stopped = self._stop(now_us, limit_us, over, self._finished_at is not None)
+            if self._stopped:
+                break
+        self.faults.flush()
+        if vehicle.finish():
+            self._events()
 
     def _stop(self, now_us: int, limit_us: int, over: bool, finished: bool) -> str:
         """Why the run stops after this tick, or "" to go on."""
@@ -373,12 +378,10 @@ class Run:
         paths = self.truth.paths if self.truth is not None else {}
         reports = tuple(target_report(name, self.tracker.tracks[name], paths.get(name, []))
                         for name in self.tracker.order)
-        result = verdict(
+        return verdict(
             self.mission, self.engine, self.tracker, start_s=self.start_s,
             end_s=self.time_us / _US, finished_at=finished_at, interrupted=interrupted,
             failure=self._failure, stopped=self._stopped, cause=self._vehicle.cause(),
             faults=self.faults, operator=self.operator, reports=reports, wall_s=wall_s,
             suspended=self._suspended, home_grace_s=HOME_GRACE_S)
-        self.observers.on_end(result, self)
-        return result
 

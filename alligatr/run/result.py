@@ -84,7 +84,9 @@ def verdict(mission: Mission, engine: Engine, tracker: Tracker, *, start_s: floa
             stopped: str, cause: str, faults: FaultLog, operator: OperatorCommands,
             reports: tuple[TargetReport, ...], wall_s: float,
             suspended: Mapping[str, Mapping[str, float]], home_grace_s: float) -> RunResult:
-    """What a run that ended so did: success only for a mission complete with its data.
+    """The run's result: its phases, faults and reports, and the verdict on them.
+
+    Success only for a mission complete with its data.
 
     Args:
         mission: The mission flown.

@@ -18,7 +18,6 @@ from alligatr.api import Observation, RunObserver
 from alligatr.tracking import KINDS, Track
 
 if TYPE_CHECKING:
-    from alligatr.engine.core import Decision
     from alligatr.sim.world import World
 
 __all__ = ["EPISODE_GAP_S", "STILL_M", "GroundTruth", "TargetReport", "longest_episode",
@@ -33,8 +32,9 @@ class TargetReport:
         name: The target.
         data_s: Seconds of data gathered, by kind.
         estimates: The batch estimate of each kind's data, (x, y, predicted 2DRMS), or None.
-        errors_m: Each estimate's horizontal distance from the ground truth (the vehicle's
-            true position averaged over the data's times).
+        errors_m: Each estimate's horizontal distance from the ground truth: where the
+            vehicle stood during the stop the data was taken in, or, for a target that never
+            stood still, where it was at the end of its longest episode.
         observations: How many observations each kind holds.
     """
 
@@ -49,6 +49,9 @@ class TargetReport:
 class GroundTruth(RunObserver):
     """Where each of the world's ground vehicles really was, at every planner tick.
 
+    Kept when the tick's observations are placed, before anything else of the tick can
+    stop the run: every tick with observations has its truth.
+
     Args:
         world: The simulated world the run's cameras look at.
 
@@ -60,9 +63,9 @@ class GroundTruth(RunObserver):
         self._world = world
         self.paths: dict[str, list[tuple[float, float, float]]] = {}
 
-    def on_tick(self, decision: Decision, run: Any) -> None:
-        """Keep each vehicle's position at the tick's time."""
-        now = decision.time_s
+    def on_observations(self, observations: Sequence[Observation], run: Any) -> None:
+        """Keep each vehicle's position at the tick's time (``run.time_us``)."""
+        now = run.time_us / 1_000_000
         for v in self._world.vehicles:
             self.paths.setdefault(v.name, []).append((now, v.x_m, v.y_m))
 

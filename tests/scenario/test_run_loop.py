@@ -160,3 +160,21 @@ def test_the_loop_names_no_plugin_no_camera_mode_and_asks_no_vehicle_what_it_is(
               and (n.func.id in {"getattr", "hasattr"} or (n.func.id == "isinstance"
                    and capabilities & {ast.unparse(a) for a in n.args}))]
     assert probes == []
+
+
+def test_every_tick_with_observations_has_its_ground_truth_even_when_interrupted() -> None:
+    class StopAtFirstChange(RunObserver):
+        ticks = 0
+
+        def on_observations(self, observations: Any, run: Any) -> None:
+            self.ticks += 1
+
+        def on_change(self, change: Change, run: Any) -> None:
+            raise KeyboardInterrupt  # in the middle of a tick, after its observations
+
+    stop = StopAtFirstChange()
+    run = Run(MISSION, RunOptions(seed=1), observers=[stop])
+    result = run.run()
+    assert result.interrupted
+    assert run.truth is not None
+    assert {len(path) for path in run.truth.paths.values()} == {stop.ticks}

@@ -107,3 +107,24 @@ def test_simulated_run_flies_the_reference_mission_as_run_does_and_calls_each_fu
     assert new_heard.runs == {id(new_run)}
     for name in ("changes", "faults", "decisions", "events", "records"):
         assert getattr(old_heard, name) == getattr(new_heard, name), name
+
+
+def test_functions_assigned_after_construction_are_called_and_the_old_readings_hold() -> None:
+    # Code written against the old runner set its hooks afterwards (run.on_tick = f); the
+    # new class would ignore such an assignment, and a stop function would never stop.
+    run = SimulatedRun(MISSION, OldOptions(seed=0))
+    ticks: list[float] = []
+
+    def stop(decision: Decision, _: Any) -> None:
+        ticks.append(decision.time_s)
+        if len(ticks) == 20:
+            raise KeyboardInterrupt
+
+    run.on_tick = stop
+    assert run.on_tick is stop
+    result = run.run()
+    assert len(ticks) == 20
+    assert result.interrupted
+    assert run.live is False
+    assert run.operator_log == []
+    assert run.overruns == {}
