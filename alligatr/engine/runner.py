@@ -60,16 +60,16 @@ class SimulatedRun(Run):
 
     # The functions, assignable after construction as they were.
 
-    on_change = property(lambda self: self._callbacks._change,
-                         lambda self, f: setattr(self._callbacks, "_change", f))
-    on_fault = property(lambda self: self._callbacks._fault,
-                        lambda self, f: setattr(self._callbacks, "_fault", f))
-    on_tick = property(lambda self: self._callbacks._tick,
-                       lambda self, f: setattr(self._callbacks, "_tick", f))
-    on_event = property(lambda self: self._callbacks._event,
-                        lambda self, f: setattr(self._callbacks, "_event", f))
-    on_operator = property(lambda self: self._callbacks._operator,
-                           lambda self, f: setattr(self._callbacks, "_operator", f))
+    on_change = property(lambda self: self._callbacks.change,
+                         lambda self, f: setattr(self._callbacks, "change", f))
+    on_fault = property(lambda self: self._callbacks.fault,
+                        lambda self, f: setattr(self._callbacks, "fault", f))
+    on_tick = property(lambda self: self._callbacks.tick,
+                       lambda self, f: setattr(self._callbacks, "tick", f))
+    on_event = property(lambda self: self._callbacks.event,
+                        lambda self, f: setattr(self._callbacks, "event", f))
+    on_operator = property(lambda self: self._callbacks.operator,
+                           lambda self, f: setattr(self._callbacks, "operator", f))
 
     @property
     def operator_log(self) -> list[Record]:

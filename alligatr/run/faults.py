@@ -55,6 +55,7 @@ class FaultLog:
         # each call's overruns not yet told: (when the last was told, how many since, longest)
         self._overrun_texts: dict[str, tuple[float, int, float]] = {}
         self._suspect: tuple[Fault, int] | None = None  # an overrun while the mission flew
+        self._flown_mode = ""  # the mode of the last state in which the mission flew
 
     def add(self, faults: Sequence[Fault]) -> None:
         """Count ``faults`` and tell them; overruns are told at the next tick."""
@@ -97,6 +98,8 @@ class FaultLog:
             self.tell_overruns(guided_before)
         if self._suspect is not None:
             self._left_during_stall(state)
+        if state is not None and state.guided:
+            self._flown_mode = state.mode
 
     def tell_overruns(self, guided: bool = False) -> None:
         """The overruns since the last tick: each call's first, then a count every 10 s."""
@@ -134,8 +137,8 @@ class FaultLog:
         self.stall = (f"the {kind} {f.plugin!r} overran its {budget_s:g} s budget by "
                       f"{format_s(took_s - budget_s)} s ({f.stage} took {format_s(took_s)} s)")
         # The vehicle may know it no longer has the copter before a heartbeat in the new
-        # mode arrives: then the mode it reports is still the guided one, and is not named.
-        left = ("was taken from the mission" if state.mode == "GUIDED"
+        # mode arrives: then the mode it reports is still the one the mission flew in.
+        left = ("was taken from the mission" if state.mode == self._flown_mode
                 else f"left GUIDED for {state.mode}")
         line = (f"{f.plugin}.{f.stage}: the planner waited {format_s(took_s)} s for it, and "
                 f"the copter {left} meanwhile: switch it back to GUIDED and resume to give it "

@@ -42,6 +42,7 @@ from alligatr.mission.model import Mission
 from alligatr.operator import Inbox
 from alligatr.registry import Registry
 from alligatr.run import assembly
+from alligatr.run.clocks import US as _US
 from alligatr.run.faults import FaultLog
 from alligatr.run.observers import Observers
 from alligatr.run.operating import OperatorCommands
@@ -53,7 +54,6 @@ from alligatr.tracking import Tracker
 
 __all__ = ["HOME_GRACE_S", "HOME_RADIUS_M", "LANDED_FOR_S", "TELEMETRY_PERIOD_S", "Run"]
 
-_US = 1_000_000
 #: How long a run may go on after the time limit, to fly home: then it stops whatever happens.
 HOME_GRACE_S = 90.0
 #: The drone is home when it is this close to the pad, horizontally.

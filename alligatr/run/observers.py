@@ -78,6 +78,9 @@ class Callbacks(RunObserver):
         on_tick: Called after every planner tick with the engine's decision and the run.
         on_event: Called with each line the vehicle reports (mode changes, refusals, link).
         on_operator: Called with each operator command once it is carried out or refused.
+
+    Attributes:
+        change, fault, tick, event, operator: The functions, each None or replaceable.
     """
 
     def __init__(self, *, on_change: Callable[[Change, Any], None] | None = None,
@@ -85,25 +88,25 @@ class Callbacks(RunObserver):
                  on_tick: Callable[[Decision, Any], None] | None = None,
                  on_event: Callable[[str], None] | None = None,
                  on_operator: Callable[[Record], None] | None = None) -> None:
-        self._change, self._fault, self._tick = on_change, on_fault, on_tick
-        self._event, self._operator = on_event, on_operator
+        self.change, self.fault, self.tick = on_change, on_fault, on_tick
+        self.event, self.operator = on_event, on_operator
 
     def on_change(self, change: Change, run: Any) -> None:  # noqa: D102
-        if self._change is not None:
-            self._change(change, run)
+        if self.change is not None:
+            self.change(change, run)
 
     def on_fault(self, line: str) -> None:  # noqa: D102
-        if self._fault is not None:
-            self._fault(line)
+        if self.fault is not None:
+            self.fault(line)
 
     def on_tick(self, decision: Decision, run: Any) -> None:  # noqa: D102
-        if self._tick is not None:
-            self._tick(decision, run)
+        if self.tick is not None:
+            self.tick(decision, run)
 
     def on_vehicle_event(self, line: str) -> None:  # noqa: D102
-        if self._event is not None:
-            self._event(line)
+        if self.event is not None:
+            self.event(line)
 
     def on_operator(self, record: Record) -> None:  # noqa: D102
-        if self._operator is not None:
-            self._operator(record)
+        if self.operator is not None:
+            self.operator(record)
