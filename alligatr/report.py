@@ -62,9 +62,10 @@ class RunPrinter(RunObserver):
         """The run's first line, then the prompt."""
         if self.live:
             o = run.options
+            start = ("resuming a recorded flight" if run.resuming is not None
+                     else f"starting in {run.mission.initial}")
             print(f"flying {run.mission.name!r} on the {o.vehicle} vehicle, seed {o.seed}, "
-                  f"{o.camera} camera, {run.clock.pace}; starting in {run.mission.initial}",
-                  file=self.out, flush=True)
+                  f"{o.camera} camera, {run.clock.pace}; {start}", file=self.out, flush=True)
         if self.prompt:
             self.say(self.prompt)
 

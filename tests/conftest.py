@@ -16,3 +16,12 @@ def graphviz_dot() -> str:
             pytest.fail("Graphviz's dot is not installed, but ALLIGATR_REQUIRE_GRAPHVIZ is set")
         pytest.skip("Graphviz's dot is not installed (apt-get install graphviz)")
     return path
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _flights_elsewhere(tmp_path_factory: pytest.TempPathFactory) -> None:
+    """Every run a test makes records its flight under a temporary directory, not flights/.
+
+    Set in the environment, so that runs in subprocesses inherit it.
+    """
+    os.environ["ALLIGATR_FLIGHTS"] = str(tmp_path_factory.mktemp("flights"))

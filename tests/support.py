@@ -1,4 +1,9 @@
-"""Text shared by tests that write small missions."""
+"""What tests share: the text of small missions, and a poll for what threads make so."""
+
+import time
+from collections.abc import Callable
+
+import pytest
 
 # The top of a small valid mission: two targets, one camera, initial `start`, final `done`.
 PREAMBLE = """\
@@ -12,3 +17,12 @@ final: [done]
 """
 # The final phase that PREAMBLE names.
 DONE = "  done: {motion: {use: return_home, altitude: 30 ft}}\n"
+
+
+def wait_for(condition: Callable[[], bool], timeout_s: float = 5.0) -> None:
+    """Poll ``condition`` until it holds; fail after ``timeout_s`` (generous: a loaded CI)."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail(f"still not so after {timeout_s} s")
+        time.sleep(0.002)

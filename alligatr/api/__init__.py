@@ -18,7 +18,8 @@ The surface is this package; its modules hold the parts:
 - ``sensing``: :class:`Detector`, :class:`Localizer` and the frames, detections, poses and
   observations they exchange;
 - ``vehicle``: :class:`Vehicle`, the :class:`VehicleState` it reports, and its capabilities
-  (:class:`SimulatedVehicle`, :class:`Launchable`, :class:`Operated`, :class:`GroundLink`);
+  (:class:`SimulatedVehicle`, :class:`Launchable`, :class:`Operated`, :class:`GroundLink`,
+  :class:`Parametrized`, :class:`Resumable`);
 - ``parts``: the run loop's parts (:class:`RunClock`, :class:`FrameSource`,
   :class:`RunObserver`) and the :class:`Sighting` a frame source gives.
 """
@@ -44,12 +45,36 @@ from alligatr.api.vehicle import (
     GroundLink,
     Launchable,
     Operated,
+    Parametrized,
+    Resumable,
     SimulatedVehicle,
     Vehicle,
     VehicleState,
 )
 
-__all__ = ["Detection", "Detector", "DroneState", "Frame", "FrameSource", "GroundLink",
-           "Launchable", "Localizer", "MotionContext", "MotionPrimitive", "Observation",
-           "Operated", "ParamProblem", "RunClock", "RunObserver", "Setpoint", "Sighting",
-           "SimulatedVehicle", "TargetView", "Vehicle", "VehicleAttitude", "VehicleState"]
+__all__ = [
+    "Detection",
+    "Detector",
+    "DroneState",
+    "Frame",
+    "FrameSource",
+    "GroundLink",
+    "Launchable",
+    "Localizer",
+    "MotionContext",
+    "MotionPrimitive",
+    "Observation",
+    "Operated",
+    "ParamProblem",
+    "Parametrized",
+    "Resumable",
+    "RunClock",
+    "RunObserver",
+    "Setpoint",
+    "Sighting",
+    "SimulatedVehicle",
+    "TargetView",
+    "Vehicle",
+    "VehicleAttitude",
+    "VehicleState",
+]

@@ -64,6 +64,14 @@ class RunClock:
         """Called before each event (a frame time or a tick): return once it is ``time_us``."""
         raise NotImplementedError
 
+    def resume_us(self, last_us: int) -> int:
+        """Instead of :meth:`start_us`, for a resumed flight: the moment the run goes on from.
+
+        ``last_us`` is the flight's last recorded tick; the moment returned counts as flown
+        already. By default the later of the clock's start and ``last_us``.
+        """
+        return max(self.start_us(), last_us)
+
 
 class FrameSource:
     """Where a run's camera frames come from: simulated, rendered, captured, recorded.
@@ -110,6 +118,14 @@ class RunObserver:
 
         A frame is told before its detection. Real cameras' sightings come at the tick
         instead (:meth:`FrameSource.drain`), and are told only as observations.
+        """
+
+    def on_sightings(self, sightings: Sequence[Sighting], run: Any) -> None:
+        """At each tick, before localizing: the sightings of the tick, as the localizers get them.
+
+        Every sighting since the last tick, whatever its source (real cameras' too), with its
+        detections (a frame's already searched) and the pose it is placed with, in the order
+        the run places them: what a replay feeds the localizers again.
         """
 
     def on_observations(self, observations: Sequence[Observation], run: Any) -> None:

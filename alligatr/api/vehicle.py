@@ -223,3 +223,24 @@ class GroundLink(Protocol):
 
     def telemetry(self, values: Mapping[str, float]) -> None:
         """The mission's state as named values, about once a second."""
+
+
+@runtime_checkable
+class Parametrized(Protocol):
+    """A vehicle that reads its autopilot's parameters (a MAVLink one, in its checks)."""
+
+    def parameters(self) -> Mapping[str, float]:
+        """The parameters read so far, by name: the flight file keeps them."""
+        ...
+
+
+@runtime_checkable
+class Resumable(Protocol):
+    """A simulated vehicle that can be put back where an interrupted flight left it.
+
+    A live vehicle needs nothing of the kind: the copter is still flying, and its launch
+    takes a copter that is flying already as it is.
+    """
+
+    def rejoin(self, state: VehicleState) -> None:
+        """Called instead of the launch when a run resumes a flight, with its last state."""

@@ -76,8 +76,10 @@ def build_parser() -> argparse.ArgumentParser:
         "nothing flies by accident) the drone, the ground vehicles and the cameras are "
         "simulated, reproducibly for a seed. Prints each phase change as it happens and a "
         "summary at the end. Exit 0 when the mission completes within its time limit with all "
-        "its data, 1 when it does not (or the mission is invalid), 2 for a usage error, 3 when "
-        "the vehicle fails (nothing answers, a refusal), 130 when interrupted with Ctrl-C or "
+        "its data, 1 when it does not (or the mission is invalid, or its flight file is "
+        "incomplete), 2 for a usage error, 3 when the vehicle fails (nothing answers, a "
+        "refusal) or a live flight's file would not fit on the disk, 130 when interrupted "
+        "with Ctrl-C or "
         "a signal (after the summary). While a live or paced run flies, each line typed is an "
         "operator command: start, hover, resume, abort, manual (or a unique prefix).")
     r.add_argument("file", metavar="MISSION", help="a mission file (.yaml)")
@@ -119,8 +121,53 @@ def build_parser() -> argparse.ArgumentParser:
                    help="probability a camera misses a vehicle in view, per frame (default 0)")
     r.add_argument("--false-positive", type=float, default=0.0, metavar="Q",
                    help="probability of a false detection, per frame (default 0)")
+    r.add_argument("--record", metavar="PATH",
+                   help="the flight file to write (default: a new one under flights/, or "
+                   "$ALLIGATR_FLIGHTS): every frame's detections, tick, transition, setpoint, "
+                   "telemetry, operator command and fault, in MCAP (docs/flight-format.md)")
+    r.add_argument("--no-record", action="store_true", help="write no flight file")
+    r.add_argument("--record-frames", metavar="RATE",
+                   help="also record each camera's frames at this rate (2Hz), for replay "
+                   "--frames: with --camera render")
+    r.add_argument("--resume", metavar="FLIGHT",
+                   help="resume the mission of an interrupted flight (the companion computer "
+                   "rebooted): from its last recorded phase, with its data and timers")
+    r.add_argument("--force", action="store_true",
+                   help="with --resume: resume even though the mission file has changed")
     r.add_argument("--quiet", action="store_true", help="print the summary only")
     r.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
+
+    pk = sub.add_parser(
+        "package", help="write a flight's localization data package",
+        description="Read a flight file (one cut short by a crash too) and write its data "
+        "package: per target the coarse, fine and joint estimates with their covariance and "
+        "predicted 2DRMS against the requirements, the sensor and observations each used, "
+        "the drone's track, and CSV of the raw observations and poses, with a JSON summary.")
+    pk.add_argument("flight", metavar="FLIGHT", help="a flight file (.mcap)")
+    pk.add_argument("-o", "--output", metavar="DIR",
+                    help="the directory to write (default: the flight's name without .mcap)")
+
+    rp = sub.add_parser(
+        "replay", help="re-run a recorded flight's tracker and engine, or an edited mission's",
+        description="Re-run the tracker and the engine on a flight's recorded observations "
+        "and telemetry. With the flight's own mission it reproduces the recorded phases and "
+        "estimates; with --mission it prints where the edited mission's run diverges, at "
+        "which tick and why. With --frames the detectors and localizers run again on the "
+        "recorded frames, or on a video file with the flight's telemetry. Exit 0 when the "
+        "replay matches the flight (or, with --mission, whatever it finds), 1 when it does "
+        "not, 2 for a usage error.")
+    rp.add_argument("flight", metavar="FLIGHT", help="a flight file (.mcap)")
+    rp.add_argument("--mission", metavar="MISSION",
+                    help="an edited mission to replay the flight under (default: the "
+                    "flight's own, as recorded in it)")
+    rp.add_argument("--frames", nargs="?", const="recorded", metavar="VIDEO",
+                    help="run the detectors again: on the frames recorded in the flight "
+                    "(--record-frames), or on a video file (SENSOR=FILE for a mission with "
+                    "several cameras)")
+    rp.add_argument("--video-start", type=float, default=None, metavar="S",
+                    help="with --frames VIDEO: the flight time of the video's first frame "
+                    "(default: the flight's first tick)")
+    rp.add_argument("--quiet", action="store_true", help="print the verdict only")
 
     a = sub.add_parser(
         "autopilot", help="run the simulated ArduCopter, to fly missions against over MAVLink",
@@ -161,6 +208,14 @@ def _guarded(args: argparse.Namespace) -> int:
     command = args.command
     if command == "autopilot":
         return guarded(command, lambda out: run_autopilot(args, out, sys.stderr))
+    if command == "package":
+        from alligatr.cli.package import package
+
+        return guarded(command, lambda out: package(args, out, sys.stderr))
+    if command == "replay":
+        from alligatr.cli.replay import replay
+
+        return guarded(command, lambda out: replay(args, out, sys.stderr))
     body = {"validate": validate, "show": show, "graph": draw, "plugins": list_plugins,
             "signals": list_signals}[command]
     return guarded(command, lambda out: body(args, out))

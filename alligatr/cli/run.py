@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import shutil
 import signal
 import sys
 import threading
 from collections.abc import Iterator, Mapping
+from dataclasses import replace
+from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple, TextIO
 
 from alligatr.cli.options import parse_speed, scalar, split_pair
@@ -24,6 +27,7 @@ from alligatr.cli.output import (
 from alligatr.errors import Interrupted, handling_interrupts
 
 if TYPE_CHECKING:
+    from alligatr.flightdata.recorder import Recorder
     from alligatr.registry import Registry
 
 _MAX_TIMEOUT_S = 86400.0
@@ -41,11 +45,13 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
 def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """Check the options, validate the mission, fly it and sum it up; the exit code."""
     from alligatr.api import SimulatedVehicle
-    from alligatr.errors import CaptureError, PluginError, VehicleError
+    from alligatr.errors import CaptureError, OutputError, PluginError, VehicleError
+    from alligatr.flightdata.recorder import Recorder, default_path
     from alligatr.operator import read_terminal
     from alligatr.registry import Registry
     from alligatr.report import RunPrinter
     from alligatr.run import Run, RunOptions
+    from alligatr.run.loop import RunParts
     from alligatr.validation import validate_path
 
     registry = Registry()
@@ -53,6 +59,9 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     if isinstance(checked, str):
         return usage("run", checked, err)
     speed, vehicle_params, sources = checked
+    frames_hz = _check_recording(args)
+    if isinstance(frames_hz, str):
+        return usage("run", frames_hz, err)
     r = validate_path(args.file, registry)
     print_diagnostics(r.file, r.diagnostics, err, debug=args.debug)
     if r.mission is None:
@@ -69,8 +78,31 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     problem = _match_sources(sources, r.mission.sensors)
     if problem:
         return usage("run", problem, err)
+    parts = None
+    resumed = None
+    if args.resume:
+        taken = _resumption(args, printer, err)
+        if isinstance(taken, int):
+            return taken
+        resumption, recorded = taken
+        # the flight's own simulation: its seed, its cameras' errors, its camera mode (real
+        # cameras need their --source again)
+        camera = recorded.get("camera", options.camera)
+        options = replace(options, seed=int(recorded.get("seed", options.seed)),
+                          detection_failure=float(recorded.get("detection_failure", 0.0)),
+                          false_positive=float(recorded.get("false_positive", 0.0)),
+                          camera=camera if camera in ("detections", "render") and
+                          options.camera != "capture" else options.camera)
+        parts = RunParts(resume=resumption)
+        resumed = {"path": str(args.resume), "time_s": resumption.last_us / 1e6,
+                   "last_sequence": resumption.recording.file.records[-1].sequence}
+    recorder = None if args.no_record else Recorder(
+        args.record or default_path(r.mission.name), frames_hz=frames_hz, resumed=resumed,
+        pick_free=not args.record)
+    # the recorder first: a flight file it cannot create stops the run before a line is printed
+    observers = [printer] if recorder is None else [recorder, printer]
     try:
-        run = Run(r.mission, options, registry, observers=[printer])
+        run = Run(r.mission, options, registry, observers=observers, parts=parts)
     except PluginError as exc:
         if exc.kind == "vehicles" and args.vehicle_param:  # the command line's, not the file's
             print(f"alligatr-fsm run: --vehicle-param: {exc}", file=err)
@@ -78,6 +110,12 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         print(f"{r.file}: {exc}", file=err)
         return EXIT_INVALID
     live = not isinstance(run.vehicle, SimulatedVehicle)
+    if recorder is not None and live:
+        problem = _free_space(recorder.path, r.mission.mission_time_s, frames_hz,
+                              len(r.mission.sensors))
+        if problem:
+            print(f"alligatr-fsm run: {problem}", file=err)
+            return EXIT_INTERNAL
     if (live or speed is not None or args.wait_start) and sys.stdin:
         # A run a person can follow takes their commands, a line each, from this terminal.
         read_terminal(sys.stdin, run.inbox, printer.say)
@@ -86,16 +124,115 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     try:
         with _signals_interrupt():
             result = run.run()
+    except OutputError as exc:  # the flight file, before anything flies
+        print(f"alligatr-fsm run: --record: {exc}", file=err)
+        return EXIT_USAGE
     except VehicleError as exc:
         print(f"alligatr-fsm run: {args.vehicle}: {exc}", file=err)
         return EXIT_INTERNAL
     except CaptureError as exc:
         print(f"alligatr-fsm run: camera: {exc}", file=err)
         return EXIT_INTERNAL
+    finally:
+        if recorder is not None and recorder.opened:
+            recorder.close()
     printer.summary(result, run)
+    saved = True if recorder is None else _saved(recorder, out, err)
     if result.interrupted:
         return EXIT_INTERRUPTED
-    return EXIT_OK if result.success else EXIT_INVALID
+    return EXIT_OK if result.success and saved else EXIT_INVALID
+
+
+def _resumption(args: argparse.Namespace, printer: Any, err: TextIO
+                ) -> tuple[Any, Mapping[str, Any]] | int:
+    """``--resume FLIGHT`` read and checked: the resumption and the flight's options.
+
+    Or the exit code, once it has said why not.
+    """
+    from alligatr.errors import AlligatrError
+    from alligatr.flightdata.reader import read_flight
+    from alligatr.flightdata.replay import Recording
+    from alligatr.flightdata.resume import Resumption, mission_changed
+
+    try:
+        flight = read_flight(args.resume)
+        recording = Recording.of(flight)
+        for line in flight.warnings:
+            print(f"alligatr-fsm run: --resume: {line}", file=err)
+        changed = mission_changed(recording, args.file)
+        if changed and not args.force:
+            print(f"alligatr-fsm run: --resume {args.resume}: {changed}: nothing flown\n"
+                  "  hint: resume with the mission the flight flew (alligatr-fsm replay "
+                  f"{args.resume} --mission {args.file} shows what the change would do), or "
+                  "--force to resume under the changed one", file=err)
+            return EXIT_USAGE
+        resumption = Resumption(recording, quiet=[printer], tell=printer.say)
+    except AlligatrError as exc:
+        print(f"alligatr-fsm run: --resume: {exc}", file=err)
+        return EXIT_USAGE
+    return resumption, recording.start.get("options", {})
+
+
+def _check_recording(args: argparse.Namespace) -> float | str | None:
+    """``--record``, ``--no-record`` and ``--record-frames`` checked: the frame rate, or why not."""
+    if args.no_record and (args.record or args.record_frames):
+        return "--no-record records nothing: leave out --record and --record-frames"
+    if args.record_frames is None:
+        return None
+    from alligatr.errors import UnitError
+    from alligatr.units import FREQUENCY, parse_quantity
+
+    try:
+        rate = parse_quantity(args.record_frames, FREQUENCY).value
+    except UnitError as exc:
+        return f"--record-frames {args.record_frames!r}: {exc} ({exc.hint})"
+    if not 0.0 < rate <= 1000.0:
+        return f"--record-frames {args.record_frames!r}: expected a rate above 0, such as 2Hz"
+    if args.camera in ("detections", "sim"):
+        return (f"--record-frames: --camera {args.camera} has no pixels to record; record "
+                "frames with --camera render")
+    if args.camera == "capture":
+        return ("--record-frames: real cameras' frames are not recorded in the flight file; "
+                "record their video beside it (a GStreamer tee) and run the detectors on it "
+                "after the flight: alligatr-fsm replay FLIGHT --frames VIDEO --video-start S")
+    return rate
+
+
+def _free_space(path: Path, mission_time_s: float, frames_hz: float | None,
+                cameras: int = 1) -> str:
+    """Why a live flight cannot be recorded at ``path`` (too little disk), or ""."""
+    from alligatr.flightdata.recorder import free_bytes_needed
+
+    need = free_bytes_needed(mission_time_s, frames_hz, cameras)
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if free >= need:
+        return ""
+    return (f"--record {path}: {free / 1e6:.0f} MB free on its disk, and the flight may write "
+            f"{need / 1e6:.0f} MB: nothing flown; free some space, record elsewhere (--record "
+            "PATH), or fly unrecorded (--no-record)")
+
+
+def _saved(recorder: Recorder, out: TextIO, err: TextIO) -> bool:
+    """Tell where the flight and its data package are; whether everything was saved."""
+    from alligatr.errors import AlligatrError
+    from alligatr.flightdata.package import write_package
+
+    stats = recorder.close()
+    print(f"flight file: {recorder.path} ({stats.written} records"
+          + (f", {stats.dropped} dropped" if stats.dropped else "") + ")", file=out)
+    if recorder.error:
+        print(f"alligatr-fsm run: the flight file is incomplete: {recorder.error}", file=err)
+        return False
+    try:
+        folder = write_package(recorder.path)
+    except AlligatrError as exc:
+        print(f"alligatr-fsm run: data package: {exc}", file=err)
+        return False
+    print(f"data package: {folder}", file=out)
+    return True
 
 
 class _Checked(NamedTuple):

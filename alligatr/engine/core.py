@@ -154,6 +154,10 @@ class Engine:
         self._started_motion = False
         self.hovering: Setpoint | None = None
         self._paused = False  # a suspended or hovering tick since the last one that ran
+        #: The last tick's snapshot and proposal (None when it was suspended, or proposed
+        #: nothing): what the flight recorder keeps of each tick.
+        self.last_snapshot: Snapshot | None = None
+        self.last_proposal: Transition | None = None
         self.machine = PhaseMachine(mission, self._exit, self._enter)
         self._arm_phase(mission.initial)
 
@@ -179,6 +183,7 @@ class Engine:
             self._phase_since = now
         self._tick_faults = []
         self._tick_changes = []
+        self.last_snapshot = self.last_proposal = None
         since = self._last_tick if self._last_tick is not None else now
         self._last_tick = now
         why = self.suspended(now, state)
@@ -206,6 +211,14 @@ class Engine:
         setpoint = self._setpoint(now, state)
         return Decision(now, self.phase, setpoint, tuple(self._tick_changes),
                         tuple(self._tick_faults))
+
+    def interrupted(self) -> None:
+        """The run was interrupted (the companion computer restarted).
+
+        The next tick starts again as after a suspension, its guards' histories and the vote
+        cleared, and the interruption counts as no data.
+        """
+        self._paused = True
 
     def hover(self, state: VehicleState) -> Setpoint:
         """Pause the mission and hold where ``state`` says the drone is (the operator's hover).
@@ -238,11 +251,13 @@ class Engine:
         so no signal's staleness check can fail and they are left out.
         """
         self._now = snapshot.time_s
+        self.last_snapshot = snapshot
         first = (self._fresh_decision if fresh else self._decision)(snapshot, self._guard_states)
         if first is None:  # most ticks: the vote records an abstention, nothing more
+            self.last_proposal = None
             self.vote.abstain()
             return None
-        proposal = self._transitions[first]
+        self.last_proposal = proposal = self._transitions[first]
         if proposal.safety:
             self._take(proposal)
             return proposal

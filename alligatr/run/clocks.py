@@ -48,6 +48,13 @@ class SteppedClock(RunClock):
         self._wall0 = self._wall()
         return 0
 
+    def resume_us(self, last_us: int) -> int:
+        """A resumed simulation goes on from its last recorded tick, with no gap."""
+        self._now_us = last_us
+        self._wall0 = self._wall() - (0.0 if self._speed is None
+                                      else last_us / US / self._speed)
+        return last_us
+
     def advance_to(self, time_us: int) -> None:
         """Step everything to ``time_us``; with a speed, first wait for the wall to catch up.
 
@@ -85,6 +92,26 @@ class AutopilotClock(RunClock):
         """The autopilot's time at the launch."""
         self._now_us = round(self._now_s() * US)
         return self._now_us
+
+    def resume_us(self, last_us: int) -> int:
+        """The autopilot's time now, after a flight it flew until ``last_us``.
+
+        What is simulated beside it moves on from ``last_us`` (the reboot's gap too).
+
+        Raises:
+            VehicleError: The autopilot's clock is behind the flight's: it restarted, and the
+                flight cannot be resumed.
+        """
+        from alligatr.errors import VehicleError
+
+        now_us = round(self._now_s() * US)
+        if now_us < last_us:
+            raise VehicleError(
+                f"the autopilot's clock ({now_us / US:.1f} s) is behind the flight's "
+                f"({last_us / US:.1f} s): the autopilot restarted since, so its flight cannot "
+                "be resumed; start a new one")
+        self._now_us = last_us
+        return now_us
 
     def advance_to(self, time_us: int) -> None:
         """Wait until the autopilot's clock has passed ``time_us``, then step the simulation."""

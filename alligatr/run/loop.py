@@ -31,10 +31,18 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
-from dataclasses import replace
-from typing import Any
+from dataclasses import dataclass, replace
+from typing import Any, Protocol
 
-from alligatr.api import Observation, RunObserver, Sighting, VehicleState
+from alligatr.api import (
+    FrameSource,
+    Observation,
+    RunClock,
+    RunObserver,
+    Sighting,
+    Vehicle,
+    VehicleState,
+)
 from alligatr.budgets import Budgets, overruns_cut_short
 from alligatr.engine.core import Decision, Engine, suspension
 from alligatr.errors import VehicleError, describe_exception, plugins_fault
@@ -52,7 +60,8 @@ from alligatr.run.timing import TimedMotion
 from alligatr.run.vehicle import FlownVehicle
 from alligatr.tracking import Tracker
 
-__all__ = ["HOME_GRACE_S", "HOME_RADIUS_M", "LANDED_FOR_S", "TELEMETRY_PERIOD_S", "Run"]
+__all__ = ["HOME_GRACE_S", "HOME_RADIUS_M", "LANDED_FOR_S", "TELEMETRY_PERIOD_S", "CatchUp",
+           "Run", "RunParts"]
 
 #: How long a run may go on after the time limit, to fly home: then it stops whatever happens.
 HOME_GRACE_S = 90.0
@@ -64,6 +73,38 @@ HOME_RADIUS_M = 1.0
 LANDED_FOR_S = 1.0
 #: How often the mission's state goes to the ground stations (NAMED_VALUE_FLOAT), seconds.
 TELEMETRY_PERIOD_S = 1.0
+
+
+class CatchUp(Protocol):
+    """How a resumed run catches up with its flight (:mod:`alligatr.flightdata.resume`)."""
+
+    def catch_up(self, run: Run) -> tuple[int, int]:
+        """Fly the recording again on ``run``, then hand it its own parts back.
+
+        Returns the recorded flight's start and the moment the run goes on from
+        (microseconds): the vehicle rejoined, the clock resumed.
+        """
+        ...
+
+
+@dataclass(frozen=True)
+class RunParts:
+    """Parts a run is given instead of building them from its options.
+
+    Attributes:
+        vehicle: The vehicle plugin (a run given one has no simulated ground truth unless
+            given ``truth`` too).
+        source: Builds the frame source, given the run (its pipelines, its faults).
+        clock: The run's clock.
+        truth: Who keeps the ground truth the estimates are scored against.
+        resume: A flight the run resumes: flown again first, then on (:class:`CatchUp`).
+    """
+
+    vehicle: Vehicle | None = None
+    source: Callable[[Run], FrameSource] | None = None
+    clock: RunClock | None = None
+    truth: Any = None
+    resume: CatchUp | None = None
 
 
 def schedule(start_us: int, tick_us: int, frame_us: Mapping[str, int]
@@ -102,6 +143,8 @@ class Run:
         observers: Told of everything the run does, in this order.
         plugin_clock: What plugin calls are timed on, seconds (:func:`time.perf_counter`; a
             test hands in a clock its plugins move, so an overrun is certain and instant).
+        parts: Parts given instead of built from the options (a replay's vehicle, frame
+            source and clock read from a flight file; a resume's catching up).
 
     Attributes:
         vehicle: The vehicle plugin.
@@ -118,6 +161,9 @@ class Run:
         state: The vehicle's state as the last tick read it (observers read this one: a
             simulated vehicle draws fresh noise for every report, so a report read for
             display would change the run).
+        operator_state: The state the last tick's operator commands were carried out on
+            (read before them), or None when none came.
+        resuming: What a resumed run flies again first (:class:`RunParts`), or None.
 
     Raises:
         PluginError: A plugin the mission names cannot be built.
@@ -126,18 +172,23 @@ class Run:
 
     def __init__(self, mission: Mission, options: RunOptions | None = None,
                  registry: Registry | None = None, *, observers: Iterable[RunObserver] = (),
-                 plugin_clock: Callable[[], float] = time.perf_counter) -> None:
+                 plugin_clock: Callable[[], float] = time.perf_counter,
+                 parts: RunParts | None = None) -> None:
         self.mission = mission
         self.options = o = options or RunOptions()
         self.registry = registry = registry or Registry()
+        given = parts or RunParts()
         self.inbox = Inbox()
         self.time_us = self._start_us = 0
         self.state: VehicleState | None = None
-        self.vehicle = assembly.build_vehicle(registry, o)
+        self.operator_state: VehicleState | None = None
+        self.vehicle = given.vehicle or assembly.build_vehicle(registry, o)
         self._vehicle = FlownVehicle(self.vehicle)
         self.world = assembly.build_world(mission, o)
         self.budgets = o.budgets or Budgets.per_tick(mission.planner.rate_hz)
-        self.truth = assembly.build_truth(o, self.world)
+        self.truth = given.truth if given.truth is not None else (
+            None if given.vehicle is not None else assembly.build_truth(o, self.world))
+        self.resuming = given.resume
         self.observers = Observers([*([self.truth] if self.truth else []), *observers])
         self.faults = FaultLog(lambda: self.time_us / _US, self.observers.on_fault,
                                self._vehicle.status)
@@ -149,9 +200,10 @@ class Run:
         self.engine = Engine(mission, motions, self.tracker)
         self.cameras, self.pipelines = assembly.build_pipelines(mission, o, registry,
                                                                 self.budgets, plugin_clock)
-        self.source = assembly.build_source(mission, o, self.vehicle, self.world, self.cameras,
-                                            self.pipelines, self.faults)
-        self.clock = assembly.build_clock(o, self.vehicle, self.world)
+        self.source = given.source(self) if given.source is not None else \
+            assembly.build_source(mission, o, self.vehicle, self.world, self.cameras,
+                                  self.pipelines, self.faults)
+        self.clock = given.clock or assembly.build_clock(o, self.vehicle, self.world)
         self.operator = OperatorCommands(mission, self.engine, self._vehicle, self.inbox,
                                          self.observers.on_operator)
         self._sightings: list[Sighting] = []  # since the last tick
@@ -165,6 +217,16 @@ class Run:
         self._suspended: dict[str, dict[str, float]] = {}
         self._last_tick_s: float | None = None
         self._was_guided = False  # the vehicle took the engine's setpoints at the last tick
+
+    @property
+    def stopped(self) -> str:
+        """Why the loop stopped (home, landed, limit, aborted, failure), or "" before then."""
+        return self._stopped
+
+    @property
+    def vehicle_cause(self) -> str:
+        """What took the vehicle from the mission (a lost link, the pilot), or ""."""
+        return self._vehicle.cause()
 
     @property
     def start_s(self) -> float:
@@ -209,16 +271,67 @@ class Run:
         return result
 
     def _fly(self) -> None:
-        """Launch, then the loop, moment by moment, until a reason to stop."""
+        """Launch (or resume), then the loop, moment by moment, until a reason to stop."""
         mission, vehicle = self.mission, self._vehicle
+        if self.resuming is None:
+            vehicle.launch()
+            start_us = first_us = self.clock.start_us()
+        else:  # the recorded flight flown again to its last tick, then on from there
+            start_us, first_us = self.resuming.catch_up(self)
+        vehicle.status(f"alligatr: {mission.name} flying, phase {self.engine.phase}")
+        self.time_us, self._start_us = first_us, start_us
+        self.operator.start_s = start_us / _US
+        self.fly_moments(first_us, skip_first=self.resuming is not None)
+        self.faults.flush()
+        if vehicle.finish():
+            self._events()
+
+    def rejoin(self, state: VehicleState) -> None:
+        """Take the vehicle back where a resumed flight left it (see ``FlownVehicle.rejoin``)."""
+        self._vehicle.rejoin(state)
+
+    def catch_up_with(self, parts: RunParts, start_us: int, until_us: int,
+                      quiet: Iterable[RunObserver] = ()) -> None:
+        """Fly a recording again on this run, with ``parts``, then take its own parts back.
+
+        A resumed run's first act (:mod:`alligatr.flightdata.resume`): the engine, the
+        tracker and the operator's commands go through every recorded tick from
+        ``start_us`` to ``until_us``, and end as the flight left them. ``quiet`` observers
+        are not told (the terminal's printer: the flight was told already).
+        """
+        own = (self.clock, self.source, self.vehicle)
+        assert parts.clock is not None
+        assert parts.source is not None
+        assert parts.vehicle is not None
+        self.clock, self.source = parts.clock, parts.source(self)
+        self._vehicle.use(parts.vehicle)
+        self._start_us = start_us
+        self.operator.start_s = start_us / _US
+        try:
+            with self.observers.without(quiet):
+                self.fly_moments(start_us, until_us=until_us)
+        finally:
+            self.clock, self.source = own[0], own[1]
+            self._vehicle.use(own[2])
+        self._stopped = self._failure = ""
+
+    def fly_moments(self, first_us: int, *, until_us: int | None = None,
+                    skip_first: bool = False) -> None:
+        """The loop: each moment of the schedule from ``first_us`` until a reason to stop.
+
+        Args:
+            first_us: The schedule's first moment (the start; a resumed flight's last tick).
+            until_us: Stop after the tick at this time, whatever happens (a resume's
+                catching up with its recording).
+            skip_first: Leave out the moment at ``first_us`` (flown already).
+        """
+        mission = self.mission
         tick_us = round(_US / mission.planner.rate_hz)
         frame_us = {n: round(_US / s.rate_hz) for n, s in mission.sensors.items()}
-        vehicle.launch()
-        vehicle.status(f"alligatr: {mission.name} flying, phase {self.engine.phase}")
-        self.time_us = self._start_us = start_us = self.clock.start_us()
-        self.operator.start_s = start_us / _US
-        limit_us = start_us + round((mission.mission_time_s + HOME_GRACE_S) * _US)
-        for now_us, sensors, tick in schedule(start_us, tick_us, frame_us):
+        limit_us = self._start_us + round((mission.mission_time_s + HOME_GRACE_S) * _US)
+        for now_us, sensors, tick in schedule(first_us, tick_us, frame_us):
+            if skip_first and now_us == first_us:
+                continue
             self.clock.advance_to(now_us)
             self.time_us = now_us
             if sensors:
@@ -229,11 +342,8 @@ class Run:
             if self.engine.finished and self._finished_at is None:
                 self._finished_at = now_us / _US
             self._stopped = self._stop(now_us, limit_us, over, self._finished_at is not None)
-            if self._stopped:
+            if self._stopped or (until_us is not None and now_us >= until_us):
                 break
-        self.faults.flush()
-        if vehicle.finish():
-            self._events()
 
     def _stop(self, now_us: int, limit_us: int, over: bool, finished: bool) -> str:
         """Why the run stops after this tick, or "" to go on."""
@@ -268,12 +378,15 @@ class Run:
     def _tick(self, now: float) -> bool:
         """One planner tick; whether the run is over (landed and disarmed, or failed)."""
         sightings, self._sightings = self.source.drain() + self._sightings, []
+        self.observers.on_sightings(sightings, self)
         placed = self._localize(sightings)
         self.tracker.add(placed)
         self.observers.on_observations(placed, self)
         vehicle = self._vehicle
         state = vehicle.state()
+        self.operator_state = None
         if self.operator.operate(now, state):
+            self.operator_state = state  # what the commands were carried out on
             state = vehicle.state()  # a hand-over changes the mode
         self.state = state
         decision = self.engine.tick(now, state)

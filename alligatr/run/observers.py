@@ -7,7 +7,8 @@ a script that wants one or two events.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+import contextlib
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 from alligatr.api import Observation, RunObserver, Setpoint, Sighting
@@ -28,6 +29,16 @@ class Observers(RunObserver):
     def __init__(self, observers: Iterable[RunObserver]) -> None:
         self.observers = tuple(observers)
 
+    @contextlib.contextmanager
+    def without(self, quiet: Iterable[RunObserver]) -> Iterator[None]:
+        """For a while, tell every observer but those ``quiet``."""
+        everyone, leave = self.observers, set(map(id, quiet))
+        self.observers = tuple(o for o in everyone if id(o) not in leave)
+        try:
+            yield
+        finally:
+            self.observers = everyone
+
     def on_start(self, run: Any) -> None:  # noqa: D102 (the hooks are RunObserver's)
         for o in self.observers:
             o.on_start(run)
@@ -35,6 +46,10 @@ class Observers(RunObserver):
     def on_frame(self, sighting: Sighting) -> None:  # noqa: D102
         for o in self.observers:
             o.on_frame(sighting)
+
+    def on_sightings(self, sightings: Sequence[Sighting], run: Any) -> None:  # noqa: D102
+        for o in self.observers:
+            o.on_sightings(sightings, run)
 
     def on_observations(self, observations: Sequence[Observation], run: Any) -> None:  # noqa: D102
         for o in self.observers:

@@ -12,7 +12,15 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-from alligatr.api import GroundLink, Launchable, Operated, Setpoint, Vehicle, VehicleState
+from alligatr.api import (
+    GroundLink,
+    Launchable,
+    Operated,
+    Resumable,
+    Setpoint,
+    Vehicle,
+    VehicleState,
+)
 from alligatr.mission.model import Mission
 from alligatr.operator import Request
 
@@ -30,10 +38,15 @@ class FlownVehicle:
     """
 
     def __init__(self, vehicle: Vehicle) -> None:
+        self.use(vehicle)
+
+    def use(self, vehicle: Vehicle) -> None:
+        """Fly ``vehicle`` from now on, its capabilities looked up (a resume's recording first)."""
         self.plugin = vehicle
         self._launchable = vehicle if isinstance(vehicle, Launchable) else None
         self._operated = vehicle if isinstance(vehicle, Operated) else None
         self._ground = vehicle if isinstance(vehicle, GroundLink) else None
+        self._resumable = vehicle if isinstance(vehicle, Resumable) else None
 
     # -- every tick
 
@@ -70,6 +83,17 @@ class FlownVehicle:
         """Take off, for a launchable vehicle (the others flew from :meth:`prepare`)."""
         if self._launchable is not None:
             self._launchable.launch()
+
+    def rejoin(self, state: VehicleState) -> None:
+        """Instead of :meth:`launch`, when resuming a flight whose last recorded state is ``state``.
+
+        A simulated vehicle is put back there (:class:`~alligatr.api.Resumable`); a live one
+        is launched, which takes a copter that is flying already as it is.
+        """
+        if self._resumable is not None:
+            self._resumable.rejoin(state)
+        else:
+            self.launch()
 
     def finish(self) -> bool:
         """The run is over: a live vehicle still flying for it is left in its on-crash mode.

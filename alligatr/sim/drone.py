@@ -195,6 +195,23 @@ class SimDrone:
 
     # -- commands ---------------------------------------------------------------------------
 
+    def place(self, position: tuple[float, float, float],
+              velocity: tuple[float, float, float], yaw_rad: float, time_s: float) -> None:
+        """Put the drone where a recorded flight left it, holding there (a resumed flight).
+
+        Its attitude is level; the setpoint is where it is, so it brakes and holds until the
+        next command.
+        """
+        self._x, self._y, self._z = (float(v) for v in position)
+        self._vx, self._vy, self._vz = (float(v) for v in velocity)
+        self._ax = self._ay = self._az = 0.0
+        self._roll = self._pitch = 0.0
+        self._yaw = wrap_angle(float(yaw_rad))
+        self._time_s = float(time_s)
+        self._sx, self._sy, self._sz, self._syaw = self._x, self._y, self._z, self._yaw
+        self._sspeed = math.inf
+        self._settled = False
+
     def arm(self) -> bool:
         """Arm the motors; True once armed."""
         self._armed = True

@@ -12,16 +12,18 @@ import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 from alligatr.api import Observation, RunObserver
 from alligatr.tracking import KINDS, Track
 
 if TYPE_CHECKING:
     from alligatr.sim.world import World
+    from alligatr.tracking.estimation import Estimate
 
-__all__ = ["EPISODE_GAP_S", "STILL_M", "GroundTruth", "TargetReport", "longest_episode",
-           "longest_stop", "target_report", "truth_at"]
+__all__ = ["EPISODE_GAP_S", "STILL_M", "GroundTruth", "KindEstimate", "TargetReport",
+           "estimate_kind", "longest_episode", "longest_stop", "report_of", "target_report",
+           "truth_at"]
 
 
 @dataclass(frozen=True)
@@ -79,29 +81,87 @@ def target_report(name: str, track: Track, truth: Sequence[tuple[float, float, f
     model, at the episode's end). ``truth`` is the target's true path, ``(time_s, x_m, y_m)``
     at every planner tick; empty for vehicles seen by real cameras, whose errors are None.
     """
-    from alligatr.tracking import estimate_moving, estimate_stationary
+    return report_of(name, track.data_s, track.collected, truth)
 
+
+def report_of(name: str, data_s: Mapping[str, float],
+              collected: Mapping[str, Sequence[Observation]],
+              truth: Sequence[tuple[float, float, float]]) -> TargetReport:
+    """As :func:`target_report`, from a target's data rather than its track.
+
+    Args:
+        name: The target.
+        data_s: Seconds of data gathered, by kind.
+        collected: The observations gathered, by kind, in the order the tracker collected
+            them (``Track.collected``; a flight file's ``/tick`` records rebuild it).
+        truth: The target's true path, or empty.
+    """
     estimates: dict[str, tuple[float, float, float] | None] = {}
     errors: dict[str, float | None] = {}
     for kind in KINDS:
-        estimates[kind], errors[kind] = None, None
-        where, episode = longest_stop(track.collected[kind], truth)
-        if episode:  # data taken while the target stood still: the seed's model
-            est = estimate_stationary(episode, solver="irls")
-            at = where
-        else:  # it never stood still: where it was at the end of the longest run
-            episode = longest_episode(track.collected[kind])
-            if not episode:
-                continue
-            est = estimate_moving(episode, solver="irls")
-            at = truth_at(truth, episode[-1].time_s)
-        if est is None:
+        found = estimate_kind(collected.get(kind, ()), truth)
+        if found is None:
+            estimates[kind], errors[kind] = None, None
             continue
+        est = found.estimate
         estimates[kind] = (est.x_m, est.y_m, est.two_drms_m)
-        if at is not None:  # no truth for vehicles seen by real cameras
-            errors[kind] = math.hypot(est.x_m - at[0], est.y_m - at[1])
-    return TargetReport(name, dict(track.data_s), estimates, errors,
-                        {k: len(track.collected[k]) for k in KINDS})
+        errors[kind] = found.error_m
+    return TargetReport(name, dict(data_s), estimates, errors,
+                        {k: len(collected.get(k, ())) for k in KINDS})
+
+
+@dataclass(frozen=True)
+class KindEstimate:
+    """One kind of a target's data, estimated as a run's report estimates it.
+
+    Attributes:
+        estimate: The batch estimate (position, covariance, predicted 2DRMS).
+        model: ``"stationary"`` (made from the target's longest stop) or ``"moving"`` (from
+            its longest episode, at the episode's end).
+        observations: The observations it was made from, in time order: the stop's or the
+            episode's, a part of the kind's data.
+        truth_m: Where the target truly was (during the stop; at the episode's end), or None
+            without a truth.
+        error_m: The estimate's horizontal distance from ``truth_m``, or None.
+    """
+
+    estimate: Estimate
+    model: Literal["stationary", "moving"]
+    observations: tuple[Observation, ...]
+    truth_m: tuple[float, float] | None
+    error_m: float | None
+
+
+def estimate_kind(observations: Sequence[Observation],
+                  truth: Sequence[tuple[float, float, float]]) -> KindEstimate | None:
+    """The estimate of one kind's data, as :func:`target_report` makes it; None without one.
+
+    From the longest stop of the target during the data (the seed's stationary model), or,
+    if it never stood still (or there is no truth to say so), from the longest episode (the
+    moving model, at the episode's end).
+
+    Args:
+        observations: The kind's data, as the tracker collected it.
+        truth: The target's true path, ``(time_s, x_m, y_m)`` at every planner tick, or empty.
+    """
+    from alligatr.tracking import estimate_moving, estimate_stationary
+
+    model: Literal["stationary", "moving"]
+    where, episode = longest_stop(observations, truth)
+    if episode:  # data taken while the target stood still: the seed's model
+        est = estimate_stationary(episode, solver="irls")
+        model, at = "stationary", where
+    else:  # it never stood still: where it was at the end of the longest run
+        episode = longest_episode(observations)
+        if not episode:
+            return None
+        est = estimate_moving(episode, solver="irls")
+        model, at = "moving", truth_at(truth, episode[-1].time_s)
+    if est is None:
+        return None
+    # no truth for vehicles seen by real cameras
+    error = None if at is None else math.hypot(est.x_m - at[0], est.y_m - at[1])
+    return KindEstimate(est, model, tuple(episode), at, error)
 
 
 #: Collected observations more than this far apart in time are separate episodes.

@@ -227,7 +227,11 @@ def _moving_start(batch: _Batch, dt: FloatArray) -> FloatArray:
     if half > 0:
         span = float(np.median(dt[late]) - np.median(dt[early]))
         if span > 0.0:
-            velocity = (np.median(xy[late], axis=0) - np.median(xy[early], axis=0)) / span
+            with np.errstate(over="ignore", invalid="ignore"):
+                # a span of a denormal second overflows: no velocity to start from
+                velocity = (np.median(xy[late], axis=0) - np.median(xy[early], axis=0)) / span
+            if not np.all(np.isfinite(velocity)):
+                velocity = np.zeros(2)
     place = np.median(xy - dt[:, None] * velocity, axis=0)
     return np.concatenate([place, velocity])
 

@@ -146,6 +146,25 @@ class MockVehicle:
         self._abort_mode = mission.operator.abort_mode
         self._manual_mode = mission.operator.manual_mode
 
+    def rejoin(self, state: VehicleState) -> None:
+        """Resume an interrupted flight: the drone as ``state`` (the last recorded) has it.
+
+        After :meth:`start` (which draws the run's altimeter bias from the seed again): the
+        drone is put at the recorded position, velocity and heading, armed, in GUIDED, and
+        the clock at the recorded time, so the battery and the physics go on from there.
+        """
+        d = self._drone
+        if d is None:
+            raise RuntimeError("start() first")
+        d.place((state.x_m, state.y_m, state.z_m), (state.vx_mps, state.vy_mps, state.vz_mps),
+                state.yaw_rad, state.time_s)
+        if state.armed:
+            d.arm()
+        else:
+            d.disarm()
+        self._steps = max(0, round(state.time_s * self.rate_hz))
+        self._clock_s = self._steps * self._step_s
+
     def state(self) -> VehicleState | None:
         """The autopilot's estimate at the latest physics step, or None before :meth:`start`.
 

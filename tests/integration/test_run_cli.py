@@ -207,22 +207,32 @@ def test_operator_commands_typed_at_the_terminal_are_carried_out_and_summarized(
     assert err == ""
 
 
-def test_a_seed_flies_the_same_mission_in_any_process() -> None:
-    # Bit for bit: every phase change, estimate and error line, whatever the interpreter's
-    # hash seed (only the wall-clock figures of the summary's first line may differ).
+def test_a_seed_flies_the_same_mission_in_any_process(tmp_path: Path) -> None:
+    # Bit for bit: every phase change, estimate and error line, and every record of the
+    # flight file, whatever the interpreter's hash seed (only the wall-clock figures of the
+    # summary's first line, the files' names and the wall-clock start may differ).
     import os
 
-    outputs = []
+    from alligatr.flightdata.reader import read_flight
+
+    outputs, flights = [], []
     for hash_seed in ("1", "2"):
+        flight = tmp_path / f"seed4-{hash_seed}.mcap"
         done = subprocess.run(
             [sys.executable, "-m", "alligatr.cli", "run", MISSION, "--seed", "4",
-             "--detection-failure", "0.3", "--false-positive", "0.05"], cwd=ROOT,
+             "--detection-failure", "0.3", "--false-positive", "0.05", "--record",
+             str(flight)], cwd=ROOT,
             capture_output=True, text=True, timeout=120, check=False,
             env={**os.environ, "PYTHONHASHSEED": hash_seed})
-        lines = done.stdout.splitlines()
+        lines = done.stdout.replace(str(flight)[:-len(".mcap")], "FLIGHT").splitlines()
         outputs.append([line for line in lines if "simulated in" not in line])
+        records = read_flight(flight).records
+        records[0].data.pop("started_utc")
+        flights.append([(r.sequence, r.topic, r.time_s, r.data) for r in records])
     assert outputs[0] == outputs[1]
     assert len(outputs[0]) > 10
+    assert flights[0] == flights[1]
+    assert len(flights[0]) > 1000
 
 
 # -- a closed or full stdout (issue 13, item 2) ------------------------------------------------

@@ -391,6 +391,10 @@ class MavlinkVehicle(GroundStation, Setpoints):
                              f"{self._clock.now() - c.link_lost_since:.0f} s)")
             return "; then ".join(parts)
 
+    def parameters(self) -> dict[str, float]:
+        """The autopilot's parameters read so far (the checks' failsafes and fence)."""
+        return dict(self._params)
+
     def events(self) -> list[str]:
         """Mode changes, takeovers, link losses and returns, refusals, since the last call."""
         with self._lock:

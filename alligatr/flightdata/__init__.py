@@ -1,0 +1,1 @@
+"""Flight data: the flight file, its recorder, reader, package, replay and resume."""
