@@ -48,7 +48,7 @@ __all__ = ["FLIGHTS_ENV", "Recorder", "default_path", "free_bytes_needed"]
 FLIGHTS_ENV = "ALLIGATR_FLIGHTS"
 _US = 1_000_000
 #: Bytes a flight file takes per second of flight, at most, without frames: a generous bound
-#: on what the reference mission writes (measured: about 13 kB/s with two 30 fps cameras).
+#: on what the reference mission writes (measured: about 23 kB/s with two 30 fps cameras).
 _BYTES_PER_S = 100_000
 #: ... and per recorded frame (a 1280 x 720 JPEG at quality 90, in base64).
 _BYTES_PER_FRAME = 400_000
@@ -284,9 +284,13 @@ class Recorder(RunObserver):
         """Tell the writer's failure once, as a fault (to the ground stations too)."""
         error = self._writer.error
         if error and not self._told:
+            from alligatr.budgets import Fault
+
             self._told = True
             self.error = error
-            run.faults.line(f"recorder: {error}; the flight flies on, no longer recorded")
+            # counted with the plugins' faults, so the summary names it too
+            run.faults.add([Fault("recorder", "write", f"{error}; the flight flies on, no "
+                                  "longer recorded", run.time_us / _US)])
 
     def _now(self) -> float:
         return 0.0 if self._run is None else self._run.time_us / _US

@@ -247,11 +247,12 @@ def test_a_full_disk_is_a_fault_and_the_flight_flies_on(
                  observers=[Callbacks(on_fault=faults.append), recorder]).run()
     assert result.success, result.reason  # flown to its completion
     assert result.final_phase == "complete"
-    recorded = [f for f in faults if f.startswith("recorder: ")]
+    recorded = [f for f in faults if f.startswith("recorder.write: ")]
     assert len(recorded) == 1, faults
+    assert result.faults == {"recorder": 1}  # the summary counts it with the plugins' faults
     line = recorded[0]
-    assert line.startswith(f"recorder: {path}: [Errno 28] No space left on device; records "
-                           "from ")
+    assert line.startswith(f"recorder.write: {path}: [Errno 28] No space left on device; "
+                           "records from ")
     assert line.endswith(" s on are not saved; the flight flies on, no longer recorded")
     assert (f"fault {line}", "warning") in statuses
     assert "No space left on device" in recorder.error
