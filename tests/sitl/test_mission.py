@@ -67,11 +67,13 @@ def test_a_mission_killed_mid_flight_resumes_against_sitl(run_in_sitl, alligatr_
     assert rc == 0, shown
     assert "  resumed " in out, shown  # where it went on from: the phase and the data
     summary = [line for line in out.splitlines() if line.startswith("mission ")]
-    assert summary and "SUCCESS" in summary[-1], shown
+    assert summary, shown
+    assert "SUCCESS" in summary[-1], shown
     resumed = read_flight(then)
     assert resumed.complete
     start = resumed.first("/flight/start")
-    assert start is not None and start.data["resumed"]["path"] == str(first)
+    assert start is not None
+    assert start.data["resumed"]["path"] == str(first)
     # the recording's ticks come first in the new file, as the killed flight had them
     killed = [r.data for r in read_flight(first).topic("/tick")]
     again = [r.data for r in resumed.topic("/tick")][:len(killed)]
