@@ -134,6 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "rebooted): from its last recorded phase, with its data and timers")
     r.add_argument("--force", action="store_true",
                    help="with --resume: resume even though the mission file has changed")
+    r.add_argument("--dashboard", metavar="[HOST:]PORT",
+                   help="serve a live dashboard while the mission flies: the map, the phase "
+                   "and its guards, the data, the event log and the operator's controls "
+                   "(8080 is http://127.0.0.1:8080/; on another address than loopback the "
+                   "controls need the token printed at start)")
     r.add_argument("--quiet", action="store_true", help="print the summary only")
     r.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
 
@@ -168,6 +173,16 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --frames VIDEO: the flight time of the video's first frame "
                     "(default: the flight's first tick)")
     rp.add_argument("--quiet", action="store_true", help="print the verdict only")
+
+    d = sub.add_parser(
+        "dashboard", help="show a recorded flight in the browser, with a time slider",
+        description="Serve a flight file's dashboard until Ctrl-C: the field with the drone's "
+        "track, its cameras' footprints and the estimates with their error ellipses; the "
+        "phase, its guards and the signals they read; the data gathered; the event log; at "
+        "any tick of the flight.")
+    d.add_argument("flight", metavar="FLIGHT", help="a flight file (.mcap)")
+    d.add_argument("--listen", default="127.0.0.1:8080", metavar="[HOST:]PORT",
+                   help="where to serve (default 127.0.0.1:8080)")
 
     a = sub.add_parser(
         "autopilot", help="run the simulated ArduCopter, to fly missions against over MAVLink",
@@ -212,6 +227,10 @@ def _guarded(args: argparse.Namespace) -> int:
         from alligatr.cli.package import package
 
         return guarded(command, lambda out: package(args, out, sys.stderr))
+    if command == "dashboard":
+        from alligatr.cli.dashboard import dashboard
+
+        return guarded(command, lambda out: dashboard(args, out, sys.stderr))
     if command == "replay":
         from alligatr.cli.replay import replay
 

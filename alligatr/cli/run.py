@@ -44,13 +44,10 @@ def run(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
 
 def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """Check the options, validate the mission, fly it and sum it up; the exit code."""
-    from alligatr.api import SimulatedVehicle
-    from alligatr.errors import CaptureError, OutputError, PluginError, VehicleError
     from alligatr.flightdata.recorder import Recorder, default_path
-    from alligatr.operator import read_terminal
     from alligatr.registry import Registry
     from alligatr.report import RunPrinter
-    from alligatr.run import Run, RunOptions
+    from alligatr.run import RunOptions
     from alligatr.run.loop import RunParts
     from alligatr.validation import validate_path
 
@@ -62,6 +59,9 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     frames_hz = _check_recording(args)
     if isinstance(frames_hz, str):
         return usage("run", frames_hz, err)
+    address = _check_dashboard(args)
+    if isinstance(address, str):
+        return usage("run", address, err)
     r = validate_path(args.file, registry)
     print_diagnostics(r.file, r.diagnostics, err, debug=args.debug)
     if r.mission is None:
@@ -100,7 +100,37 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         args.record or default_path(r.mission.name), frames_hz=frames_hz, resumed=resumed,
         pick_free=not args.record)
     # the recorder first: a flight file it cannot create stops the run before a line is printed
-    observers = [printer] if recorder is None else [recorder, printer]
+    observers: list[Any] = [printer] if recorder is None else [recorder, printer]
+    server = None
+    if address is not None:
+        from alligatr.dashboard import live as live_dashboard
+        from alligatr.dashboard.server import DashboardError
+
+        try:
+            feed, server = live_dashboard(r.mission, *address)
+        except DashboardError as exc:
+            print(f"alligatr-fsm run: --dashboard {args.dashboard}: {exc}\n  hint: choose "
+                  "another port, or stop what listens there; nothing flown", file=err)
+            return EXIT_USAGE
+        observers.insert(-1, feed)
+    try:
+        return _fly(args, r, options, registry, observers, parts, recorder, printer, speed,
+                    frames_hz, server, out, err)
+    finally:
+        if server is not None:
+            server.stop()
+
+
+def _fly(args: argparse.Namespace, r: Any, options: Any, registry: Registry,
+         observers: list[Any], parts: Any, recorder: Recorder | None, printer: Any,
+         speed: float | None, frames_hz: float | None, server: Any, out: TextIO,
+         err: TextIO) -> int:
+    """Build the run, fly it, sum it up and save its data; the exit code."""
+    from alligatr.api import SimulatedVehicle
+    from alligatr.errors import CaptureError, OutputError, PluginError, VehicleError
+    from alligatr.operator import read_terminal
+    from alligatr.run import Run
+
     try:
         run = Run(r.mission, options, registry, observers=observers, parts=parts)
     except PluginError as exc:
@@ -109,6 +139,12 @@ def _run_guarded(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
             return EXIT_USAGE
         print(f"{r.file}: {exc}", file=err)
         return EXIT_INVALID
+    if server is not None:
+        server.inbox = run.inbox  # the page's commands: the terminal's way in
+        print(f"dashboard: {server.url}", file=out, flush=True)
+        if server.token is not None:
+            print(f"dashboard token (the controls ask for it): {server.token}", file=out,
+                  flush=True)
     live = not isinstance(run.vehicle, SimulatedVehicle)
     if recorder is not None and live:
         problem = _free_space(recorder.path, r.mission.mission_time_s, frames_hz,
@@ -171,6 +207,18 @@ def _resumption(args: argparse.Namespace, printer: Any, err: TextIO
         print(f"alligatr-fsm run: --resume: {exc}", file=err)
         return EXIT_USAGE
     return resumption, recording.start.get("options", {})
+
+
+def _check_dashboard(args: argparse.Namespace) -> tuple[str, int] | str | None:
+    """``--dashboard [HOST:]PORT`` checked: the address, None without one, or what is wrong."""
+    if args.dashboard is None:
+        return None
+    from alligatr.dashboard.server import DashboardError, parse_address
+
+    try:
+        return parse_address(args.dashboard)
+    except DashboardError as exc:
+        return f"--dashboard {exc}"
 
 
 def _check_recording(args: argparse.Namespace) -> float | str | None:

@@ -41,7 +41,7 @@ if TYPE_CHECKING:
     from alligatr.operator import Record
     from alligatr.run.result import RunResult
 
-__all__ = ["FLIGHTS_ENV", "Recorder", "default_path", "free_bytes_needed"]
+__all__ = ["FLIGHTS_ENV", "Recorder", "Records", "default_path", "free_bytes_needed"]
 
 #: The environment variable naming where flights go by default (``flights`` in the current
 #: directory otherwise).
@@ -79,116 +79,58 @@ def free_bytes_needed(mission_time_s: float, frames_hz: float | None, cameras: i
     return int(seconds * per_s)
 
 
-class Recorder(RunObserver):
-    """Records a run into one flight file.
+class Records(RunObserver):
+    """Every event of a run as the flight file's record, handed to :meth:`put`.
+
+    The flight recorder and the dashboard's feed make their records here, alike; a subclass
+    says where a record goes. A record's dict may hold the run's frozen dataclasses
+    (sightings, observations, setpoints), encoded later by whoever takes it: nothing in it
+    changes after :meth:`put`.
 
     Args:
-        path: The flight file to write (it must not exist yet).
-        frames_hz: Also record each camera's frames at this rate; None records none. Only
-            frames the run is told of (:meth:`on_frame`: rendered ones) are recorded:
-            simulated detections have no pixels, and real cameras' frames stay in their
-            detection workers.
-        queue_size: Records waiting for the writer at most; more are dropped and counted.
-        sync_s: The longest a record waits for the disk (a kill loses at most this).
+        frames_hz: The rate of camera frames recorded, told in the flight's first record.
         resumed: For a resumed flight, what it resumes (``path``, ``last_sequence``,
             ``time_s``), told in its first record.
-        pick_free: ``path`` is a default name (:func:`default_path`): if another run takes it
-            first, take the next free one (``-2``, ``-3`` ...) rather than fail.
-
-    Attributes:
-        path: The flight file.
-        opened: The file was created (at the run's start).
-        error: Why the recording failed, or "" (a full disk, a write error).
-        stats: The writer's counts once closed (:class:`~.writer.WriterStats`), else None.
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, frames_hz: float | None = None,
-                 queue_size: int = 8192, sync_s: float = 0.25,
-                 resumed: dict[str, Any] | None = None, pick_free: bool = False) -> None:
-        self.path = Path(path)
-        self._pick_free = pick_free
-        self._writer_options = (queue_size, sync_s)
+    def __init__(self, *, frames_hz: float | None = None,
+                 resumed: dict[str, Any] | None = None) -> None:
         self.frames_hz = frames_hz
-        self.error = ""
-        self.opened = False
-        self.stats: WriterStats | None = None
-        self._writer = FlightWriter(self.path, CHANNELS, queue_size=queue_size, sync_s=sync_s,
-                                    library=f"alligatr {_version()}")
         self._resumed = resumed
         self._run: Any = None
-        self._told = False
         self._tick_index: dict[int, int] = {}  # id(observation) -> index in the tick's list
         self._lengths: dict[tuple[str, str], int] = {}
-        self._next_frame: dict[str, float] = {}
         self._params_told = False
         self._cameras: dict[str, Any] = {}
+
+    def put(self, topic: str, time_s: float, data: dict[str, Any], *,
+            urgent: bool = False) -> object:
+        """Take one record of ``topic`` at ``time_s``; ``urgent`` for a safety event."""
+        raise NotImplementedError
 
     # -- the run's events
 
     def on_start(self, run: Any) -> None:
-        """Open the file and write what flies: the mission, the options, plugins, cameras.
-
-        Raises:
-            OutputError: The file exists already or cannot be created.
-        """
+        """The flight's first record: the mission, the options, plugins, cameras."""
         self._run = run
-        base = self.path
-        for n in range(2, 1000):
-            try:
-                self._writer.open()
-                break
-            except OutputError:
-                if not (self._pick_free and self.path.exists()):
-                    raise
-                # another run took the name since it was chosen: the next free one
-                self.path = base.with_name(f"{base.stem}-{n}{base.suffix}")
-                queue_size, sync_s = self._writer_options
-                self._writer = FlightWriter(self.path, CHANNELS, queue_size=queue_size,
-                                            sync_s=sync_s, library=f"alligatr {_version()}")
-        self.opened = True
-        self._writer.put("/flight/start", 0.0, self._start_record(run), urgent=True)
-
-    def on_frame(self, sighting: Sighting) -> None:
-        """Keep the frame, when frames are recorded and one of its sensor's is due."""
-        frame = sighting.frame
-        if frame is None or not self.frames_hz:
-            return
-        due = self._next_frame.get(sighting.sensor, -1.0)
-        if sighting.time_s + 1e-9 < due:
-            return
-        self._next_frame[sighting.sensor] = sighting.time_s + 1.0 / self.frames_hz
-        import cv2
-
-        ok, jpeg = cv2.imencode(".jpg", frame.image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
-        if not ok:
-            return
-        ns = round(sighting.time_s * 1e9)
-        self._writer.put("/frame", sighting.time_s, {
-            "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
-            "frame_id": sighting.sensor, "format": "jpeg",
-            "data": base64.b64encode(jpeg.tobytes()).decode("ascii"),
-            "pose": plain(sighting.pose), "time_s": sighting.time_s})
+        self.put("/flight/start", 0.0, self._start_record(run), urgent=True)
 
     def on_sightings(self, sightings: Sequence[Sighting], run: Any) -> None:
-        """Each sighting the tick places, with its detections and pose.
-
-        A camera model that changed comes before them: a replay places them with it.
-        """
+        """The tick's sightings as the localizers get them; a sensor's new camera first."""
         now = run.time_us / _US
-        put = self._writer.put
+        put = self.put
         for sensor, pipeline in run.pipelines.items():
             if pipeline.camera is not self._cameras.get(sensor, pipeline.camera):
                 put("/camera", now, {"time_s": now, "sensor": sensor,
                                      "model": to_camera(pipeline.camera)})
             self._cameras[sensor] = pipeline.camera
-        if sightings:  # (frozen dataclasses: the writer's thread encodes them)
+        if sightings:  # (frozen dataclasses: the taker encodes them)
             put("/sightings", now, {"tick_s": now, "sightings": list(sightings)})
 
     def on_observations(self, observations: Sequence[Observation], run: Any) -> None:
         """The tick's observations; what the data package holds is noted to tell it later."""
         now = run.time_us / _US
-        self._writer.put("/observations", now, {"time_s": now,
-                                                "observations": list(observations)})
+        self.put("/observations", now, {"time_s": now, "observations": list(observations)})
         self._tick_index = {id(o): i for i, o in enumerate(observations)}
         self._lengths = {(name, kind): len(obs) for name, track in run.tracker.tracks.items()
                          for kind, obs in track.collected.items()}
@@ -196,7 +138,7 @@ class Recorder(RunObserver):
     def on_tick(self, decision: Decision, run: Any) -> None:
         """The tick: the state it read, the signals, the proposal, the vote, the phase."""
         now = decision.time_s
-        put = self._writer.put
+        put = self.put
         if run.state is not None:
             record = {"tick_s": now, "state": to_state(run.state)}
             if run.operator_state is not None:
@@ -231,66 +173,42 @@ class Recorder(RunObserver):
             if isinstance(run.vehicle, Parametrized):
                 put("/autopilot/params", now, {"time_s": now,
                                                "params": dict(run.vehicle.parameters())})
-        self._check(run)
 
     def on_change(self, change: Change, run: Any) -> None:
-        """A phase change with the guard that fired (synced at once when a safety one)."""
-        self._writer.put("/transition", change.time_s, plain(change), urgent=change.safety)
+        """A phase change with the guard that fired (urgent when a safety one)."""
+        self.put("/transition", change.time_s, plain(change), urgent=change.safety)
 
     def on_setpoint(self, setpoint: Setpoint) -> None:
         """A setpoint sent."""
         now = self._now()
-        self._writer.put("/setpoint", now, {"time_s": now, "setpoint": setpoint})
+        self.put("/setpoint", now, {"time_s": now, "setpoint": setpoint})
 
     def on_vehicle_event(self, line: str) -> None:
-        """A vehicle's event, synced at once."""
+        """A vehicle's event (urgent)."""
         now = self._now()
-        self._writer.put("/vehicle/event", now, {"time_s": now, "line": line}, urgent=True)
+        self.put("/vehicle/event", now, {"time_s": now, "line": line}, urgent=True)
 
     def on_operator(self, record: Record) -> None:
-        """An operator command, synced at once (its time is the tick's, on the run's clock)."""
+        """An operator command (urgent; its time is the tick's, on the run's clock)."""
         now = self._now()
-        self._writer.put("/operator", now, {**plain(record), "time_s": now}, urgent=True)
+        self.put("/operator", now, {**plain(record), "time_s": now}, urgent=True)
 
     def on_fault(self, line: str) -> None:
-        """A fault, synced at once."""
+        """A fault (urgent)."""
         now = self._now()
-        self._writer.put("/fault", now, {"time_s": now, "line": line}, urgent=True)
+        self.put("/fault", now, {"time_s": now, "line": line}, urgent=True)
 
     def on_end(self, result: RunResult, run: Any) -> None:
-        """The run's end; then the file is closed."""
+        """The run's end: how it ended and the data gathered."""
         now = self._now()
         tracker = run.tracker
-        self._writer.put("/flight/end", now, {
+        self.put("/flight/end", now, {
             "time_s": now, "success": result.success,
             "stopped": run.stopped, "cause": result.reason,
             "vehicle_cause": run.vehicle_cause,
             "interrupted": result.interrupted, "phases": [p for p, _, _ in result.phases],
             "data_s": {name: dict(t.data_s) for name, t in tracker.tracks.items()}},
             urgent=True)
-        self.close()
-
-    # -- the file
-
-    def close(self) -> WriterStats:
-        """Write what is left and close the file (again: the same counts)."""
-        if self.stats is None:
-            self.stats = self._writer.close()
-            if self.stats.error and not self.error:
-                self.error = self.stats.error
-        return self.stats
-
-    def _check(self, run: Any) -> None:
-        """Tell the writer's failure once, as a fault (to the ground stations too)."""
-        error = self._writer.error
-        if error and not self._told:
-            from alligatr.budgets import Fault
-
-            self._told = True
-            self.error = error
-            # counted with the plugins' faults, so the summary names it too
-            run.faults.add([Fault("recorder", "write", f"{error}; the flight flies on, no "
-                                  "longer recorded", run.time_us / _US)])
 
     def _now(self) -> float:
         return 0.0 if self._run is None else self._run.time_us / _US
@@ -328,6 +246,129 @@ class Recorder(RunObserver):
             "cameras": {name: to_camera(c) for name, c in run.cameras.items()},
             "resumed": self._resumed,
         }
+
+
+
+
+class Recorder(Records):
+    """Records a run into one flight file.
+
+    Args:
+        path: The flight file to write (it must not exist yet).
+        frames_hz: Also record each camera's frames at this rate; None records none. Only
+            frames the run is told of (:meth:`on_frame`: rendered ones) are recorded:
+            simulated detections have no pixels, and real cameras' frames stay in their
+            detection workers.
+        queue_size: Records waiting for the writer at most; more are dropped and counted.
+        sync_s: The longest a record waits for the disk (a kill loses at most this).
+        resumed: For a resumed flight, what it resumes (``path``, ``last_sequence``,
+            ``time_s``), told in its first record.
+        pick_free: ``path`` is a default name (:func:`default_path`): if another run takes it
+            first, take the next free one (``-2``, ``-3`` ...) rather than fail.
+
+    Attributes:
+        path: The flight file.
+        opened: The file was created (at the run's start).
+        error: Why the recording failed, or "" (a full disk, a write error).
+        stats: The writer's counts once closed (:class:`~.writer.WriterStats`), else None.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], *, frames_hz: float | None = None,
+                 queue_size: int = 8192, sync_s: float = 0.25,
+                 resumed: dict[str, Any] | None = None, pick_free: bool = False) -> None:
+        super().__init__(frames_hz=frames_hz, resumed=resumed)
+        self.path = Path(path)
+        self._pick_free = pick_free
+        self._writer_options = (queue_size, sync_s)
+        self.error = ""
+        self.opened = False
+        self.stats: WriterStats | None = None
+        self._writer = FlightWriter(self.path, CHANNELS, queue_size=queue_size, sync_s=sync_s,
+                                    library=f"alligatr {_version()}")
+        self._told = False
+        self._next_frame: dict[str, float] = {}
+
+    def put(self, topic: str, time_s: float, data: dict[str, Any], *,
+            urgent: bool = False) -> bool:
+        """Hand the record to the file's writer (see :meth:`.FlightWriter.put`)."""
+        return self._writer.put(topic, time_s, data, urgent=urgent)
+
+    # -- the run's events
+
+    def on_start(self, run: Any) -> None:
+        """Open the file and write what flies: the mission, the options, plugins, cameras.
+
+        Raises:
+            OutputError: The file exists already or cannot be created.
+        """
+        base = self.path
+        for n in range(2, 1000):
+            try:
+                self._writer.open()
+                break
+            except OutputError:
+                if not (self._pick_free and self.path.exists()):
+                    raise
+                # another run took the name since it was chosen: the next free one
+                self.path = base.with_name(f"{base.stem}-{n}{base.suffix}")
+                queue_size, sync_s = self._writer_options
+                self._writer = FlightWriter(self.path, CHANNELS, queue_size=queue_size,
+                                            sync_s=sync_s, library=f"alligatr {_version()}")
+        self.opened = True
+        super().on_start(run)
+
+    def on_frame(self, sighting: Sighting) -> None:
+        """Keep the frame, when frames are recorded and one of its sensor's is due."""
+        frame = sighting.frame
+        if frame is None or not self.frames_hz:
+            return
+        due = self._next_frame.get(sighting.sensor, -1.0)
+        if sighting.time_s + 1e-9 < due:
+            return
+        self._next_frame[sighting.sensor] = sighting.time_s + 1.0 / self.frames_hz
+        import cv2
+
+        ok, jpeg = cv2.imencode(".jpg", frame.image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+        if not ok:
+            return
+        ns = round(sighting.time_s * 1e9)
+        self.put("/frame", sighting.time_s, {
+            "timestamp": {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000},
+            "frame_id": sighting.sensor, "format": "jpeg",
+            "data": base64.b64encode(jpeg.tobytes()).decode("ascii"),
+            "pose": plain(sighting.pose), "time_s": sighting.time_s})
+
+    def on_tick(self, decision: Decision, run: Any) -> None:
+        """The tick's records; then the writer's failure, if any, told as a fault."""
+        super().on_tick(decision, run)
+        self._check(run)
+
+    def on_end(self, result: RunResult, run: Any) -> None:
+        """The run's end; then the file is closed."""
+        super().on_end(result, run)
+        self.close()
+
+    # -- the file
+
+    def close(self) -> WriterStats:
+        """Write what is left and close the file (again: the same counts)."""
+        if self.stats is None:
+            self.stats = self._writer.close()
+            if self.stats.error and not self.error:
+                self.error = self.stats.error
+        return self.stats
+
+    def _check(self, run: Any) -> None:
+        """Tell the writer's failure once, as a fault (to the ground stations too)."""
+        error = self._writer.error
+        if error and not self._told:
+            from alligatr.budgets import Fault
+
+            self._told = True
+            self.error = error
+            # counted with the plugins' faults, so the summary names it too
+            run.faults.add([Fault("recorder", "write", f"{error}; the flight flies on, no "
+                                  "longer recorded", run.time_us / _US)])
 
 
 def _jsonable(value: Any) -> Any:
