@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from typing import TextIO
+from typing import Any, TextIO
 
 from alligatr.cli.output import EXIT_INVALID, EXIT_OK, EXIT_USAGE, print_diagnostics
 
@@ -50,7 +50,17 @@ def draw(args: argparse.Namespace, out: TextIO) -> int:
             print(f"alligatr-fsm graph: --{option} {name!r} is not a phase of {result.file}\n"
                   f"  hint: {hint}phases: {', '.join(mission.phases)}", file=sys.stderr)
             return EXIT_USAGE
-    if args.phase is not None:
+    if args.flight is not None:
+        if args.phase is not None or args.expand or args.highlight is not None:
+            print("alligatr-fsm graph: --flight draws the whole mission as flown: leave out "
+                  "--phase, --expand and --highlight", file=sys.stderr)
+            return EXIT_USAGE
+        flown = _flown(args.flight, mission)
+        if isinstance(flown, str):
+            print(f"alligatr-fsm graph: --flight {flown}", file=sys.stderr)
+            return EXIT_INVALID
+        diagram = flown
+    elif args.phase is not None:
         diagram = graph.phase_diagram(mission, args.phase, highlight=args.highlight)
     else:
         diagram = graph.mission_diagram(mission, expand=args.expand, highlight=args.highlight)
@@ -81,3 +91,22 @@ def draw(args: argparse.Namespace, out: TextIO) -> int:
         print(f"alligatr-fsm graph: {exc}", file=sys.stderr)
         return EXIT_INVALID
     return EXIT_OK
+
+
+def _flown(path: str, mission: Any) -> Any:
+    """The mission's diagram as the flight at ``path`` flew it, or why it cannot be drawn."""
+    from alligatr.errors import AlligatrError
+    from alligatr.flightdata.reader import read_flight
+    from alligatr.graph import flight_diagram
+    from alligatr.postflight import phase_times
+
+    try:
+        times = phase_times(read_flight(path))
+    except AlligatrError as exc:
+        return str(exc)
+    strangers = sorted({p for p in times.time_s if p not in mission.phases}
+                       | {d for (_, d) in times.taken if d not in mission.phases})
+    if strangers:
+        return (f"{path}: the flight flew phases this mission does not have "
+                f"({', '.join(strangers)}): draw it with the mission it flew")
+    return flight_diagram(mission, times.time_s, times.taken)

@@ -60,6 +60,9 @@ def build_parser() -> argparse.ArgumentParser:
     gr.add_argument("--phase", metavar="NAME",
                     help="draw one phase's conditionals, in the order they are checked")
     gr.add_argument("--highlight", metavar="NAME", help="mark one phase as current")
+    gr.add_argument("--flight", metavar="FLIGHT",
+                    help="draw the mission as this flight flew it: each phase filled by the "
+                    "time spent in it, each arrow labelled with how often it was taken")
     gr.add_argument("--expand", action="store_true",
                     help="draw every safety transition instead of one box per rule")
     gr.add_argument("--debug", action="store_true", help="show tracebacks behind plugin failures")
@@ -184,6 +187,18 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--listen", default="127.0.0.1:8080", metavar="[HOST:]PORT",
                    help="where to serve (default 127.0.0.1:8080)")
 
+    rr = sub.add_parser(
+        "report", help="write a flight's post-flight report: an HTML page with its figures",
+        description="Read a flight file (one cut short too) and write its report: the path "
+        "over the field coloured by phase, the estimates with their error ellipses against "
+        "the requirements (and the truth on a simulated flight), a phase timeline, the data "
+        "gathered against the thresholds, and the state diagram coloured by the time spent "
+        "in each phase and how often each transition was taken.")
+    rr.add_argument("flight", metavar="FLIGHT", help="a flight file (.mcap)")
+    rr.add_argument("-o", "--output", metavar="HTML",
+                    help="the page to write (default: the flight's name with .html); its "
+                    "figures go beside it, in NAME_files/")
+
     a = sub.add_parser(
         "autopilot", help="run the simulated ArduCopter, to fly missions against over MAVLink",
         description="Run the simulated ArduCopter autopilot (alligatr.sim.autopilot) on a "
@@ -227,6 +242,10 @@ def _guarded(args: argparse.Namespace) -> int:
         from alligatr.cli.package import package
 
         return guarded(command, lambda out: package(args, out, sys.stderr))
+    if command == "report":
+        from alligatr.cli.flightreport import report
+
+        return guarded(command, lambda out: report(args, out, sys.stderr))
     if command == "dashboard":
         from alligatr.cli.dashboard import dashboard
 

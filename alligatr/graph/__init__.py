@@ -20,6 +20,7 @@ from alligatr.graph.dot import GUARD_WIDTH, render, source_digest, svg_digest, t
 from alligatr.graph.mermaid import to_mermaid
 from alligatr.graph.model import (
     FINAL_FILL,
+    HEAT,
     HIGHLIGHT_FILL,
     INITIAL_NODE,
     PHASE_COLORS,
@@ -29,6 +30,7 @@ from alligatr.graph.model import (
     Diagram,
     Edge,
     Node,
+    flight_diagram,
     mission_diagram,
     phase_diagram,
     phase_lines,
@@ -37,6 +39,7 @@ from alligatr.graph.model import (
 __all__ = [
     "FINAL_FILL",
     "GUARD_WIDTH",
+    "HEAT",
     "HIGHLIGHT_FILL",
     "INITIAL_NODE",
     "PHASE_COLORS",
@@ -47,6 +50,7 @@ __all__ = [
     "Edge",
     "GraphvizMissing",
     "Node",
+    "flight_diagram",
     "mission_diagram",
     "phase_diagram",
     "phase_lines",

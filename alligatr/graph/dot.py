@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import hashlib
 import logging
+import math
 import re
 from html import escape
 from typing import Any
@@ -124,6 +125,8 @@ def to_dot(diagram: Diagram) -> str:
                 attrs["color"] = diagram.colors[node.id]
             if node.final:
                 attrs.update({"peripheries": "2", "fillcolor": FINAL_FILL})
+            if node.id in diagram.fills:
+                attrs["fillcolor"] = diagram.fills[node.id]
             if node.highlight:
                 attrs.update({"fillcolor": HIGHLIGHT_FILL, "penwidth": "2.5"})
         label = attrs.pop("label", None)
@@ -137,6 +140,10 @@ def to_dot(diagram: Diagram) -> str:
                           "fontcolor": diagram.colors[edge.source]})
         if edge.safety:
             attrs.update({"color": SAFETY_COLOR, "fontcolor": SAFETY_COLOR, "style": "dashed"})
+        if edge.taken is not None:  # a flight's: thicker the more it was taken, dotted never
+            attrs["penwidth"] = f"{1.0 + 1.5 * math.log2(1 + edge.taken):.2f}"
+            if edge.taken == 0:
+                attrs["style"] = "dotted"
         if edge.back:
             # Loops back run under the row of phases, leaving the top for the forward path.
             attrs["constraint"] = "false"

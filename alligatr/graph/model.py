@@ -14,6 +14,8 @@ write it out.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from alligatr.mission.model import Mission, Phase, Transition
@@ -69,6 +71,7 @@ class Edge:
         label: Its text lines (order and guard, the focus change), or empty.
         safety: A safety rule's edge.
         back: It runs against the mission's order; it does not push phases apart.
+        taken: On a flight's diagram, how often the flight took it (None: not a flight's).
     """
 
     source: str
@@ -76,6 +79,7 @@ class Edge:
     label: tuple[str, ...] = ()
     safety: bool = False
     back: bool = False
+    taken: int | None = None
 
 
 @dataclass(frozen=True)
@@ -89,6 +93,7 @@ class Diagram:
     direction: str = "LR"
     rows: tuple[tuple[str, ...], ...] = ()  # groups of node ids drawn side by side
     colors: dict[str, str] = field(default_factory=dict)  # node id -> its colour
+    fills: dict[str, str] = field(default_factory=dict)  # node id -> its fill (a flight's heat)
 
 
 def _duration(seconds: float) -> str:
@@ -167,6 +172,60 @@ def mission_diagram(mission: Mission, *, expand: bool = False,
     colors = {n: PHASE_COLORS[i % len(PHASE_COLORS)] for i, n in enumerate(names)}
     return Diagram(f"mission {mission.name}", tuple(nodes), tuple(edges), order=tuple(names),
                    colors=colors)
+
+
+#: A flight's diagram fills each phase by its share of the flight's time, from the first colour
+#: (no time) to the last (the most time of any phase): light enough that labels stay legible.
+HEAT = ("#ffffff", "#fee8c8", "#fdd49e", "#fdbb84", "#fc8d59")
+
+
+def _heat(share: float) -> str:
+    return HEAT[min(len(HEAT) - 1, max(0, math.ceil(share * (len(HEAT) - 1))))]
+
+
+def flight_diagram(mission: Mission, time_s: Mapping[str, float],
+                   taken: Mapping[tuple[str, str], int]) -> Diagram:
+    """The mission's diagram as one flight flew it: time in each phase, transitions taken.
+
+    Each phase's box says how long the flight spent in it and is filled by that time (the
+    phase with the most time darkest); each arrow says how often it was taken, drawn thicker
+    the more it was, and one never taken is dotted. A safety rule's arrow counts every
+    phase's taking of it.
+
+    Args:
+        mission: The mission flown.
+        time_s: Seconds spent in each phase.
+        taken: How often the flight went from one phase (or a safety rule's name) to another.
+    """
+    base = mission_diagram(mission)
+    total = sum(time_s.values()) or 1.0
+    most = max(time_s.values(), default=0.0) or 1.0
+    nodes = []
+    fills = {}
+    for node in base.nodes:
+        if node.id in mission.phases:
+            spent = time_s.get(node.id, 0.0)
+            node = Node(node.id, node.title, (*node.lines, f"{spent:.1f} s, "
+                        f"{100.0 * spent / total:.0f}% of the flight"), node.kind, node.final,
+                        node.highlight, node.safety)
+            fills[node.id] = _heat(spent / most)
+        nodes.append(node)
+    rules = {f"RULE_{r.name}": r.name for r in mission.safety}
+    edges = []
+    for edge in base.edges:
+        if edge.source in rules:
+            count = sum(n for (source, dest), n in taken.items()
+                        if source == rules[edge.source] and dest == edge.dest)
+        elif edge.source in mission.phases:
+            count = taken.get((edge.source, edge.dest), 0)
+        else:  # the start
+            count = 1 if time_s else 0
+        label = edge.label if edge.source not in mission.phases and (
+            edge.source not in rules) else (f"taken {count}x", *edge.label)
+        edges.append(Edge(edge.source, edge.dest, label, edge.safety, edge.back, count))
+    return Diagram(f"mission {mission.name}: the flight (time in each phase, transitions "
+                   "taken)", tuple(nodes), tuple(edges), base.order, base.direction, base.rows,
+                   base.colors, fills)
 
 
 def phase_diagram(mission: Mission, phase: str, *, highlight: str | None = None) -> Diagram:

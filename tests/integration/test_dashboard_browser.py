@@ -167,7 +167,7 @@ def test_beyond_loopback_the_page_asks_for_the_token_and_refuses_a_wrong_one(bro
         prompt.accept()
         _until(lambda: "waiting for start" in _text(browser, "ack"), 30,
                "the right token reaches the run")
-        frame = json.loads(served.get("/api/frame")[1])
-        assert any("hover from dashboard" in e["text"] for e in frame["events"])
+        _until(lambda: any("hover from dashboard" in e["text"] for e in json.loads(
+            served.get("/api/frame")[1])["events"]), 30, "the command in the event log")
     finally:
         served.stop()
