@@ -37,11 +37,12 @@ import threading
 from collections.abc import Callable, Sequence
 from importlib import resources
 from typing import Any
+from urllib.parse import urlsplit
 
 import orjson
 
 from alligatr.dashboard.board import Board
-from alligatr.errors import AlligatrError
+from alligatr.errors import AlligatrError, describe_exception
 
 __all__ = ["CLIENT_QUEUE", "MAX_CLIENTS", "PUSH_HZ", "DashboardError", "DashboardServer",
            "is_loopback", "parse_address"]
@@ -148,6 +149,7 @@ class DashboardServer:
         self._stop: asyncio.Event | None = None
         self.pushed = 0  # frames made and offered to the clients
         self.commands = 0
+        self.errors = 0  # frames the board could not make
 
     @property
     def live(self) -> bool:
@@ -248,7 +250,13 @@ class DashboardServer:
         """Take the feed's records into the board, and push a frame to every client."""
         period = 1.0 / PUSH_HZ
         while True:
-            self._take()
+            try:
+                self._take()
+            except Exception as exc:  # a frame the board cannot make: told, and on it goes
+                self.errors += 1
+                if self.board is not None and self.errors == 1:
+                    self.board.event(self.board.time_s, "fault",
+                                     f"dashboard: {describe_exception(exc)}")
             await asyncio.sleep(period)
 
     def _take(self) -> None:
@@ -349,7 +357,7 @@ class DashboardServer:
                 if not data:
                     break
                 await response.write(data)
-        except (ConnectionError, asyncio.CancelledError):
+        except ConnectionError:  # the client went away
             pass
         finally:
             self._clients.discard(client)
@@ -367,6 +375,15 @@ class DashboardServer:
 
         if not self.live:
             return refuse(web.HTTPConflict, "a recorded flight takes no commands")
+        origin = request.headers.get("Origin")
+        if origin is not None and urlsplit(origin).netloc != request.host:
+            return refuse(web.HTTPForbidden, f"a page from {origin} may not command this "
+                          "run: use the dashboard's own page")
+        if self.token is None and not _local_name(request.host):
+            # served to this machine only: a name that is not this machine's is a web page's
+            # trick (DNS rebinding), not an operator
+            return refuse(web.HTTPForbidden, f"the host {request.host!r} is not this machine: "
+                          "open the dashboard at the address the run printed")
         if self.token is not None:
             given = request.headers.get("Authorization", "")
             if not hmac.compare_digest(given.encode(), f"Bearer {self.token}".encode()):
@@ -409,6 +426,12 @@ class DashboardServer:
             return web.json_response({"accepted": None, "outcome": "queued: the run has not "
                                       "carried it out yet"}, status=202)
         return web.json_response({"accepted": accepted, "outcome": outcome})
+
+
+def _local_name(host: str) -> bool:
+    """Whether a request's ``Host`` names this machine (loopback, by number or name)."""
+    name = urlsplit(f"//{host}").hostname or ""
+    return is_loopback(name)
 
 
 def _plain(value: Any) -> Any:

@@ -10,6 +10,7 @@ flight's frames by index.
 
 from __future__ import annotations
 
+import contextlib
 import http.client
 import json
 import re
@@ -126,7 +127,9 @@ class Served:
             return self.wait(10)
 
 
-def _serve(*extra: str) -> Iterator[Served]:
+@contextlib.contextmanager
+def serving(*extra: str) -> Iterator[Served]:
+    """``alligatr-fsm run`` of the reference mission, unrecorded, with ``extra`` options."""
     served = Served(["run", str(MISSION), "--no-record", *extra])
     try:
         yield served
@@ -137,7 +140,8 @@ def _serve(*extra: str) -> Iterator[Served]:
 @pytest.fixture
 def waiting() -> Iterator[Served]:
     """A run waiting for the operator's start, its dashboard on loopback."""
-    yield from _serve("--wait-start", "--dashboard", "127.0.0.1:0")
+    with serving("--wait-start", "--dashboard", "127.0.0.1:0") as served:
+        yield served
 
 
 def _wait(condition, timeout_s: float = 30.0) -> None:
@@ -208,6 +212,27 @@ def test_bad_commands_get_a_4xx_with_the_reason_and_the_run_flies_on(waiting, bo
     assert waiting.get("/api/frame")[0] == 200
 
 
+@pytest.mark.parametrize(("headers", "words"), [
+    ({"Origin": "http://evil.example"}, "a page from http://evil.example may not command"),
+    ({"Host": "evil.example:8080"}, "is not this machine"),  # a DNS rebinding
+])
+def test_a_command_from_another_sites_page_is_forbidden(waiting, headers, words):
+    got, reply = waiting.post("/api/command", b'{"command": "start"}',
+                              {"Content-Type": "application/json", **headers})
+    assert got == 403
+    assert words in reply["outcome"]
+    time.sleep(0.5)
+    assert waiting.frame()["status"]["kind"] == "waiting"  # nothing started
+
+
+def test_the_dashboards_own_page_may_command(waiting):
+    origin = waiting.url.rstrip("/")
+    got, reply = waiting.post("/api/command", b'{"command": "hover"}',
+                              {"Content-Type": "application/json", "Origin": origin})
+    assert got == 200
+    assert reply["outcome"] == "waiting for start: nothing is flying yet"
+
+
 def test_a_body_too_big_is_refused(waiting):
     big = b'{"command": "hover", "pad": "' + b"x" * 200_000 + b'"}'
     got, reply = waiting.post("/api/command", big, {"Content-Type": "application/json"})
@@ -235,7 +260,7 @@ def test_commands_go_through_the_runs_inbox_and_are_answered(waiting):
 
 
 def test_frames_are_pushed_as_server_sent_events_several_times_a_second():
-    for served in _serve("--speed", "4", "--dashboard", "127.0.0.1:0"):
+    with serving("--speed", "4", "--dashboard", "127.0.0.1:0") as served:
         host, port = re.match(r"http://([^:]+):(\d+)/", served.url).groups()
         conn = http.client.HTTPConnection(host, int(port), timeout=20)
         conn.request("GET", "/api/events")
@@ -257,7 +282,7 @@ def test_frames_are_pushed_as_server_sent_events_several_times_a_second():
 
 
 def test_a_client_that_never_reads_delays_nothing():
-    for served in _serve("--speed", "max", "--dashboard", "127.0.0.1:0"):
+    with serving("--speed", "max", "--dashboard", "127.0.0.1:0") as served:
         host, port = re.match(r"http://([^:]+):(\d+)/", served.url).groups()
         stuck = socket.create_connection((host, int(port)))
         stuck.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
@@ -270,7 +295,7 @@ def test_a_client_that_never_reads_delays_nothing():
 
 
 def test_beyond_loopback_every_control_needs_the_token_the_view_does_not():
-    for served in _serve("--wait-start", "--dashboard", "0.0.0.0:0"):
+    with serving("--wait-start", "--dashboard", "0.0.0.0:0") as served:
         assert served.token
         served.url = served.url.replace("0.0.0.0", "127.0.0.1")
         layout = json.loads(served.get("/api/layout")[1])
@@ -354,3 +379,37 @@ def test_dashboard_rejects_a_bad_listen_address(flight):
     assert out.returncode == 2
     assert "the port must be from 0 to 65535" in out.stderr
 
+
+
+def test_twenty_clients_all_get_frames_and_the_mission_flies_to_the_end():
+    with serving("--speed", "40", "--dashboard", "127.0.0.1:0") as served:
+        host, port = re.match(r"http://([^:]+):(\d+)/", served.url).groups()
+        counts = [0] * 20
+        most_clients = [0]
+        stop = threading.Event()
+
+        def read(i: int) -> None:
+            conn = http.client.HTTPConnection(host, int(port), timeout=30)
+            conn.request("GET", "/api/events")
+            response = conn.getresponse()
+            while not stop.is_set():
+                line = response.fp.readline()
+                if not line:
+                    break  # the run ended and closed the stream
+                if line.startswith(b"data: "):
+                    counts[i] += 1
+                    most_clients[0] = max(most_clients[0], json.loads(line[6:])["clients"])
+            conn.close()
+
+        threads = [threading.Thread(target=read, args=(i,), daemon=True) for i in range(20)]
+        for t in threads:
+            t.start()
+        try:
+            assert served.wait(180) == 0
+        finally:
+            stop.set()
+            for t in threads:
+                t.join(30)
+        assert "SUCCESS" in "".join(served.lines)
+        assert most_clients[0] == 20
+        assert min(counts) >= 10  # each followed the flight to its end
