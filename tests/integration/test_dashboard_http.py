@@ -259,6 +259,22 @@ def test_commands_go_through_the_runs_inbox_and_are_answered(waiting):
     assert "abort" in out
 
 
+def test_the_pages_commands_are_recorded_in_the_flight_file(tmp_path):
+    path = tmp_path / "flight.mcap"
+    served = Served(["run", str(MISSION), "--record", str(path), "--wait-start", "--dashboard",
+                     "127.0.0.1:0"])
+    try:
+        assert served.command("hover")[0] == 200
+        assert served.command("abort", confirm=True)[1]["accepted"] is True
+        assert served.wait(60) == 1
+    finally:
+        served.stop()
+    operator = [r.data for r in read_flight(path).records if r.topic == "/operator"]
+    assert [(o["command"], o["accepted"]) for o in operator] == [("hover", False),
+                                                                 ("abort", True)]
+    assert all(o["source"] == "dashboard 127.0.0.1" for o in operator)
+
+
 def test_frames_are_pushed_as_server_sent_events_several_times_a_second():
     with serving("--speed", "4", "--dashboard", "127.0.0.1:0") as served:
         host, port = re.match(r"http://([^:]+):(\d+)/", served.url).groups()
