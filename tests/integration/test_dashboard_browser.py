@@ -1,6 +1,6 @@
 """The dashboard in a real browser: Debian's headless Chromium, driven through its chromedriver.
 
-A mock mission flies at six times real time with its dashboard; the page is loaded, and the
+A mock mission flies at ten times real time with its dashboard; the page is loaded, and the
 tests watch it as an operator would: the phase changes on the page, hover stops the drone
 and the event log says so, resume lets it go on, abort asks first and then ends the mission.
 A screenshot at mid-mission is kept (``$ALLIGATR_ARTIFACTS``, or ``artifacts/`` in the
@@ -89,7 +89,7 @@ def _position(served: Served) -> tuple[float, float]:
 
 
 def test_an_operator_watches_and_commands_a_mission_in_the_browser(browser):
-    served = Served(["run", str(MISSION), "--no-record", "--speed", "6", "--dashboard",
+    served = Served(["run", str(MISSION), "--no-record", "--speed", "10", "--dashboard",
                      "127.0.0.1:0"])
     try:
         browser.get(served.url)
@@ -108,7 +108,7 @@ def test_an_operator_watches_and_commands_a_mission_in_the_browser(browser):
         _until(lambda: "HOVERING" in _text(browser, "status"), 30, "the banner says hovering")
         time.sleep(1.0)  # the hold settles
         before = _position(served)
-        time.sleep(2.0)  # 12 flight seconds at six times real time
+        time.sleep(2.0)  # 20 flight seconds at ten times real time
         after = _position(served)
         assert abs(after[0] - before[0]) < 0.3
         assert abs(after[1] - before[1]) < 0.3

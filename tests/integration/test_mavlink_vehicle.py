@@ -201,12 +201,15 @@ def _free_port(kind: socket.SocketKind = socket.SOCK_STREAM) -> int:
         return int(s.getsockname()[1])
 
 
-@pytest.mark.parametrize(("url", "says"), [
-    (f"udpin:127.0.0.1:{_free_port(socket.SOCK_DGRAM)}", "no heartbeat from an autopilot"),
-    (f"tcp:127.0.0.1:{_free_port()}", "cannot open"),
+@pytest.mark.parametrize(("scheme", "says"), [
+    ("udpin", "no heartbeat from an autopilot"),
+    ("tcp", "cannot open"),
 ])
 def test_run_against_a_port_where_nothing_answers_fails_in_time_with_one_line(
-        url: str, says: str) -> None:
+        scheme: str, says: str) -> None:
+    # the port is found at the test's start, so that every collection names the same tests
+    kind = socket.SOCK_DGRAM if scheme == "udpin" else socket.SOCK_STREAM
+    url = f"{scheme}:127.0.0.1:{_free_port(kind)}"
     start = time.monotonic()
     done = subprocess.run(
         [sys.executable, "-m", "alligatr.cli", "run", str(ROOT / "missions" / "alligatr.yaml"),

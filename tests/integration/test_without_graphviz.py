@@ -134,7 +134,7 @@ def environment(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
 @pytest.fixture(scope="module")
 def child(environment: dict[str, str]) -> tuple[subprocess.CompletedProcess[str], Any]:
     done = subprocess.run(
-        [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-p",
+        [sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider", "-p",
          "without_graphviz_report", *TESTS], cwd=ROOT, env=environment, capture_output=True,
         text=True, timeout=TIMEOUT_S, check=False)
     report = json.loads(Path(environment["ALLIGATR_WITHOUT_GRAPHVIZ_REPORT"]).read_text("utf-8"))
