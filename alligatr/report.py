@@ -161,6 +161,13 @@ def format_summary(result: RunResult, run: Run) -> str:
         errs = " / ".join("-" if t.errors_m[k] is None else f"{t.errors_m[k]:.2f}"
                           for k in KIND_LABELS)
         lines.append(f"{t.name:<8} {data}   {errs}")
+    if result.success:
+        from alligatr.campaign.outcome import misses
+        from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M
+
+        for line in misses(result, REQUIRED_TWO_DRMS_M):
+            lines.append(f"OFF THE TRUTH: {line} (in simulation, a miss: the mission's data "
+                         "does not localize the target as required)")
     for r in result.operator:
         lines.append(f"operator: {r.time_s:.1f} s {r.command} ({r.source}) in {r.phase}: "
                      f"{'done' if r.accepted else 'refused'}: {r.outcome}")

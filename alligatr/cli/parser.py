@@ -187,6 +187,29 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--listen", default="127.0.0.1:8080", metavar="[HOST:]PORT",
                    help="where to serve (default 127.0.0.1:8080)")
 
+    sm = sub.add_parser(
+        "simulate", help="fly a Monte Carlo campaign of a mission on the mock vehicle",
+        description="Fly --runs independent mock missions in parallel processes (run i is "
+        "alligatr-fsm run --seed S+i) and sum them up: the success rate with its 95%% "
+        "interval, the mission time, the time per phase, each kind's 2DRMS against the truth "
+        "and its requirement, and the failures with their seeds. In simulation a run "
+        "succeeds only when it completed with its data and every estimate lies within its "
+        "requirement of the truth. Exit 0 when every run was flown, 130 on Ctrl-C (with the "
+        "partial summary).")
+    sm.add_argument("file", metavar="MISSION", help="a mission file (.yaml)")
+    sm.add_argument("--runs", type=int, required=True, metavar="N", help="how many runs")
+    sm.add_argument("--seed", type=int, default=0, metavar="S",
+                    help="the first run's seed (default 0): run i flies seed S+i")
+    sm.add_argument("--workers", type=int, default=None, metavar="K",
+                    help="worker processes (default: one per core)")
+    sm.add_argument("--detection-failure", type=float, default=0.0, metavar="P",
+                    help="probability a camera misses a vehicle in view, per frame")
+    sm.add_argument("--false-positive", type=float, default=0.0, metavar="Q",
+                    help="probability of a false detection, per frame")
+    sm.add_argument("--out", metavar="DIR",
+                    help="write runs.csv (a row per run) and summary.json there")
+    sm.add_argument("--quiet", action="store_true", help="no progress bar")
+
     rr = sub.add_parser(
         "report", help="write a flight's post-flight report: an HTML page with its figures",
         description="Read a flight file (one cut short too) and write its report: the path "
@@ -242,6 +265,10 @@ def _guarded(args: argparse.Namespace) -> int:
         from alligatr.cli.package import package
 
         return guarded(command, lambda out: package(args, out, sys.stderr))
+    if command == "simulate":
+        from alligatr.cli.simulate import simulate
+
+        return guarded(command, lambda out: simulate(args, out, sys.stderr))
     if command == "report":
         from alligatr.cli.flightreport import report
 

@@ -1,0 +1,219 @@
+"""A campaign: many independent simulated runs of one mission, in parallel processes.
+
+Run ``i`` of a campaign seeded ``S`` flies seed ``S + i``, with the options ``alligatr-fsm run
+--seed S+i`` would give it, so any run can be flown again alone, alike. Runs go to worker
+processes (each loads the mission once); a run that raises is recorded with its seed and
+reason, and a worker process that dies is replaced: its runs are flown again one by one, and
+the one that kills its worker again is recorded as crashed. Ctrl-C (``KeyboardInterrupt``)
+stops the campaign cleanly: the runs not started are dropped, and the result says so.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures
+import multiprocessing
+import os
+import signal
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from alligatr.campaign.outcome import Outcome
+
+if TYPE_CHECKING:
+    from alligatr.mission.model import Mission
+    from alligatr.run.options import RunOptions
+
+__all__ = ["PARAMETERS", "CampaignResult", "Parameter", "fly_campaign", "run_options"]
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A simulation parameter a campaign may set (and sweep).
+
+    Attributes:
+        name: As the command line writes it (``detection-failure``).
+        option: The :class:`~alligatr.run.RunOptions` field it sets.
+        low, high: Its range.
+        meaning: One line.
+    """
+
+    name: str
+    option: str
+    low: float
+    high: float
+    meaning: str
+
+
+#: The simulation's parameters, by name.
+PARAMETERS: Mapping[str, Parameter] = {p.name: p for p in (
+    Parameter("detection-failure", "detection_failure", 0.0, 1.0,
+              "the probability a camera misses a vehicle in view, per frame"),
+    Parameter("false-positive", "false_positive", 0.0, 1.0,
+              "the probability of a false detection, per frame"),
+)}
+
+
+def run_options(seed: int, params: Mapping[str, Any]) -> RunOptions:
+    """The options of one run, as ``alligatr-fsm run --seed SEED`` with them would fly it."""
+    from alligatr.run import RunOptions
+
+    values = {PARAMETERS[name].option: value for name, value in params.items()}
+    return RunOptions(seed=seed, **values)
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    """What a campaign flew.
+
+    Attributes:
+        outcomes: Each run flown, in the campaign's order.
+        planned: The runs asked for.
+        interrupted: Ctrl-C stopped it before every run was flown.
+        wall_s: Wall seconds from the first run sent to the last one back.
+        workers: The worker processes it used.
+        seed: The campaign's seed.
+        params: The simulation's parameters.
+    """
+
+    outcomes: tuple[Outcome, ...]
+    planned: int
+    interrupted: bool
+    wall_s: float
+    workers: int
+    seed: int
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+
+# -- the workers
+
+_MISSION: Mission | None = None
+
+
+def _start_worker(path: str) -> None:
+    """A worker's start: Ctrl-C is the campaign's to handle; load the mission once."""
+    global _MISSION
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    from alligatr.validation import load
+
+    _MISSION = load(path)
+
+
+def _fly(index: int, seed: int, params: Mapping[str, Any]) -> Outcome:
+    from alligatr.campaign.outcome import fly
+
+    assert _MISSION is not None
+    return fly(_MISSION, index, seed, params)
+
+
+# -- the campaign
+
+
+def fly_campaign(mission_path: str | Path, runs: int, *, seed: int = 0, workers: int = 1,
+                 params: Mapping[str, Any] | None = None,
+                 progress: Callable[[Outcome], None] | None = None) -> CampaignResult:
+    """Fly ``runs`` runs of the mission at ``mission_path``, seeds ``seed`` to ``seed + runs - 1``.
+
+    Args:
+        mission_path: A valid mission file (each worker loads it).
+        runs: How many runs.
+        seed: The first run's seed.
+        workers: Worker processes (1 flies every run in one worker process all the same, so
+            that a crash cannot take the campaign with it).
+        params: The simulation's parameters, by :data:`PARAMETERS`' names, in SI.
+        progress: Told of each run as it comes back (in the order they finish).
+
+    Returns:
+        The outcomes in the campaign's order (by seed), complete unless interrupted.
+    """
+    params = dict(params or {})
+    for name in params:
+        if name not in PARAMETERS:
+            raise ValueError(f"unknown parameter {name!r}: the parameters are "
+                             + ", ".join(PARAMETERS))
+    tasks = [(i, seed + i) for i in range(runs)]
+    done: dict[int, Outcome] = {}
+    start = time.perf_counter()
+    interrupted = False
+    try:
+        _fly_all(str(mission_path), tasks, workers, params, done, progress)
+    except KeyboardInterrupt:
+        interrupted = True
+    return CampaignResult(tuple(done[i] for i in sorted(done)), runs, interrupted,
+                          time.perf_counter() - start, workers, seed, params)
+
+
+def _pool(path: str, workers: int) -> concurrent.futures.ProcessPoolExecutor:
+    # spawn: a fresh interpreter per worker, never a fork of a process with threads
+    return concurrent.futures.ProcessPoolExecutor(
+        max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+        initializer=_start_worker, initargs=(path,))
+
+
+def _fly_all(path: str, tasks: list[tuple[int, int]], workers: int,
+             params: Mapping[str, Any], done: dict[int, Outcome],
+             progress: Callable[[Outcome], None] | None) -> None:
+    """Fly ``tasks`` with a window of a few runs per worker in flight, into ``done``."""
+    pending = list(reversed(tasks))
+    suspects: list[tuple[int, int]] = []  # runs in flight when a worker died
+    window = max(1, workers) * 4
+    pool = _pool(path, workers)
+    try:
+        flying: dict[concurrent.futures.Future[Outcome], tuple[int, int]] = {}
+        while pending or flying:
+            while pending and len(flying) < window:
+                task = pending.pop()
+                flying[pool.submit(_fly, task[0], task[1], params)] = task
+            finished, _ = concurrent.futures.wait(
+                flying, return_when=concurrent.futures.FIRST_COMPLETED)
+            broken = False
+            for future in finished:
+                task = flying.pop(future)
+                try:
+                    outcome = future.result()
+                except concurrent.futures.process.BrokenProcessPool:
+                    broken = True
+                    suspects.append(task)
+                    continue
+                done[task[0]] = outcome
+                if progress is not None:
+                    progress(outcome)
+            if broken:  # a worker died: the runs it may have been flying, alone, one by one
+                suspects.extend(flying.values())
+                flying.clear()
+                pool.shutdown(wait=True, cancel_futures=True)
+                _fly_suspects(path, suspects, params, done, progress)
+                suspects = []
+                pool = _pool(path, workers)
+    except KeyboardInterrupt:
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
+
+
+def _fly_suspects(path: str, suspects: Iterable[tuple[int, int]], params: Mapping[str, Any],
+                  done: dict[int, Outcome], progress: Callable[[Outcome], None] | None) -> None:
+    """Each run alone in a new worker: the one whose worker dies again is the crash."""
+    for index, seed in sorted(suspects):
+        pool = _pool(path, 1)
+        try:
+            outcome = pool.submit(_fly, index, seed, params).result()
+        except concurrent.futures.process.BrokenProcessPool:
+            outcome = Outcome(index, seed, False, False, "crashed",
+                              "the worker process flying it died", None, float("nan"),
+                              params=dict(params))
+        finally:
+            pool.shutdown(wait=True)
+        done[index] = outcome
+        if progress is not None:
+            progress(outcome)
+
+
+def default_workers() -> int:
+    """The worker processes a campaign uses by default: one per core it may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # (not on every platform)
+        return max(1, os.cpu_count() or 1)

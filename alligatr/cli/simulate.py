@@ -1,0 +1,172 @@
+"""``alligatr-fsm simulate``: a Monte Carlo campaign of a mission on the mock vehicle.
+
+Flies ``--runs N`` missions (run ``i`` is ``alligatr-fsm run --seed S+i``) in ``--workers K``
+processes, with a progress bar on a terminal, then prints the summary: the success rate with
+its 95% interval, the mission time, the time per phase, each kind's 2DRMS against the truth
+and its requirement, and the failures counted with their seeds. ``--out DIR`` writes
+``runs.csv`` and ``summary.json``.
+
+Exit 0 when every run was flown (whatever their verdicts), 1 when the mission is invalid,
+2 for a usage error, 130 when Ctrl-C stopped it (the partial summary printed first).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any, TextIO
+
+from alligatr.cli.output import (
+    EXIT_INTERRUPTED,
+    EXIT_INVALID,
+    EXIT_OK,
+    EXIT_USAGE,
+    print_diagnostics,
+    usage,
+)
+
+__all__ = ["format_campaign", "simulate"]
+
+MAX_RUNS = 1_000_000
+
+
+def simulate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
+    """The ``simulate`` command; the exit code."""
+    from alligatr.campaign.campaign import default_workers, fly_campaign
+    from alligatr.campaign.summary import runs_csv, summarize
+    from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M
+    from alligatr.registry import Registry
+    from alligatr.validation import validate_path
+
+    problem = _check(args)
+    if problem:
+        return usage("simulate", problem, err)
+    output = Path(args.out) if args.out else None
+    if output is not None and output.exists() and not output.is_dir():
+        return usage("simulate", f"--out {args.out}: is a file, not a directory", err)
+    checked = validate_path(args.file, Registry())
+    print_diagnostics(checked.file, checked.diagnostics, err, debug=False)
+    mission = checked.mission
+    if mission is None:
+        e = len(checked.errors)
+        print(f"{checked.file}: invalid: {e} error{'s' * (e != 1)}; nothing flown", file=err)
+        return EXIT_INVALID
+    workers = args.workers or default_workers()
+    params = {"detection-failure": args.detection_failure,
+              "false-positive": args.false_positive}
+    bar = _progress(args.runs, err, quiet=args.quiet)
+    result = fly_campaign(args.file, args.runs, seed=args.seed, workers=workers,
+                          params=params, progress=bar.update)
+    bar.close()
+    summary = summarize(result, REQUIRED_TWO_DRMS_M)
+    print(format_campaign(summary, str(args.file)), file=out)
+    if output is not None:
+        try:
+            output.mkdir(parents=True, exist_ok=True)
+            (output / "runs.csv").write_text(
+                runs_csv(result, list(mission.targets), list(mission.phases)), encoding="utf-8")
+            (output / "summary.json").write_text(
+                json.dumps(_finite(summary), indent=2) + "\n", encoding="utf-8")
+        except OSError as exc:
+            print(f"alligatr-fsm simulate: --out {args.out}: {exc.strerror or exc}", file=err)
+            return EXIT_USAGE
+        print(f"results: {output / 'runs.csv'}, {output / 'summary.json'}", file=out)
+    return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
+
+
+def _check(args: argparse.Namespace) -> str:
+    if not 1 <= args.runs <= MAX_RUNS:
+        return f"--runs {args.runs}: expected 1 to {MAX_RUNS:,}"
+    if args.workers is not None and not 1 <= args.workers <= 512:
+        return f"--workers {args.workers}: expected 1 to 512"
+    for flag, value in (("--detection-failure", args.detection_failure),
+                        ("--false-positive", args.false_positive)):
+        if not (math.isfinite(value) and 0.0 <= value <= 1.0):
+            return f"{flag} {value!r}: expected a probability from 0 to 1"
+    if not -(2**62) <= args.seed <= 2**62:
+        return f"--seed {args.seed}: too large"
+    return ""
+
+
+class _Bar:
+    """A progress bar on a terminal (tqdm), nothing elsewhere; counts successes as it goes."""
+
+    def __init__(self, total: int, stream: TextIO, quiet: bool) -> None:
+        self.done = self.wins = 0
+        self._bar: Any = None
+        if not quiet and stream.isatty():
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, file=stream, unit="run", dynamic_ncols=True,
+                             smoothing=0.1)
+
+    def update(self, outcome: Any) -> None:
+        self.done += 1
+        self.wins += bool(outcome.success)
+        if self._bar is not None:
+            self._bar.set_postfix_str(f"{self.wins}/{self.done} succeeded", refresh=False)
+            self._bar.update(1)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _progress(total: int, stream: TextIO, *, quiet: bool) -> _Bar:
+    return _Bar(total, stream, quiet)
+
+
+def format_campaign(s: dict[str, Any], mission: str) -> str:
+    """The summary a person reads."""
+    lines = []
+    rate, (low, high) = s["success"]["rate"], s["success"]["ci95"]
+    head = (f"campaign of {mission}: {s['runs']} runs (seeds {s['seed']} to "
+            f"{s['seed'] + s['planned'] - 1}), {s['workers']} workers, {s['wall_s']:.1f} s")
+    if s["interrupted"]:
+        head += f"; INTERRUPTED after {s['runs']} of {s['planned']}"
+    lines.append(head)
+    params = ", ".join(f"{k} {v:g}" for k, v in s["params"].items())
+    lines.append(f"  parameters: {params}")
+    lines.append(f"  success: {s['success']['count']} of {s['runs']} = {100 * rate:.1f}% "
+                 f"(95% interval {100 * low:.1f}% to {100 * high:.1f}%); completed with "
+                 f"their data: {s['completed']}")
+    t = s["mission_time_s"]
+    if t["runs"]:
+        lines.append(f"  mission time: mean {t['mean']:.1f} s, p10 {t['p10']:.1f}, p50 "
+                     f"{t['p50']:.1f}, p90 {t['p90']:.1f}, from {t['min']:.1f} to "
+                     f"{t['max']:.1f} s")
+    if s["phase_s"]:
+        lines.append("  time per phase (mean): " + ", ".join(
+            f"{p} {sec:.1f} s" for p, sec in s["phase_s"].items()))
+    lines.append("  accuracy against the truth   2DRMS   required  within  predicted  "
+                 "truth inside prediction")
+    for kind, a in s["accuracy"].items():
+        if not a["estimates"]:
+            lines.append(f"    {kind:<8} no estimates")
+            continue
+        verdict = "meets" if a["meets"] else "MISSES"
+        lines.append(
+            f"    {kind:<8} {a['estimates']:4d} estimates  {a['two_drms_m']:6.2f} m  "
+            f"{a['required_m']:4g} m {verdict:<6} {100 * a['within_requirement']:5.1f}%  "
+            f"{a['mean_predicted_m']:6.2f} m   {100 * a['truth_within_predicted']:5.1f}%")
+    if s["failures"]:
+        lines.append("  failures:")
+        for reason, f in s["failures"].items():
+            seeds = ", ".join(map(str, f["seeds"][:8])) + (", ..." if f["count"] > 8 else "")
+            lines.append(f"    {f['count']:4d}  {reason} (seeds {seeds})")
+    else:
+        lines.append("  failures: none")
+    return "\n".join(lines)
+
+
+def _finite(value: Any) -> Any:
+    """JSON has no NaN: ``null`` in its place."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    return value
