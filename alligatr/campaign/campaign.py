@@ -26,7 +26,8 @@ if TYPE_CHECKING:
     from alligatr.mission.model import Mission
     from alligatr.run.options import RunOptions
 
-__all__ = ["PARAMETERS", "CampaignResult", "Parameter", "fly_campaign", "run_options"]
+__all__ = ["PARAMETERS", "CampaignResult", "Parameter", "check_param", "fly_campaign",
+           "fly_sweep", "mission_for", "run_options"]
 
 
 @dataclass(frozen=True)
@@ -35,9 +36,11 @@ class Parameter:
 
     Attributes:
         name: As the command line writes it (``detection-failure``).
-        option: The :class:`~alligatr.run.RunOptions` field it sets.
+        option: The :class:`~alligatr.run.RunOptions` field it sets, or "" for one that
+            changes the mission (:func:`mission_for`).
         low, high: Its range.
         meaning: One line.
+        switch: 0 (off) or 1 (on, as the mission has it) only.
     """
 
     name: str
@@ -45,6 +48,7 @@ class Parameter:
     low: float
     high: float
     meaning: str
+    switch: bool = False
 
 
 #: The simulation's parameters, by name.
@@ -53,15 +57,59 @@ PARAMETERS: Mapping[str, Parameter] = {p.name: p for p in (
               "the probability a camera misses a vehicle in view, per frame"),
     Parameter("false-positive", "false_positive", 0.0, 1.0,
               "the probability of a false detection, per frame"),
+    Parameter("fps", "", 0.5, 120.0, "every camera's frame rate, frames per second"),
+    Parameter("vote", "", 0.0, 1.0, "the phase vote (the seed's phase smoother): 1 as the "
+              "mission has it, 0 off (every proposal taken at once)", switch=True),
+    Parameter("smoother", "", 0.0, 1.0, "the computer-vision smoother: 1 the mission's "
+              "estimate window, 0 off (each frame's observations alone)", switch=True),
+    Parameter("smoothers", "", 0.0, 1.0, "both smoothers, the phase vote and the "
+              "computer-vision smoother, as the seed's Figure 26 compares them", switch=True),
 )}
+
+
+def check_param(name: str, value: float) -> str:
+    """What is wrong with ``name=value`` as a campaign's parameter, or ""."""
+    import math
+
+    p = PARAMETERS.get(name)
+    if p is None:
+        return f"unknown parameter {name!r}: the parameters are {', '.join(PARAMETERS)}"
+    if not math.isfinite(value) or not p.low <= value <= p.high:
+        return f"{name}={value!r}: expected {p.low:g} to {p.high:g} ({p.meaning})"
+    if p.switch and value not in (0.0, 1.0):
+        return f"{name}={value!r}: expected 0 (off) or 1 (on)"
+    return ""
 
 
 def run_options(seed: int, params: Mapping[str, Any]) -> RunOptions:
     """The options of one run, as ``alligatr-fsm run --seed SEED`` with them would fly it."""
     from alligatr.run import RunOptions
 
-    values = {PARAMETERS[name].option: value for name, value in params.items()}
+    values = {PARAMETERS[name].option: value for name, value in params.items()
+              if PARAMETERS[name].option}
     return RunOptions(seed=seed, **values)
+
+
+def mission_for(mission: Mission, params: Mapping[str, Any]) -> Mission:
+    """The mission as the parameters change it (the frame rate, the smoothers switched off).
+
+    A run flown with these is the run of a mission file written so: ``rate:`` on each
+    sensor, ``planner: {vote: {window: 1, majority: 1}}``, ``estimate_window: 1``.
+    """
+    from dataclasses import replace
+
+    planner = mission.planner
+    both = params.get("smoothers", 1.0)
+    if not params.get("vote", 1.0) or not both:
+        planner = replace(planner, vote_window=1, vote_majority=1)
+    if not params.get("smoother", 1.0) or not both:
+        planner = replace(planner, estimate_window=1)
+    changed = replace(mission, planner=planner) if planner is not mission.planner else mission
+    if "fps" in params:
+        sensors = {name: replace(s, rate_hz=float(params["fps"]))
+                   for name, s in mission.sensors.items()}
+        changed = replace(changed, sensors=sensors)
+    return changed
 
 
 @dataclass(frozen=True)
@@ -87,6 +135,9 @@ class CampaignResult:
     params: Mapping[str, Any] = field(default_factory=dict)
 
 
+#: A run to fly: (its index in the campaign, its seed, its parameters).
+_Task = tuple[int, int, Mapping[str, Any]]
+
 # -- the workers
 
 _MISSION: Mission | None = None
@@ -105,7 +156,7 @@ def _fly(index: int, seed: int, params: Mapping[str, Any]) -> Outcome:
     from alligatr.campaign.outcome import fly
 
     assert _MISSION is not None
-    return fly(_MISSION, index, seed, params)
+    return fly(mission_for(_MISSION, params), index, seed, params)
 
 
 # -- the campaign
@@ -128,21 +179,51 @@ def fly_campaign(mission_path: str | Path, runs: int, *, seed: int = 0, workers:
     Returns:
         The outcomes in the campaign's order (by seed), complete unless interrupted.
     """
-    params = dict(params or {})
-    for name in params:
-        if name not in PARAMETERS:
-            raise ValueError(f"unknown parameter {name!r}: the parameters are "
-                             + ", ".join(PARAMETERS))
-    tasks = [(i, seed + i) for i in range(runs)]
+    [result] = fly_sweep(mission_path, runs, [dict(params or {})], seed=seed,
+                         workers=workers, progress=progress)
+    return result
+
+
+def fly_sweep(mission_path: str | Path, runs: int, points: list[dict[str, Any]], *,
+              seed: int = 0, workers: int = 1,
+              progress: Callable[[Outcome], None] | None = None) -> list[CampaignResult]:
+    """A campaign at each of ``points`` (parameters), the same seeds at each, in one pool.
+
+    Every point flies seeds ``seed`` to ``seed + runs - 1``, so the points differ only by
+    their parameters (common random numbers: a difference between points is theirs, not the
+    seeds'). The runs of all points share the workers.
+
+    Raises:
+        ValueError: A parameter is unknown or out of its range.
+    """
+    for params in points:
+        for name, value in params.items():
+            problem = check_param(name, float(value))
+            if problem:
+                raise ValueError(problem)
+    tasks: list[_Task] = [(p * runs + i, seed + i, params) for p, params in enumerate(points)
+                          for i in range(runs)]
     done: dict[int, Outcome] = {}
     start = time.perf_counter()
     interrupted = False
     try:
-        _fly_all(str(mission_path), tasks, workers, params, done, progress)
+        _fly_all(str(mission_path), tasks, workers, done, progress)
     except KeyboardInterrupt:
         interrupted = True
-    return CampaignResult(tuple(done[i] for i in sorted(done)), runs, interrupted,
-                          time.perf_counter() - start, workers, seed, params)
+    wall = time.perf_counter() - start
+    out = []
+    for p, params in enumerate(points):
+        mine = [_renumbered(done[k], k - p * runs) for k in sorted(done)
+                if p * runs <= k < (p + 1) * runs]
+        out.append(CampaignResult(tuple(mine), runs, interrupted, wall, workers, seed,
+                                  dict(params)))
+    return out
+
+
+def _renumbered(outcome: Outcome, index: int) -> Outcome:
+    from dataclasses import replace
+
+    return outcome if outcome.index == index else replace(outcome, index=index)
 
 
 def _pool(path: str, workers: int) -> concurrent.futures.ProcessPoolExecutor:
@@ -152,20 +233,19 @@ def _pool(path: str, workers: int) -> concurrent.futures.ProcessPoolExecutor:
         initializer=_start_worker, initargs=(path,))
 
 
-def _fly_all(path: str, tasks: list[tuple[int, int]], workers: int,
-             params: Mapping[str, Any], done: dict[int, Outcome],
+def _fly_all(path: str, tasks: list[_Task], workers: int, done: dict[int, Outcome],
              progress: Callable[[Outcome], None] | None) -> None:
     """Fly ``tasks`` with a window of a few runs per worker in flight, into ``done``."""
     pending = list(reversed(tasks))
-    suspects: list[tuple[int, int]] = []  # runs in flight when a worker died
+    suspects: list[_Task] = []  # runs in flight when a worker died
     window = max(1, workers) * 4
     pool = _pool(path, workers)
     try:
-        flying: dict[concurrent.futures.Future[Outcome], tuple[int, int]] = {}
+        flying: dict[concurrent.futures.Future[Outcome], _Task] = {}
         while pending or flying:
             while pending and len(flying) < window:
                 task = pending.pop()
-                flying[pool.submit(_fly, task[0], task[1], params)] = task
+                flying[pool.submit(_fly, *task)] = task
             finished, _ = concurrent.futures.wait(
                 flying, return_when=concurrent.futures.FIRST_COMPLETED)
             broken = False
@@ -184,7 +264,7 @@ def _fly_all(path: str, tasks: list[tuple[int, int]], workers: int,
                 suspects.extend(flying.values())
                 flying.clear()
                 pool.shutdown(wait=True, cancel_futures=True)
-                _fly_suspects(path, suspects, params, done, progress)
+                _fly_suspects(path, suspects, done, progress)
                 suspects = []
                 pool = _pool(path, workers)
     except KeyboardInterrupt:
@@ -193,10 +273,10 @@ def _fly_all(path: str, tasks: list[tuple[int, int]], workers: int,
     pool.shutdown(wait=True)
 
 
-def _fly_suspects(path: str, suspects: Iterable[tuple[int, int]], params: Mapping[str, Any],
-                  done: dict[int, Outcome], progress: Callable[[Outcome], None] | None) -> None:
+def _fly_suspects(path: str, suspects: Iterable[_Task], done: dict[int, Outcome],
+                  progress: Callable[[Outcome], None] | None) -> None:
     """Each run alone in a new worker: the one whose worker dies again is the crash."""
-    for index, seed in sorted(suspects):
+    for index, seed, params in sorted(suspects, key=lambda t: t[0]):
         pool = _pool(path, 1)
         try:
             outcome = pool.submit(_fly, index, seed, params).result()

@@ -206,8 +206,19 @@ def build_parser() -> argparse.ArgumentParser:
                     help="probability a camera misses a vehicle in view, per frame")
     sm.add_argument("--false-positive", type=float, default=0.0, metavar="Q",
                     help="probability of a false detection, per frame")
+    sm.add_argument("--fps", type=float, default=None, metavar="F",
+                    help="every camera's frame rate (default: the mission's)")
+    sm.add_argument("--no-vote", action="store_true",
+                    help="switch the phase vote off (every proposal taken at once)")
+    sm.add_argument("--no-smoother", action="store_true",
+                    help="switch the computer-vision smoother off (an estimate window of 1)")
+    sm.add_argument("--sweep", action="append", default=[], metavar="NAME=START:STOP:STEP",
+                    help="fly the campaign at each value (or NAME=V1,V2,...), one or two "
+                    "parameters: detection-failure, false-positive, fps, vote (0 or 1), "
+                    "smoother (0 or 1); a table, and with --out a plot")
     sm.add_argument("--out", metavar="DIR",
-                    help="write runs.csv (a row per run) and summary.json there")
+                    help="write runs.csv (a row per run) and summary.json there; with "
+                    "--sweep also sweep.csv, sweep.json and sweep.png")
     sm.add_argument("--quiet", action="store_true", help="no progress bar")
 
     rr = sub.add_parser(

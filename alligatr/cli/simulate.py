@@ -54,8 +54,16 @@ def simulate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         print(f"{checked.file}: invalid: {e} error{'s' * (e != 1)}; nothing flown", file=err)
         return EXIT_INVALID
     workers = args.workers or default_workers()
-    params = {"detection-failure": args.detection_failure,
-              "false-positive": args.false_positive}
+    params: dict[str, float] = {"detection-failure": args.detection_failure,
+                                "false-positive": args.false_positive}
+    if args.fps is not None:
+        params["fps"] = args.fps
+    if args.no_vote:
+        params["vote"] = 0.0
+    if args.no_smoother:
+        params["smoother"] = 0.0
+    if args.sweep:
+        return _sweep(args, mission, params, workers, output, out, err)
     bar = _progress(args.runs, err, quiet=args.quiet)
     result = fly_campaign(args.file, args.runs, seed=args.seed, workers=workers,
                           params=params, progress=bar.update)
@@ -76,6 +84,82 @@ def simulate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
 
 
+def _sweep(args: argparse.Namespace, mission: Any, params: dict[str, float], workers: int,
+           output: Path | None, out: TextIO, err: TextIO) -> int:
+    """``--sweep``: a campaign at every point; the table, and with ``--out`` the files."""
+    import csv
+    import io
+
+    from alligatr.campaign.campaign import fly_sweep
+    from alligatr.campaign.summary import runs_csv, summarize
+    from alligatr.campaign.sweep import grid, parse_sweep, plot_sweep, sweep_rows
+    from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M
+
+    try:
+        sweeps = [parse_sweep(text) for text in args.sweep]
+        names = [name for name, _ in sweeps]
+        if len(set(names)) != len(names):
+            raise ValueError(f"{names[0]} is swept twice: sweep two different parameters")
+        fixed = {k: v for k, v in params.items() if k not in names}
+        points = grid(sweeps, fixed)
+    except ValueError as exc:
+        return usage("simulate", f"--sweep {exc}", err)
+    bar = _progress(args.runs * len(points), err, quiet=args.quiet)
+    results = fly_sweep(args.file, args.runs, points, seed=args.seed, workers=workers,
+                        progress=bar.update)
+    bar.close()
+    summaries = [summarize(r, REQUIRED_TWO_DRMS_M) for r in results]
+    rows = sweep_rows(names, summaries)
+    interrupted = any(r.interrupted for r in results)
+    print(f"sweep of {args.file}: {' x '.join(names)}, {len(points)} points of {args.runs} "
+          f"runs (seeds {args.seed} to {args.seed + args.runs - 1} at each), "
+          f"{results[0].wall_s:.1f} s" + ("; INTERRUPTED" if interrupted else ""), file=out)
+    print(_table(names, rows), file=out)
+    if output is None:
+        print("  (--out DIR writes the table, the plot and every run)", file=out)
+        return EXIT_INTERRUPTED if interrupted else EXIT_OK
+    try:
+        output.mkdir(parents=True, exist_ok=True)
+        text = io.StringIO()
+        writer = csv.DictWriter(text, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+        (output / "sweep.csv").write_text(text.getvalue(), encoding="utf-8")
+        (output / "sweep.json").write_text(json.dumps(_finite(summaries), indent=2) + "\n",
+                                           encoding="utf-8")
+        with (output / "runs.csv").open("w", encoding="utf-8") as f:
+            for i, r in enumerate(results):
+                body = runs_csv(r, list(mission.targets), list(mission.phases))
+                f.write(body if i == 0 else body.split("\n", 1)[1])
+        title = (f"{mission.name}: {args.runs} runs a point, seeds {args.seed} to "
+                 f"{args.seed + args.runs - 1}")
+        plot_sweep(names, rows, output / "sweep.png", title, REQUIRED_TWO_DRMS_M)
+    except OSError as exc:
+        print(f"alligatr-fsm simulate: --out {args.out}: {exc.strerror or exc}", file=err)
+        return EXIT_USAGE
+    print(f"results: {output / 'sweep.csv'}, {output / 'sweep.png'}, {output / 'runs.csv'}",
+          file=out)
+    return EXIT_INTERRUPTED if interrupted else EXIT_OK
+
+
+def _table(names: list[str], rows: list[dict[str, Any]]) -> str:
+    head = "".join(f"{n:>18}" for n in names) + "   success (95% interval)      2DRMS coarse" \
+        "    fine   joint  most common failure"
+    lines = [head]
+    for r in rows:
+        cells = "".join(f"{r[n]:>18g}" for n in names)
+        rate = f"{100 * r['success']:5.1f}% ({100 * r['ci95_low']:5.1f} to " \
+            f"{100 * r['ci95_high']:5.1f})"
+        acc = "  ".join(f"{r[f'{k}_2drms_m']:6.2f}" if _is_number(r[f"{k}_2drms_m"])
+                        else "     -" for k in ("coarse", "fine", "joint"))
+        lines.append(f"{cells}   {rate:<26} {acc}  {r['top_failure']}")
+    return "\n".join(lines)
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, float) and math.isfinite(value)
+
+
 def _check(args: argparse.Namespace) -> str:
     if not 1 <= args.runs <= MAX_RUNS:
         return f"--runs {args.runs}: expected 1 to {MAX_RUNS:,}"
@@ -87,6 +171,10 @@ def _check(args: argparse.Namespace) -> str:
             return f"{flag} {value!r}: expected a probability from 0 to 1"
     if not -(2**62) <= args.seed <= 2**62:
         return f"--seed {args.seed}: too large"
+    if args.fps is not None and not (math.isfinite(args.fps) and 0.5 <= args.fps <= 120):
+        return f"--fps {args.fps!r}: expected 0.5 to 120 frames per second"
+    if len(args.sweep) > 2:
+        return "--sweep: one or two parameters at a time"
     return ""
 
 

@@ -184,3 +184,71 @@ def test_the_summary_computes_2drms_over_the_campaign_and_counts_failures():
     assert s["phase_s"] == {"search": 100.0, "coarse": 200.0}
     csv_text = runs_csv(CampaignResult(outcomes, 3, False, 1.0, 2, 0), ["a"], ["search"])
     assert csv_text.splitlines()[1].startswith("0,0,1,1,success,300.0,310.0")
+
+
+@pytest.mark.parametrize(("text", "name", "values"), [
+    ("detection-failure=0:0.9:0.1", "detection-failure",
+     [0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9]),
+    ("fps=5,10,30", "fps", [5.0, 10.0, 30.0]),
+    ("vote=0,1", "vote", [0.0, 1.0]),
+    ("false-positive=0.05:0.05:1", "false-positive", [0.05]),
+])
+def test_a_sweep_is_read_as_a_person_writes_it(text, name, values):
+    from alligatr.campaign.sweep import parse_sweep
+
+    assert parse_sweep(text) == (name, values)
+
+
+@pytest.mark.parametrize(("text", "words"), [
+    ("detection-failure", "expected NAME=START:STOP:STEP"),
+    ("speed=1:2:1", "unknown parameter 'speed'"),
+    ("detection-failure=0:2:0.5", "expected 0 to 1"),
+    ("detection-failure=0.5:0:0.1", "STOP >= START"),
+    ("detection-failure=0:1:0", "STEP > 0"),
+    ("vote=0,0.5", "expected 0 (off) or 1 (on)"),
+    ("fps=a,b", "NAME=V1,V2"),
+    ("detection-failure=0:1:0.0001", "a sweep has 400 at most"),
+])
+def test_a_bad_sweep_says_what_is_wrong(text, words, capsys):
+    assert main(["simulate", str(MISSION_PATH), "--runs", "2", "--sweep", text]) == 2
+    assert words in capsys.readouterr().err
+
+
+def test_three_sweeps_are_refused(capsys):
+    assert main(["simulate", str(MISSION_PATH), "--runs", "2", "--sweep", "vote=0,1",
+                 "--sweep", "smoother=0,1", "--sweep", "fps=5,10"]) == 2
+    assert "one or two parameters" in capsys.readouterr().err
+
+
+def test_the_parameters_change_the_mission_as_a_mission_file_would():
+    from alligatr.campaign.campaign import mission_for
+
+    assert mission_for(MISSION, {}) is MISSION
+    off = mission_for(MISSION, {"smoothers": 0.0, "fps": 10.0})
+    assert (off.planner.vote_window, off.planner.vote_majority) == (1, 1)
+    assert off.planner.estimate_window == 1
+    assert {s.rate_hz for s in off.sensors.values()} == {10.0}
+    vote_only = mission_for(MISSION, {"vote": 0.0})
+    assert vote_only.planner.estimate_window == MISSION.planner.estimate_window
+    assert vote_only.planner.vote_window == 1
+
+
+def test_a_sweep_flies_every_point_on_the_same_seeds_and_plots_it(tmp_path, capsys):
+    code = main(["simulate", str(MISSION_PATH), "--runs", "2", "--seed", "3", "--workers", "2",
+                 "--sweep", "detection-failure=0,0.6", "--sweep", "smoothers=0,1",
+                 "--out", str(tmp_path)])
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "detection-failure x smoothers, 4 points of 2 runs" in out
+    header, *rows = (tmp_path / "sweep.csv").read_text().splitlines()
+    assert header.startswith("detection-failure,smoothers,runs,success,ci95_low")
+    assert [r.split(",")[:2] for r in rows] == [["0.0", "0.0"], ["0.0", "1.0"],
+                                                ["0.6", "0.0"], ["0.6", "1.0"]]
+    runs = (tmp_path / "runs.csv").read_text().splitlines()
+    assert len(runs) == 1 + 4 * 2
+    assert [r.split(",")[1] for r in runs[1:]] == ["3", "4"] * 4
+    png = (tmp_path / "sweep.png").read_bytes()
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(png) > 20_000
+    points = json.loads((tmp_path / "sweep.json").read_text())
+    assert [p["params"]["smoothers"] for p in points] == [0.0, 1.0, 0.0, 1.0]
