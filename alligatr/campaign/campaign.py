@@ -164,7 +164,8 @@ def _fly(index: int, seed: int, params: Mapping[str, Any]) -> Outcome:
 
 def fly_campaign(mission_path: str | Path, runs: int, *, seed: int = 0, workers: int = 1,
                  params: Mapping[str, Any] | None = None,
-                 progress: Callable[[Outcome], None] | None = None) -> CampaignResult:
+                 progress: Callable[[Outcome], None] | None = None,
+                 executor: str = "processes") -> CampaignResult:
     """Fly ``runs`` runs of the mission at ``mission_path``, seeds ``seed`` to ``seed + runs - 1``.
 
     Args:
@@ -175,18 +176,21 @@ def fly_campaign(mission_path: str | Path, runs: int, *, seed: int = 0, workers:
             that a crash cannot take the campaign with it).
         params: The simulation's parameters, by :data:`PARAMETERS`' names, in SI.
         progress: Told of each run as it comes back (in the order they finish).
+        executor: ``processes`` (worker processes on this machine) or ``dask://HOST:PORT``
+            (the workers of a Dask distributed scheduler; ``workers`` is then ignored).
 
     Returns:
         The outcomes in the campaign's order (by seed), complete unless interrupted.
     """
     [result] = fly_sweep(mission_path, runs, [dict(params or {})], seed=seed,
-                         workers=workers, progress=progress)
+                         workers=workers, progress=progress, executor=executor)
     return result
 
 
 def fly_sweep(mission_path: str | Path, runs: int, points: list[dict[str, Any]], *,
               seed: int = 0, workers: int = 1,
-              progress: Callable[[Outcome], None] | None = None) -> list[CampaignResult]:
+              progress: Callable[[Outcome], None] | None = None,
+              executor: str = "processes") -> list[CampaignResult]:
     """A campaign at each of ``points`` (parameters), the same seeds at each, in one pool.
 
     Every point flies seeds ``seed`` to ``seed + runs - 1``, so the points differ only by
@@ -194,8 +198,12 @@ def fly_sweep(mission_path: str | Path, runs: int, points: list[dict[str, Any]],
     seeds'). The runs of all points share the workers.
 
     Raises:
-        ValueError: A parameter is unknown or out of its range.
+        ValueError: A parameter is unknown or out of its range, or the executor is neither
+            ``processes`` nor ``dask://HOST:PORT``.
+        CampaignError: The Dask scheduler cannot be reached, or Dask is not installed.
     """
+    if executor != "processes" and not executor.startswith("dask://"):
+        raise ValueError(f"executor {executor!r}: expected processes or dask://HOST:PORT")
     for params in points:
         for name, value in params.items():
             problem = check_param(name, float(value))
@@ -207,7 +215,13 @@ def fly_sweep(mission_path: str | Path, runs: int, points: list[dict[str, Any]],
     start = time.perf_counter()
     interrupted = False
     try:
-        _fly_all(str(mission_path), tasks, workers, done, progress)
+        if executor.startswith("dask://"):
+            from alligatr.campaign.dask import fly_on_dask
+
+            workers = fly_on_dask(executor.removeprefix("dask://"), Path(mission_path), tasks,
+                                  done, progress)
+        else:
+            _fly_all(str(mission_path), tasks, workers, done, progress)
     except KeyboardInterrupt:
         interrupted = True
     wall = time.perf_counter() - start

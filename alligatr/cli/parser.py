@@ -202,6 +202,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the first run's seed (default 0): run i flies seed S+i")
     sm.add_argument("--workers", type=int, default=None, metavar="K",
                     help="worker processes (default: one per core)")
+    sm.add_argument("--executor", default="processes", metavar="processes|dask://HOST:PORT",
+                    help="where the runs fly: worker processes here (default), or the workers "
+                    "of a Dask distributed scheduler (pip install 'alligatr[dask]')")
     sm.add_argument("--detection-failure", type=float, default=0.0, metavar="P",
                     help="probability a camera misses a vehicle in view, per frame")
     sm.add_argument("--false-positive", type=float, default=0.0, metavar="Q",

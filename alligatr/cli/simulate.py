@@ -18,6 +18,7 @@ import math
 from pathlib import Path
 from typing import Any, TextIO
 
+from alligatr.campaign.dask import CampaignError
 from alligatr.cli.output import (
     EXIT_INTERRUPTED,
     EXIT_INVALID,
@@ -65,8 +66,13 @@ def simulate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     if args.sweep:
         return _sweep(args, mission, params, workers, output, out, err)
     bar = _progress(args.runs, err, quiet=args.quiet)
-    result = fly_campaign(args.file, args.runs, seed=args.seed, workers=workers,
-                          params=params, progress=bar.update)
+    try:
+        result = fly_campaign(args.file, args.runs, seed=args.seed, workers=workers,
+                              params=params, progress=bar.update, executor=args.executor)
+    except CampaignError as exc:
+        bar.close()
+        print(f"alligatr-fsm simulate: --executor {args.executor}: {exc}", file=err)
+        return EXIT_USAGE
     bar.close()
     summary = summarize(result, REQUIRED_TWO_DRMS_M)
     print(format_campaign(summary, str(args.file)), file=out)
@@ -105,8 +111,13 @@ def _sweep(args: argparse.Namespace, mission: Any, params: dict[str, float], wor
     except ValueError as exc:
         return usage("simulate", f"--sweep {exc}", err)
     bar = _progress(args.runs * len(points), err, quiet=args.quiet)
-    results = fly_sweep(args.file, args.runs, points, seed=args.seed, workers=workers,
-                        progress=bar.update)
+    try:
+        results = fly_sweep(args.file, args.runs, points, seed=args.seed, workers=workers,
+                            progress=bar.update, executor=args.executor)
+    except CampaignError as exc:
+        bar.close()
+        print(f"alligatr-fsm simulate: --executor {args.executor}: {exc}", file=err)
+        return EXIT_USAGE
     bar.close()
     summaries = [summarize(r, REQUIRED_TWO_DRMS_M) for r in results]
     rows = sweep_rows(names, summaries)
@@ -175,6 +186,10 @@ def _check(args: argparse.Namespace) -> str:
         return f"--fps {args.fps!r}: expected 0.5 to 120 frames per second"
     if len(args.sweep) > 2:
         return "--sweep: one or two parameters at a time"
+    if args.executor != "processes" and not (args.executor.startswith("dask://")
+                                             and len(args.executor) > len("dask://")):
+        return (f"--executor {args.executor!r}: expected processes or dask://HOST:PORT (a "
+                "Dask scheduler's address)")
     return ""
 
 

@@ -252,3 +252,49 @@ def test_a_sweep_flies_every_point_on_the_same_seeds_and_plots_it(tmp_path, caps
     assert len(png) > 20_000
     points = json.loads((tmp_path / "sweep.json").read_text())
     assert [p["params"]["smoothers"] for p in points] == [0.0, 1.0, 0.0, 1.0]
+
+
+@pytest.fixture(scope="module")
+def dask_scheduler():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=40) as cluster:
+        yield cluster.scheduler_address
+
+
+def test_the_dask_executor_flies_the_same_runs_as_local_processes(dask_scheduler):
+    address = dask_scheduler.removeprefix("tcp://")
+    on_dask = fly_campaign(MISSION_PATH, 3, seed=7, executor=f"dask://{address}",
+                           params={"detection-failure": 0.3})
+    here = fly_campaign(MISSION_PATH, 3, seed=7, workers=2, params={"detection-failure": 0.3})
+    assert on_dask.workers == 2
+
+    def same(o: Outcome) -> tuple:
+        return (o.index, o.seed, o.success, o.completed, o.reason, o.detail, o.mission_time_s,
+                o.duration_s, o.phase_s, o.error_m, o.predicted_m)
+
+    assert [same(o) for o in on_dask.outcomes] == [same(o) for o in here.outcomes]
+
+
+def test_simulate_on_dask_from_the_command_line(dask_scheduler, capsys):
+    assert main(["simulate", str(MISSION_PATH), "--runs", "2", "--executor",
+                 f"dask://{dask_scheduler.removeprefix('tcp://')}"]) == 0
+    assert "2 runs (seeds 0 to 1), 2 workers" in capsys.readouterr().out
+
+
+def test_an_unreachable_scheduler_is_one_line(capsys):
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    assert main(["simulate", str(MISSION_PATH), "--runs", "2", "--executor",
+                 f"dask://127.0.0.1:{port}"]) == 2
+    err = capsys.readouterr().err
+    assert f"no Dask scheduler answers at 127.0.0.1:{port}" in err
+    assert "Traceback" not in err
+
+
+def test_a_bad_executor_is_a_usage_error(capsys):
+    assert main(["simulate", str(MISSION_PATH), "--runs", "2", "--executor", "spark"]) == 2
+    assert "expected processes or dask://HOST:PORT" in capsys.readouterr().err
