@@ -376,6 +376,7 @@ def _page(package: Package, mission: Mission, times: PhaseTimes,
     verdict = ("cut short: the file ends without the flight's end" if end is None else
                f"{'SUCCESS' if end.success else 'FAILED'}: {end.cause}")
     rows = []
+    misses: list[str] = []
     for target in package.targets:
         for kind, d in target.kinds.items():
             est = d.estimate
@@ -385,13 +386,19 @@ def _page(package: Package, mission: Mission, times: PhaseTimes,
                 continue
             off = None if d.found is None else d.found.error_m
             error = "-" if off is None else f"{off:.2f} m"
-            over = "" if d.meets else ' class="over"'
+            off_truth = off is not None and off > d.required_two_drms_m
+            if off_truth:
+                misses.append(f"{target.name} {kind}: {off:.2f} m from the truth, required "
+                              f"{d.required_two_drms_m:g} m")
+            over = "" if d.meets and not off_truth else ' class="over"'
             rows.append(
                 f"<tr{over}><td>{e(target.name)}</td><td>{kind}</td>"
                 f"<td>{est.x_m:.2f}, {est.y_m:.2f}</td><td>{est.two_drms_m:.2f} m</td>"
                 f"<td>{d.required_two_drms_m:g} m</td><td>{error}</td>"
                 f"<td>{len(d.collected)} ({', '.join(d.sensors)})</td>"
                 f"<td>{d.data_s:.1f} s</td></tr>")
+    if misses:  # in simulation, an estimate off the truth: the data does not localize it
+        verdict += "; OFF THE TRUTH: " + "; ".join(misses)
     total = sum(times.time_s.values()) or 1.0
     phases = "".join(f"<tr><td>{e(p)}</td><td>{times.time_s.get(p, 0.0):.1f} s</td>"
                      f"<td>{100 * times.time_s.get(p, 0.0) / total:.0f}%</td></tr>"

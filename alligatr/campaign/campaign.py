@@ -254,8 +254,8 @@ def _fly_all(path: str, tasks: list[_Task], workers: int, done: dict[int, Outcom
     suspects: list[_Task] = []  # runs in flight when a worker died
     window = max(1, workers) * 4
     pool = _pool(path, workers)
+    flying: dict[concurrent.futures.Future[Outcome], _Task] = {}
     try:
-        flying: dict[concurrent.futures.Future[Outcome], _Task] = {}
         while pending or flying:
             while pending and len(flying) < window:
                 task = pending.pop()
@@ -282,7 +282,11 @@ def _fly_all(path: str, tasks: list[_Task], workers: int, done: dict[int, Outcom
                 suspects = []
                 pool = _pool(path, workers)
     except KeyboardInterrupt:
+        # the runs not started are dropped; those in flight finish, and are kept
         pool.shutdown(wait=True, cancel_futures=True)
+        for future, task in flying.items():
+            if future.done() and not future.cancelled() and future.exception() is None:
+                done[task[0]] = future.result()
         raise
     pool.shutdown(wait=True)
 

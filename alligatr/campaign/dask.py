@@ -10,6 +10,7 @@ is recorded as crashed. Needs ``pip install 'alligatr[dask]'``.
 from __future__ import annotations
 
 import hashlib
+import uuid
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
@@ -69,8 +70,9 @@ def fly_on_dask(address: str, mission_path: Path, tasks: list[tuple[int, int, An
         raise CampaignError(f"no Dask scheduler answers at {address}: {exc}") from None
     try:
         workers = max(1, len(client.scheduler_info().get("workers", {})))
+        campaign = uuid.uuid4().hex  # keys of its own: another campaign's are not its runs
         futures = {client.submit(_fly_text, text, str(mission_path), index, seed, params,
-                                 pure=False, key=f"alligatr-run-{index}-{seed}"):
+                                 pure=False, key=f"alligatr-{campaign}-{index}-{seed}"):
                    (index, seed, params) for index, seed, params in tasks}
         try:
             for future in as_completed(futures):
@@ -80,6 +82,10 @@ def fly_on_dask(address: str, mission_path: Path, tasks: list[tuple[int, int, An
                 except (KilledWorker, FutureCancelledError) as exc:
                     outcome = Outcome(index, seed, False, False, "crashed",
                                       f"the Dask worker flying it died ({type(exc).__name__})",
+                                      None, float("nan"), params=dict(params))
+                except Exception as exc:  # (a worker without alligatr, ...): this run's, alone
+                    outcome = Outcome(index, seed, False, False, "crashed",
+                                      f"on the Dask worker: {type(exc).__name__}: {exc}",
                                       None, float("nan"), params=dict(params))
                 done[index] = outcome
                 if progress is not None:

@@ -40,7 +40,8 @@ def wilson(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
     denominator = 1 + z * z / n
     centre = (p + z * z / (2 * n)) / denominator
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denominator
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # (rounding can put a bound a hair past p itself, at p = 0 or 1: the interval holds p)
+    return (max(0.0, min(centre - half, p)), min(1.0, max(centre + half, p)))
 
 
 def _quantile(values: Sequence[float], q: float) -> float:

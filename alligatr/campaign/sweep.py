@@ -37,11 +37,14 @@ def parse_sweep(text: str) -> tuple[str, list[float]]:
     try:
         if ":" in spec:
             start, stop, step = (float(x) for x in spec.split(":"))
-            if not step > 0 or not math.isfinite(step) or stop < start:
+            if not (all(map(math.isfinite, (start, stop, step))) and step > 0
+                    and stop >= start):
                 raise ValueError
-            count = math.floor((stop - start) / step + 1e-9) + 1
-            if count > MAX_POINTS:
-                raise ValueError(f"{text!r}: {count} values; a sweep has {MAX_POINTS} at most")
+            steps = (stop - start) / step  # finite, but perhaps huge (a step of 1e-320)
+            if not steps < MAX_POINTS:
+                raise ValueError(f"{text!r}: more than {MAX_POINTS} values; a sweep has "
+                                 f"{MAX_POINTS} at most")
+            count = math.floor(steps + 1e-9) + 1
             values = [round(start + i * step, 12) for i in range(count)]
         else:
             values = [float(x) for x in spec.split(",")]
@@ -106,8 +109,8 @@ def plot_sweep(names: Sequence[str], rows: Sequence[dict[str, Any]], path: Path,
         dodge = (i - (len(series) - 1) / 2) * 0.012 * span  # series that agree stay visible
         xs = [p[x_name] + dodge for p in points]
         ys = [100 * p["success"] for p in points]
-        low = [100 * (p["success"] - p["ci95_low"]) for p in points]
-        high = [100 * (p["ci95_high"] - p["success"]) for p in points]
+        low = [max(0.0, 100 * (p["success"] - p["ci95_low"])) for p in points]
+        high = [max(0.0, 100 * (p["ci95_high"] - p["success"])) for p in points]
         label = None if key is None else f"{names[1]} {_switch(names[1], key)}"
         left.errorbar(xs, ys, yerr=[low, high], marker="o", capsize=3, label=label)
     left.set_xlabel(_axis(x_name))
@@ -119,6 +122,7 @@ def plot_sweep(names: Sequence[str], rows: Sequence[dict[str, Any]], path: Path,
         left.legend(fontsize=8)
     styles = ["-", "--", ":", "-."]
     colors = {"coarse": "#8c510a", "fine": "#762a83", "joint": "#01665e"}
+    plotted = False
     for i, (key, points) in enumerate(series.items()):
         points = sorted(points, key=lambda r: r[x_name])
         for kind, color in colors.items():
@@ -128,6 +132,7 @@ def plot_sweep(names: Sequence[str], rows: Sequence[dict[str, Any]], path: Path,
                 suffix = "" if key is None else f", {names[1]} {_switch(names[1], key)}"
                 right.plot(xs, ys, color=color, ls=styles[i % 4], marker=".",
                            label=f"{kind}{suffix}")
+                plotted = True
     for kind, color in colors.items():
         need = required_m.get(kind)
         if need is not None:
@@ -137,7 +142,11 @@ def plot_sweep(names: Sequence[str], rows: Sequence[dict[str, Any]], path: Path,
     right.set_ylabel("2DRMS of the errors against the truth (m)")
     right.set_title("localization (dotted: the requirements)")
     right.grid(True, color="#eee", which="both")
-    right.legend(fontsize=7)
+    if plotted:
+        right.legend(fontsize=7)
+    else:
+        right.text(0.5, 0.5, "no estimates at any point", ha="center",
+                   transform=right.transAxes)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path)

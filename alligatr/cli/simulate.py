@@ -6,8 +6,9 @@ its 95% interval, the mission time, the time per phase, each kind's 2DRMS agains
 and its requirement, and the failures counted with their seeds. ``--out DIR`` writes
 ``runs.csv`` and ``summary.json``.
 
-Exit 0 when every run was flown (whatever their verdicts), 1 when the mission is invalid,
-2 for a usage error, 130 when Ctrl-C stopped it (the partial summary printed first).
+Exit 0 when every run was flown (whatever their verdicts), 1 when a run crashed or the
+mission is invalid, 2 for a usage error, 130 when Ctrl-C stopped it (the partial summary
+printed first).
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ def simulate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
             print(f"alligatr-fsm simulate: --out {args.out}: {exc.strerror or exc}", file=err)
             return EXIT_USAGE
         print(f"results: {output / 'runs.csv'}, {output / 'summary.json'}", file=out)
-    return EXIT_INTERRUPTED if result.interrupted else EXIT_OK
+    return _exit(result.interrupted, [result])
 
 
 def _sweep(args: argparse.Namespace, mission: Any, params: dict[str, float], workers: int,
@@ -128,7 +129,7 @@ def _sweep(args: argparse.Namespace, mission: Any, params: dict[str, float], wor
     print(_table(names, rows), file=out)
     if output is None:
         print("  (--out DIR writes the table, the plot and every run)", file=out)
-        return EXIT_INTERRUPTED if interrupted else EXIT_OK
+        return _exit(interrupted, results)
     try:
         output.mkdir(parents=True, exist_ok=True)
         text = io.StringIO()
@@ -150,7 +151,15 @@ def _sweep(args: argparse.Namespace, mission: Any, params: dict[str, float], wor
         return EXIT_USAGE
     print(f"results: {output / 'sweep.csv'}, {output / 'sweep.png'}, {output / 'runs.csv'}",
           file=out)
-    return EXIT_INTERRUPTED if interrupted else EXIT_OK
+    return _exit(interrupted, results)
+
+
+def _exit(interrupted: bool, results: list[Any]) -> int:
+    """130 when interrupted; 1 when a run crashed (its seed is among the failures); else 0."""
+    if interrupted:
+        return EXIT_INTERRUPTED
+    crashed = any(o.crashed for r in results for o in r.outcomes)
+    return EXIT_INVALID if crashed else EXIT_OK
 
 
 def _table(names: list[str], rows: list[dict[str, Any]]) -> str:
@@ -199,6 +208,8 @@ class _Bar:
     def __init__(self, total: int, stream: TextIO, quiet: bool) -> None:
         self.done = self.wins = 0
         self._bar: Any = None
+        self._total, self._stream = total, stream
+        self._log = not quiet and not stream.isatty()  # a log: a line each tenth of the way
         if not quiet and stream.isatty():
             from tqdm import tqdm
 
@@ -211,6 +222,10 @@ class _Bar:
         if self._bar is not None:
             self._bar.set_postfix_str(f"{self.wins}/{self.done} succeeded", refresh=False)
             self._bar.update(1)
+        elif self._log and (self.done == 1 or self.done * 10 // self._total
+                            != (self.done - 1) * 10 // self._total):
+            print(f"simulate: {self.done} of {self._total} runs flown, {self.wins} "
+                  "succeeded", file=self._stream, flush=True)
 
     def close(self) -> None:
         if self._bar is not None:

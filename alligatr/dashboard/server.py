@@ -179,7 +179,8 @@ class DashboardServer:
         """
         self._thread = threading.Thread(target=self._main, name="dashboard", daemon=True)
         self._thread.start()
-        self._started.wait()
+        if not self._started.wait(30.0):
+            self._start_error = TimeoutError("the server did not start within 30 s")
         if self._start_error is not None:
             exc = self._start_error
             reason = getattr(exc, "strerror", None) or str(exc)
@@ -189,10 +190,13 @@ class DashboardServer:
         """Push the last frame (``flush``), close every client and stop the thread."""
         loop, stop = self._loop, self._stop
         if loop is not None and stop is not None and loop.is_running():
-            if flush and self.live:
-                with contextlib.suppress(RuntimeError):
-                    asyncio.run_coroutine_threadsafe(self._flush(), loop).result(5.0)
-            loop.call_soon_threadsafe(stop.set)
+            try:
+                if flush and self.live:  # a last frame it cannot make is not the run's end
+                    with contextlib.suppress(Exception):
+                        asyncio.run_coroutine_threadsafe(self._flush(), loop).result(5.0)
+            finally:
+                with contextlib.suppress(RuntimeError):  # (the loop closed meanwhile)
+                    loop.call_soon_threadsafe(stop.set)
         if self._thread is not None:
             self._thread.join(10.0)
 
@@ -203,7 +207,11 @@ class DashboardServer:
         self._loop = loop
         try:
             loop.run_until_complete(self._serve())
+        except Exception as exc:  # never a thread dying silently with start() waiting on it
+            if not self._started.is_set():
+                self._start_error = exc
         finally:
+            self._started.set()
             with contextlib.suppress(Exception):
                 loop.run_until_complete(loop.shutdown_asyncgens())
             loop.close()
@@ -212,7 +220,11 @@ class DashboardServer:
         from aiohttp import web
 
         self._stop = asyncio.Event()
-        app = web.Application(client_max_size=64 * 1024)
+        @web.middleware
+        async def only_here(request: Any, handler: Any) -> Any:
+            return await self._only_here(request, handler)
+
+        app = web.Application(client_max_size=64 * 1024, middlewares=[only_here])
         app.add_routes([
             web.get("/", self._page), web.get("/static/{name}", self._static),
             web.get("/api/layout", self._layout), web.get("/api/frame", self._frame),
@@ -226,7 +238,7 @@ class DashboardServer:
         site = web.TCPSite(runner, self.host, self.port)
         try:
             await site.start()
-        except OSError as exc:
+        except Exception as exc:  # in use, not this machine's, a name IDNA cannot encode
             self._start_error = exc
             await runner.cleanup()
             self._started.set()
@@ -283,6 +295,18 @@ class DashboardServer:
         self._take()
 
     # -- the routes
+
+    async def _only_here(self, request: Any, handler: Any) -> Any:
+        """Every request, first: on loopback, only a host name that is this machine's."""
+        from aiohttp import web
+
+        if self.token is None and not _local_name(request.host):
+            # served to this machine only: a name that is not this machine's is a web page's
+            # trick (DNS rebinding), not an operator
+            return web.json_response(
+                {"accepted": False, "outcome": f"the host {request.host!r} is not this "
+                 "machine: open the dashboard at the address the run printed"}, status=403)
+        return await handler(request)
 
     async def _page(self, request: Any) -> Any:
         return self._asset("index.html")
@@ -379,14 +403,10 @@ class DashboardServer:
         if origin is not None and urlsplit(origin).netloc != request.host:
             return refuse(web.HTTPForbidden, f"a page from {origin} may not command this "
                           "run: use the dashboard's own page")
-        if self.token is None and not _local_name(request.host):
-            # served to this machine only: a name that is not this machine's is a web page's
-            # trick (DNS rebinding), not an operator
-            return refuse(web.HTTPForbidden, f"the host {request.host!r} is not this machine: "
-                          "open the dashboard at the address the run printed")
         if self.token is not None:
             given = request.headers.get("Authorization", "")
-            if not hmac.compare_digest(given.encode(), f"Bearer {self.token}".encode()):
+            if not hmac.compare_digest(given.encode("utf-8", "surrogateescape"),
+                                       f"Bearer {self.token}".encode()):
                 return refuse(web.HTTPUnauthorized, "this dashboard is open to the network: "
                               "the controls need the token printed when the run started")
         if request.content_type != "application/json":

@@ -140,7 +140,8 @@ def serving(*extra: str) -> Iterator[Served]:
 @pytest.fixture
 def waiting() -> Iterator[Served]:
     """A run waiting for the operator's start, its dashboard on loopback."""
-    with serving("--wait-start", "--dashboard", "127.0.0.1:0") as served:
+    # ten times real time: a mission started here lasts long enough for what follows
+    with serving("--wait-start", "--speed", "10", "--dashboard", "127.0.0.1:0") as served:
         yield served
 
 
@@ -429,3 +430,66 @@ def test_twenty_clients_all_get_frames_and_the_mission_flies_to_the_end():
         assert "SUCCESS" in "".join(served.lines)
         assert most_clients[0] == 20
         assert min(counts) >= 10  # each followed the flight to its end
+
+
+def test_on_loopback_every_route_refuses_a_host_name_not_this_machines(waiting):
+    host, port = re.match(r"http://([^:]+):(\d+)/", waiting.url).groups()
+    for path in ("/", "/api/frame", "/api/layout", "/api/events"):
+        conn = http.client.HTTPConnection(host, int(port), timeout=20)
+        conn.request("GET", path, headers={"Host": "evil.example"})
+        response = conn.getresponse()
+        assert response.status == 403, path
+        assert "is not this machine" in response.read().decode()
+        conn.close()
+
+
+def test_an_authorization_header_that_is_not_text_is_refused_not_a_crash():
+    with serving("--wait-start", "--dashboard", "0.0.0.0:0") as served:
+        port = int(re.search(r":(\d+)/", served.url).group(1))
+        with socket.create_connection(("127.0.0.1", port), timeout=20) as s:
+            body = b'{"command": "hover"}'
+            s.sendall(b"POST /api/command HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: "
+                      b"application/json\r\nAuthorization: Bearer \xff\xfe\r\nContent-Length: "
+                      + str(len(body)).encode() + b"\r\nConnection: close\r\n\r\n" + body)
+            reply = b""
+            while chunk := s.recv(4096):
+                reply += chunk
+        assert reply.startswith(b"HTTP/1.1 401")
+        assert served.proc.poll() is None
+    assert "Traceback" not in served.stderr
+
+
+def test_a_host_name_it_cannot_listen_on_is_an_error_not_a_hang():
+    from alligatr.dashboard.board import Board, layout
+    from alligatr.dashboard.feed import LiveFeed
+    from alligatr.dashboard.server import DashboardError, DashboardServer
+
+    mission = load(MISSION)
+    server = DashboardServer(layout(mission), board=Board(mission), feed=LiveFeed(),
+                             host="a" * 70, port=0)
+    start = time.monotonic()
+    with pytest.raises(DashboardError, match="cannot listen on"):
+        server.start()
+    assert time.monotonic() - start < 25
+
+
+def test_stop_ends_the_server_even_when_its_last_frame_fails():
+    from alligatr.dashboard.board import Board, layout
+    from alligatr.dashboard.feed import LiveFeed
+    from alligatr.dashboard.server import DashboardServer
+
+    class Broken(Board):
+        def frame(self) -> dict:
+            raise KeyError("matrix")
+
+    mission = load(MISSION)
+    server = DashboardServer(layout(mission), board=Broken(mission), feed=LiveFeed(),
+                             host="127.0.0.1", port=0)
+    server.start()
+    port = server.port
+    server.stop()
+    assert server._thread is not None
+    assert not server._thread.is_alive()
+    with pytest.raises(ConnectionRefusedError), socket.create_connection(("127.0.0.1", port),
+                                                                        timeout=2):
+        pass

@@ -148,3 +148,13 @@ def test_a_missing_flight_is_exit_1(tmp_path, capsys):
 def test_an_output_that_is_a_directory_is_exit_2(flight, tmp_path, capsys):
     assert main(["report", str(flight), "-o", str(tmp_path)]) == 2
     assert "is a directory" in capsys.readouterr().err
+
+
+def test_a_report_says_when_an_estimate_is_off_the_truth(tmp_path):
+    path = tmp_path / "seed8.mcap"
+    Run(MISSION, RunOptions(seed=8), observers=[Recorder(path)]).run()
+    out = tmp_path / "r.html"
+    assert main(["report", str(path), "-o", str(out)]) == 0
+    page = out.read_text()
+    assert "OFF THE TRUTH: rgv_a joint: 3.59 m from the truth, required 1 m" in page
+    assert page.count('<tr class="over">') >= 1

@@ -12,7 +12,6 @@ import math
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -78,9 +77,12 @@ def test_ctrl_c_stops_the_campaign_with_its_partial_summary(tmp_path):
     proc = subprocess.Popen([*CLI, "simulate", str(MISSION_PATH), "--runs", "400",
                              "--workers", "2", "--out", str(tmp_path / "out")], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(8.0)  # the workers start and fly a few
+    assert proc.stderr is not None
+    first = proc.stderr.readline()  # the log's line at the first run back
+    assert first.startswith("simulate: 1 of 400 runs flown"), first
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    out, rest = proc.communicate(timeout=120)
+    err = first + rest
     assert proc.returncode == 130, err
     assert "INTERRUPTED after" in out
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
@@ -208,6 +210,8 @@ def test_a_sweep_is_read_as_a_person_writes_it(text, name, values):
     ("vote=0,0.5", "expected 0 (off) or 1 (on)"),
     ("fps=a,b", "NAME=V1,V2"),
     ("detection-failure=0:1:0.0001", "a sweep has 400 at most"),
+    ("detection-failure=-inf:0:0.1", "STOP >= START"),
+    ("detection-failure=0:1:1e-320", "a sweep has 400 at most"),
 ])
 def test_a_bad_sweep_says_what_is_wrong(text, words, capsys):
     assert main(["simulate", str(MISSION_PATH), "--runs", "2", "--sweep", text]) == 2
@@ -298,3 +302,33 @@ def test_an_unreachable_scheduler_is_one_line(capsys):
 def test_a_bad_executor_is_a_usage_error(capsys):
     assert main(["simulate", str(MISSION_PATH), "--runs", "2", "--executor", "spark"]) == 2
     assert "expected processes or dask://HOST:PORT" in capsys.readouterr().err
+
+
+def test_the_wilson_interval_always_holds_the_rate_itself():
+    assert wilson(0, 3)[0] == 0.0
+    assert wilson(10, 10)[1] == 1.0
+    for n in range(1, 60):
+        for k in range(n + 1):
+            low, high = wilson(k, n)
+            assert low <= k / n <= high
+
+
+def test_a_sweep_whose_points_all_fail_or_all_succeed_is_plotted(tmp_path):
+    from alligatr.campaign.sweep import plot_sweep
+
+    rows = [{"detection-failure": x, "runs": 3, "success": p, "ci95_low": wilson(k, 3)[0],
+             "ci95_high": wilson(k, 3)[1], "coarse_2drms_m": math.nan,
+             "fine_2drms_m": math.nan, "joint_2drms_m": math.nan, "top_failure": ""}
+            for x, p, k in ((0.0, 1.0, 3), (1.0, 0.0, 0))]
+    plot_sweep(["detection-failure"], rows, tmp_path / "s.png", "t", REQUIRED_TWO_DRMS_M)
+    assert (tmp_path / "s.png").stat().st_size > 10_000
+
+
+def test_campaigns_sharing_a_dask_cluster_get_their_own_runs(dask_scheduler):
+    address = f"dask://{dask_scheduler.removeprefix('tcp://')}"
+    clear = fly_campaign(MISSION_PATH, 2, seed=0, executor=address)
+    blind = fly_campaign(MISSION_PATH, 2, seed=0, executor=address,
+                         params={"detection-failure": 0.9})
+    assert [o.params for o in blind.outcomes] == [{"detection-failure": 0.9}] * 2
+    assert [o.mission_time_s for o in clear.outcomes] != \
+        [o.mission_time_s for o in blind.outcomes]
