@@ -151,13 +151,13 @@ def recording(seed: int, rounds: int, folder: Path) -> None:
     print(f"    per camera frame              {extra / frames * 1e6:8.1f} us")
     rest = extra - last.spent_s - last.close_s
     print(f"    in its callbacks              {last.spent_s / ticks * 1e6:8.0f} us per tick "
-          f"({last.spent_s / extra:.0%} of the cost: building the records' dicts)")
+          f"({last.spent_s / extra:.0%} of the cost: building and encoding the records)")
     print(f"    closing the file              {last.close_s * 1e3:8.0f} ms "
           f"({last.close_s / extra:.0%}: the writer thread drains its queue, writes the "
           "summary, fsyncs)")
     print(f"    the rest                      {rest / ticks * 1e6:8.0f} us per tick "
-          f"({rest / extra:.0%}: the writer thread's share of the interpreter as it encodes "
-          "and writes, and the hand-over of each record)")
+          f"({rest / extra:.0%}: the writer thread's share of the interpreter as it frames "
+          "and writes the chunks, and the hand-over of each record)")
     print(f"  file                            {size / simulated / 1e3:8.1f} kB per simulated s "
           f"({size / 1e6:.1f} MB, {last.stats.written / simulated:.0f} records/s)")
 

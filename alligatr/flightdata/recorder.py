@@ -1,12 +1,12 @@
 """The flight recorder: a run observer that keeps everything a flight does in its flight file.
 
 :class:`Recorder` turns each of the run's events into a record of :data:`~.format.CHANNELS`
-and hands it to a :class:`~.writer.FlightWriter`, which encodes and writes it on its own
+and hands it to a :class:`~.writer.FlightWriter`, which encodes it (orjson, the frozen
+dataclasses of sightings, observations and setpoints as they are) and writes it on its own
 thread, syncing to disk at least every 250 ms and at once after a safety event (a safety
-transition, a fault, an operator command, a vehicle's event). The run's thread only builds
-the records' dicts, whose frozen dataclasses (sightings, observations, setpoints) the
-writer's thread encodes as they are (orjson); a full queue drops (counted, and told in the
-file as a dropout record), it never waits: the recorder never holds the planner up.
+transition, a fault, an operator command, a vehicle's event). A full queue drops (counted,
+and told in the file as a dropout record), it never waits: the recorder never holds the
+planner up.
 
 A recording that fails (a full disk, a write error) is a fault told in flight, to the
 terminal and the ground stations, and the flight flies on; the run's result then says its

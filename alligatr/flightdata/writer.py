@@ -1,8 +1,8 @@
 """The flight file's writer: one MCAP file per flight, safe against a crash, never in the way.
 
-The run's thread hands each record to :meth:`FlightWriter.put`, which only numbers it and
-puts it on a bounded queue; one daemon thread encodes the records (JSON, on channels whose
-schemas are JSON Schemas) and writes them with the ``mcap`` package. The design follows
+The run's thread hands each record to :meth:`FlightWriter.put`, which numbers it, encodes it
+(JSON, on channels whose schemas are JSON Schemas) and puts it on a bounded queue; one daemon
+thread writes them with the ``mcap`` package. The design follows
 from two promises:
 
 - **The run is never held up.** ``put`` never blocks and never raises. When the disk falls
@@ -20,9 +20,10 @@ from two promises:
   channels are written outside any chunk when the file is opened, so a damaged first chunk
   does not make the rest undecodable.
 
-A record is encoded on the writer's thread, so ``put`` costs the run a queue's append (about
-1.5 us); a record that JSON cannot say (an object, a time that is not a number) is written
-as a dropout record in its place, with its number and the reason.
+A record is encoded at ``put`` (orjson: tens of microseconds for a tick's sightings), so its
+dicts are freed at once rather than kept alive in the queue for the garbage collector to
+walk; a record that JSON cannot say (an object, a time that is not a number) is written as a
+dropout record in its place, with its number and the reason.
 
 A closed file is an ordinary indexed MCAP (chunked, with CRCs), which Foxglove and the
 ``mcap`` readers open. Chunks are lz4: it takes half zstd's time on a flight's records (the
@@ -202,6 +203,19 @@ def _encode(data: Any) -> bytes:
         if "Recursion" in str(exc):
             raise ValueError("the record refers to itself") from None
         raise TypeError(str(exc)) from None
+
+
+def _early(data: Any) -> bytes | Exception:
+    """``data`` encoded on the caller's thread, or why it cannot be (a dropout in its place).
+
+    Encoding at once frees the record's dicts at once: held in the queue until the writer's
+    thread took them, they kept the garbage collector busy, and the encoding on that thread
+    held the interpreter the run needs (together about a quarter of the recorder's cost).
+    """
+    try:
+        return _encode(data)
+    except (TypeError, ValueError) as exc:
+        return exc
 
 
 def _nanoseconds(time_s: Any) -> int:
@@ -460,8 +474,7 @@ class FlightWriter:
             urgent: bool = False) -> bool:
         """Hand a record to the writer; never blocks, never raises.
 
-        The record is numbered now, kept or not. ``data`` is encoded later, on the writer's
-        thread: do not change it after the call.
+        The record is numbered now, kept or not, and encoded now when it is kept.
 
         Args:
             topic: One of the writer's channels; a record on another is dropped.
@@ -483,14 +496,14 @@ class FlightWriter:
             if channel is not None and self._running and self._error is None:
                 if not self._drop_count:
                     sequence = next(self._sequence)
-                    self._queue.put_nowait((sequence, channel, time_s, data, urgent))
+                    self._queue.put_nowait((sequence, channel, time_s, _early(data), urgent))
                     return True
                 # the drops first, numbered before this record, so the file stays in order;
                 # only the run's thread puts, so room for two now is room for two
                 if self._queue.qsize() <= self._queue_size - 2:
                     self._queue.put_nowait(self._dropout_item())
                     sequence = next(self._sequence)
-                    self._queue.put_nowait((sequence, channel, time_s, data, urgent))
+                    self._queue.put_nowait((sequence, channel, time_s, _early(data), urgent))
                     return True
             if not sequence:
                 sequence = next(self._sequence)
@@ -630,7 +643,9 @@ class FlightWriter:
         sequence, channel, time_s, data, _ = item
         dropout = channel == self._dropout_id
         try:
-            payload = _encode(data)
+            if isinstance(data, BaseException):  # what put could not encode
+                raise data
+            payload = data if isinstance(data, bytes) else _encode(data)
             time_ns = _nanoseconds(time_s)
         except (TypeError, ValueError, OverflowError) as exc:
             if dropout:  # a dropout at a time MCAP cannot hold (nan): at the last one's
