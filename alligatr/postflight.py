@@ -193,7 +193,7 @@ def _path(fig: Any, flight: FlightFile, package: Package, mission: Mission,
     for target in package.targets:
         if target.truth:
             xs, ys = [t[1] for t in target.truth], [t[2] for t in target.truth]
-            ax.plot(xs, ys, color="#999", lw=1, zorder=1)
+            ax.plot(xs, ys, color="#999", lw=1, ls=(0, (4, 2)), zorder=1)
             ax.plot(xs[-1:], ys[-1:], marker="o", mfc="none", mec="#555", ms=7)
             ax.annotate(f"{target.name} (truth, end)", (xs[-1], ys[-1]), xytext=(6, 6),
                         textcoords="offset points", color="#555")
@@ -203,7 +203,8 @@ def _path(fig: Any, flight: FlightFile, package: Package, mission: Mission,
                 ax.plot([est.x_m], [est.y_m], marker=KIND_MARKERS[kind], ms=8, mfc="white",
                         mec="black", mew=1.5, ls="none", zorder=5)
     if any(t.truth for t in package.targets):
-        handles.append(Line2D([], [], color="#999", lw=1, label="targets' true paths"))
+        handles.append(Line2D([], [], color="#999", lw=1, ls=(0, (4, 2)),
+                              label="targets' true paths"))
     handles += [Line2D([], [], marker=m, ms=8, mfc="white", mec="black", mew=1.5, ls="none",
                        label=f"{k} estimate") for k, m in KIND_MARKERS.items()]
     ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8,

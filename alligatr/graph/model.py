@@ -32,9 +32,10 @@ PHASE_FILL = "#f5f7fa"
 RULE_FILL = "#fdecea"
 # Each phase's border and outgoing arrows share a colour, so a label is easy to tie to the
 # phase it leaves. Dark, colour-blind-safe hues (Okabe and Ito, darkened); red is kept for
-# safety rules.
+# safety rules. The eighth is a mid grey: an orange there read as the third's brown on a
+# flight's path (search and complete, in the reference mission).
 PHASE_COLORS = ("#0b5394", "#1b7837", "#8c510a", "#762a83", "#01665e", "#c51b7d", "#2d3e50",
-                "#b35806")
+                "#808080")
 
 
 @dataclass(frozen=True)
