@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from alligatr.errors import OutputError
+from alligatr.graph.model import KIND_COLORS, phase_colors
 
 if TYPE_CHECKING:
     from alligatr.flightdata.package import Package
@@ -46,7 +47,6 @@ FIGURES: Mapping[str, tuple[float, float]] = {
     "data.png": (11.0, 3.6),
 }
 DPI = 110
-KIND_COLORS = {"coarse": "#8c510a", "fine": "#762a83", "joint": "#01665e"}
 #: On the path, where the phases' colours are, the estimates differ by shape, in black.
 KIND_MARKERS = {"coarse": "^", "fine": "s", "joint": "D"}
 CHI2_95 = math.sqrt(5.991)  # the 95% ellipse of a 2-D normal, in standard deviations
@@ -161,12 +161,6 @@ def _figures(flight: FlightFile, package: Package, mission: Mission, times: Phas
     return written
 
 
-def _phase_colors(mission: Mission) -> dict[str, str]:
-    from alligatr.graph.model import PHASE_COLORS
-
-    return {name: PHASE_COLORS[i % len(PHASE_COLORS)] for i, name in enumerate(mission.phases)}
-
-
 def _path(fig: Any, flight: FlightFile, package: Package, mission: Mission,
           times: PhaseTimes) -> None:
     from matplotlib.collections import LineCollection
@@ -175,7 +169,7 @@ def _path(fig: Any, flight: FlightFile, package: Package, mission: Mission,
 
     ax = fig.add_subplot()
     f = mission.field
-    colors = _phase_colors(mission)
+    colors = phase_colors(mission)
     ax.add_patch(Rectangle((0, 0), f.width_m, f.length_m, fill=False, ls="--", lw=1.5,
                            ec="#c0392b"))
     ax.text(0, f.length_m + 0.8, f"geofence: the field, {f.altitude_min_m:.1f} to "
@@ -280,7 +274,7 @@ def _estimates(fig: Any, flight: FlightFile, package: Package, mission: Mission,
 def _timeline(fig: Any, flight: FlightFile, package: Package, mission: Mission,
               times: PhaseTimes) -> None:
     ax = fig.add_subplot()
-    colors = _phase_colors(mission)
+    colors = phase_colors(mission)
     for phase, start, end in times.spans:
         ax.broken_barh([(start, max(end - start, 0.5))], (0, 1), color=colors.get(phase, "#888"))
     shown: set[str] = set()

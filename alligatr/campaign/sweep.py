@@ -121,7 +121,8 @@ def plot_sweep(names: Sequence[str], rows: Sequence[dict[str, Any]], path: Path,
     if len(series) > 1:
         left.legend(fontsize=8)
     styles = ["-", "--", ":", "-."]
-    colors = {"coarse": "#8c510a", "fine": "#762a83", "joint": "#01665e"}
+    from alligatr.graph.model import KIND_COLORS as colors
+
     plotted = False
     for i, (key, points) in enumerate(series.items()):
         points = sorted(points, key=lambda r: r[x_name])

@@ -38,7 +38,7 @@ def simulate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
     """The ``simulate`` command; the exit code."""
     from alligatr.campaign.campaign import default_workers, fly_campaign
     from alligatr.campaign.summary import runs_csv, summarize
-    from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M
+    from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M, json_ready
     from alligatr.registry import Registry
     from alligatr.validation import validate_path
 
@@ -83,7 +83,7 @@ def simulate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
             (output / "runs.csv").write_text(
                 runs_csv(result, list(mission.targets), list(mission.phases)), encoding="utf-8")
             (output / "summary.json").write_text(
-                json.dumps(_finite(summary), indent=2) + "\n", encoding="utf-8")
+                json.dumps(json_ready(summary), indent=2) + "\n", encoding="utf-8")
         except OSError as exc:
             print(f"alligatr-fsm simulate: --out {args.out}: {exc.strerror or exc}", file=err)
             return EXIT_USAGE
@@ -100,7 +100,7 @@ def _sweep(args: argparse.Namespace, mission: Any, params: dict[str, float], wor
     from alligatr.campaign.campaign import fly_sweep
     from alligatr.campaign.summary import runs_csv, summarize
     from alligatr.campaign.sweep import grid, parse_sweep, plot_sweep, sweep_rows
-    from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M
+    from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M, json_ready
 
     try:
         sweeps = [parse_sweep(text) for text in args.sweep]
@@ -137,7 +137,7 @@ def _sweep(args: argparse.Namespace, mission: Any, params: dict[str, float], wor
         writer.writeheader()
         writer.writerows(rows)
         (output / "sweep.csv").write_text(text.getvalue(), encoding="utf-8")
-        (output / "sweep.json").write_text(json.dumps(_finite(summaries), indent=2) + "\n",
+        (output / "sweep.json").write_text(json.dumps(json_ready(summaries), indent=2) + "\n",
                                            encoding="utf-8")
         with (output / "runs.csv").open("w", encoding="utf-8") as f:
             for i, r in enumerate(results):
@@ -277,14 +277,3 @@ def format_campaign(s: dict[str, Any], mission: str) -> str:
     else:
         lines.append("  failures: none")
     return "\n".join(lines)
-
-
-def _finite(value: Any) -> Any:
-    """JSON has no NaN: ``null`` in its place."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value

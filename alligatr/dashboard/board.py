@@ -43,7 +43,7 @@ def layout(mission: Mission, *, diagram_svg: str | None = None) -> dict[str, Any
         diagram_svg: Its state diagram (``alligatr-fsm graph``'s SVG), or None without one.
     """
     from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M
-    from alligatr.graph.model import PHASE_COLORS
+    from alligatr.graph.model import KIND_COLORS, phase_colors
 
     f, c = mission.field, mission.collection
     return {
@@ -53,8 +53,9 @@ def layout(mission: Mission, *, diagram_svg: str | None = None) -> dict[str, Any
                   "altitude_m": [f.altitude_min_m, f.altitude_max_m],
                   "home_m": list(f.home_m)},
         "phases": [{"name": name, "description": phase.description, "final": phase.final,
-                    "color": PHASE_COLORS[i % len(PHASE_COLORS)]}
-                   for i, (name, phase) in enumerate(mission.phases.items())],
+                    "color": color} for (name, phase), color in zip(
+                        mission.phases.items(), phase_colors(mission).values(), strict=True)],
+        "kind_colors": dict(KIND_COLORS),
         "targets": list(mission.targets),
         "sensors": list(mission.sensors),
         "thresholds_s": {"coarse": c.coarse_s, "fine": c.fine_s, "joint": c.joint_s},

@@ -43,6 +43,7 @@ import orjson
 
 from alligatr.dashboard.board import Board
 from alligatr.errors import AlligatrError, describe_exception
+from alligatr.flightdata.writer import encode_record
 
 __all__ = ["CLIENT_QUEUE", "MAX_CLIENTS", "PUSH_HZ", "DashboardError", "DashboardServer",
            "is_loopback", "parse_address"]
@@ -276,8 +277,7 @@ class DashboardServer:
         assert board is not None
         for topic, _, data in feed.take():
             try:
-                plain = orjson.loads(orjson.dumps(data, option=orjson.OPT_SERIALIZE_NUMPY,
-                                                  default=_plain))
+                plain = orjson.loads(encode_record(data))  # as the flight file holds it
                 board.apply(topic, plain)
             except Exception as exc:  # a record the board cannot read: told, never a crash
                 board.event(board.time_s, "fault", f"dashboard: {topic}: {exc}")
@@ -285,7 +285,7 @@ class DashboardServer:
         frame = board.frame()
         frame["clients"] = len(self._clients)
         frame["dropped_frames"] = self.dropped_frames
-        self._latest = orjson.dumps(frame, option=orjson.OPT_SERIALIZE_NUMPY, default=_plain)
+        self._latest = orjson.dumps(frame, option=orjson.OPT_SERIALIZE_NUMPY)
         message = b"data: " + self._latest + b"\n\n"
         for client in self._clients:
             client.offer(message)
@@ -452,11 +452,3 @@ def _local_name(host: str) -> bool:
     """Whether a request's ``Host`` names this machine (loopback, by number or name)."""
     name = urlsplit(f"//{host}").hostname or ""
     return is_loopback(name)
-
-
-def _plain(value: Any) -> Any:
-    for name in ("tolist", "item"):
-        convert = getattr(value, name, None)
-        if callable(convert):
-            return convert()
-    return repr(value)

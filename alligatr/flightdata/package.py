@@ -64,8 +64,8 @@ if TYPE_CHECKING:
 
 __all__ = ["FILES", "PACKAGE_FORMAT", "PACKAGE_VERSION", "REQUIRED_TWO_DRMS_M", "FlightEnd",
            "KindData", "Observed", "Package", "Posed", "TargetData", "TrackPoint", "build_package",
-           "check_output", "default_output", "package_files", "read_package", "summary",
-           "write_files", "write_package"]
+           "check_output", "default_output", "json_ready", "package_files", "read_package",
+           "summary", "write_files", "write_package"]
 
 #: The package's format name and version, the first fields of ``summary.json``. The version
 #: changes only when a field changes meaning.
@@ -686,14 +686,14 @@ def _csv(columns: Sequence[str], rows: Iterable[Sequence[Any]]) -> bytes:
     return buffer.getvalue().encode("utf-8")
 
 
-def _json_ready(value: Any) -> Any:
+def json_ready(value: Any) -> Any:
     """``value`` with its non-finite floats as None (JSON has no NaN)."""
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):
-        return {k: _json_ready(v) for k, v in value.items()}
+        return {k: json_ready(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_json_ready(v) for v in value]
+        return [json_ready(v) for v in value]
     return value
 
 
@@ -747,7 +747,7 @@ def _readme(package: Package) -> bytes:
 
 def package_files(package: Package) -> dict[str, bytes]:
     """Each file of the package, by name, as the bytes :func:`write_package` writes."""
-    text = json.dumps(_json_ready(summary(package)), indent=2, allow_nan=False) + "\n"
+    text = json.dumps(json_ready(summary(package)), indent=2, allow_nan=False) + "\n"
     return {
         "summary.json": text.encode("utf-8"),
         "estimates.csv": _csv(_ESTIMATE_COLUMNS, _estimate_rows(package)),

@@ -60,7 +60,8 @@ from mcap.writer import CompressionType, Writer
 
 from alligatr.errors import OutputError, describe_exception
 
-__all__ = ["DROPOUT", "DROPOUT_SCHEMA", "DROPOUT_SCHEMA_NAME", "FlightWriter", "WriterStats"]
+__all__ = ["DROPOUT", "DROPOUT_SCHEMA", "DROPOUT_SCHEMA_NAME", "FlightWriter", "WriterStats",
+           "encode_record"]
 
 #: The channel of the records that say which records were dropped, and why.
 DROPOUT = "/recorder/dropout"
@@ -188,8 +189,8 @@ def _plain(value: Any) -> Any:
 _OPTIONS = orjson.OPT_SERIALIZE_NUMPY
 
 
-def _encode(data: Any) -> bytes:
-    """``data`` as compact JSON, non-finite floats as null.
+def encode_record(data: Any) -> bytes:
+    """A record's ``data`` as the flight file's compact JSON, non-finite floats as null.
 
     Raises:
         TypeError: ``data`` is not a dict, or holds something JSON cannot say.
@@ -213,7 +214,7 @@ def _early(data: Any) -> bytes | Exception:
     held the interpreter the run needs (together about a quarter of the recorder's cost).
     """
     try:
-        return _encode(data)
+        return encode_record(data)
     except (TypeError, ValueError) as exc:
         return exc
 
@@ -645,14 +646,14 @@ class FlightWriter:
         try:
             if isinstance(data, BaseException):  # what put could not encode
                 raise data
-            payload = data if isinstance(data, bytes) else _encode(data)
+            payload = data if isinstance(data, bytes) else encode_record(data)
             time_ns = _nanoseconds(time_s)
         except (TypeError, ValueError, OverflowError) as exc:
             if dropout:  # a dropout at a time MCAP cannot hold (nan): at the last one's
-                payload, time_ns = _encode(data), self._last_ns
+                payload, time_ns = encode_record(data), self._last_ns
             else:  # in its place, with its number: the file stays in order, without a gap
                 when = time_s if isinstance(time_s, numbers.Real) else None
-                payload = _encode({"count": 1, "first_sequence": sequence,
+                payload = encode_record({"count": 1, "first_sequence": sequence,
                                   "last_sequence": sequence, "from_s": when, "to_s": when,
                                   "reason": describe_exception(exc)})
                 try:

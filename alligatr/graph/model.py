@@ -36,6 +36,13 @@ RULE_FILL = "#fdecea"
 # flight's path (search and complete, in the reference mission).
 PHASE_COLORS = ("#0b5394", "#1b7837", "#8c510a", "#762a83", "#01665e", "#c51b7d", "#2d3e50",
                 "#808080")
+#: The colour of each kind of localization data, in figures and on the dashboard's map.
+KIND_COLORS: Mapping[str, str] = {"coarse": "#8c510a", "fine": "#762a83", "joint": "#01665e"}
+
+
+def phase_colors(mission: Mission) -> dict[str, str]:
+    """Each phase's colour: :data:`PHASE_COLORS` in the order the mission writes its phases."""
+    return {name: PHASE_COLORS[i % len(PHASE_COLORS)] for i, name in enumerate(mission.phases)}
 
 
 @dataclass(frozen=True)
@@ -170,7 +177,7 @@ def mission_diagram(mission: Mission, *, expand: bool = False,
                               (scope, f"when {when}"), kind="rule",
                               safety=True))
             edges.append(Edge(rid, rule.dest, safety=True))
-    colors = {n: PHASE_COLORS[i % len(PHASE_COLORS)] for i, n in enumerate(names)}
+    colors = phase_colors(mission)
     return Diagram(f"mission {mission.name}", tuple(nodes), tuple(edges), order=tuple(names),
                    colors=colors)
 

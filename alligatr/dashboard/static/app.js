@@ -2,11 +2,11 @@
 // Plain JavaScript, no library, nothing fetched from outside this server.
 "use strict";
 
-const KIND_COLORS = { coarse: "#8c510a", fine: "#762a83", joint: "#01665e" };
 const SENSOR_COLORS = ["rgba(11,83,148,0.13)", "rgba(27,120,55,0.16)", "rgba(179,88,6,0.14)"];
 const CHI2_95 = Math.sqrt(5.991); // the 95 % ellipse of a 2-D normal, in standard deviations
 
 let layout = null;
+let KIND_COLORS = {}; // each kind's colour, from the layout (the report's and the plots')
 let last = null;
 let phaseColor = {};
 let received = [];
@@ -353,6 +353,7 @@ async function main() {
   $("mode").textContent = layout.mode === "live" ? "live" : "recorded flight";
   document.title = `alligatr: ${layout.mission}`;
   for (const p of layout.phases) phaseColor[p.name] = p.color;
+  KIND_COLORS = layout.kind_colors || {};
   $("legend").replaceChildren("track by phase:", ...layout.phases.flatMap((p) => {
     const key = el("span", { class: "key" }); key.style.background = p.color;
     return [key, p.name];
