@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from alligatr.mission.model import Mission
+    from alligatr.registry import Registry
     from alligatr.run.result import RunResult
 
 __all__ = ["KINDS", "MISSED", "Outcome", "fly", "misses", "outcome_of", "reason_kind"]
@@ -138,6 +139,19 @@ def _predicted(estimate: tuple[float, float, float] | None) -> float | None:
     return None if estimate is None else estimate[2]
 
 
+_REGISTRY: list[Registry] = []
+
+
+def _registry() -> Registry:
+    """This process's plugin registry: one for all its runs, so that each plugin is found,
+    imported and its declaration checked once, not once a run (36 ms a run)."""
+    if not _REGISTRY:
+        from alligatr.registry import Registry
+
+        _REGISTRY.append(Registry())
+    return _REGISTRY[0]
+
+
 def fly(mission: Mission, index: int, seed: int, params: Mapping[str, Any]) -> Outcome:
     """Fly one run of the campaign as ``alligatr-fsm run --seed SEED`` would; never raises.
 
@@ -152,7 +166,7 @@ def fly(mission: Mission, index: int, seed: int, params: Mapping[str, Any]) -> O
 
     start = time.perf_counter()
     try:
-        result = Run(mission, run_options(seed, params)).run()
+        result = Run(mission, run_options(seed, params), _registry()).run()
     except Exception as exc:  # a crash is one run's failure, never the campaign's
         frames = traceback.extract_tb(exc.__traceback__)
         where = f" at {frames[-1].filename}:{frames[-1].lineno}" if frames else ""
