@@ -28,6 +28,12 @@ field:
   home: [-30 ft, -30 ft]      # the launch pad, south-west of the field (FR 3)
   standoff: 30 ft             # the pad is at least this far from the field
 
+# The altitude the autopilot flies by is off by this much (one sigma; the seed's figure for
+# the Here2 GPS). The true altitude is the flown one minus that error, so every phase flies
+# at least this far inside the band: validate warns (W504) where one does not.
+navigation:
+  altitude_sigma: 8.2 ft
+
 # The ground vehicles, in the order they are pursued. Each carries an ArUco marker so the
 # drone can tell them apart (SNS 4).
 targets:
@@ -102,7 +108,7 @@ final: [complete]
 phases:
   takeoff:
     description: climb from the pad to the bottom of the altitude band (AUT 4.1)
-    motion: {use: climb, altitude: 30 ft}
+    motion: {use: climb, altitude: 45 ft}
     transitions:
       - to: search
         when: drone.in_band
@@ -118,7 +124,7 @@ phases:
     description: >-
       fly a lawnmower pattern over the field; targets in view are considered in the declared
       order, and a localized target is ignored so it is never re-acquired (AUT 5.2)
-    motion: {use: lawnmower, sensor: primary, altitude: 50 ft, overlap: 0.2}
+    motion: {use: lawnmower, sensor: primary, altitude: 45 ft, overlap: 0.2}
     transitions:
       # next_target is the first target, in declared order, that is in view and not yet
       # localized; when there is none, guards that read it are unknown and do not fire.
@@ -133,7 +139,7 @@ phases:
 
   trail:
     description: follow the focus target until it stops (AUT 4.2, AUT 6)
-    motion: {use: trail, altitude: 30 ft}
+    motion: {use: trail, altitude: 45 ft}
     transitions:
       # Stopped means a speed of about 0 held for 3 s, so a pause at a turn does not count.
       - to: coarse
@@ -143,7 +149,7 @@ phases:
 
   coarse:
     description: orbit the focus target, gathering coarse data with the primary camera (AUT 7)
-    motion: {use: orbit, radius: 15 ft, speed: 2 m/s, altitude: 40 ft}
+    motion: {use: orbit, radius: 15 ft, speed: 2 m/s, altitude: 45 ft}
     collect: {kind: coarse, target: focus, sensor: primary}
     transitions:
       - to: fine
@@ -156,7 +162,7 @@ phases:
 
   fine:
     description: hover over the focus target, gathering fine data with the secondary camera (AUT 8)
-    motion: {use: hold, altitude: 30 ft}
+    motion: {use: hold, altitude: 45 ft}
     collect: {kind: fine, target: focus, sensor: secondary}
     transitions:
       - to: joint
@@ -180,4 +186,4 @@ phases:
 
   complete:
     description: fly back over the launch pad and hold there for a manual landing (AUT 3)
-    motion: {use: return_home, altitude: 30 ft}
+    motion: {use: return_home, altitude: 45 ft}

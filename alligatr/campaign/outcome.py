@@ -21,6 +21,7 @@ if TYPE_CHECKING:
     from alligatr.mission.model import Mission
     from alligatr.registry import Registry
     from alligatr.run.result import RunResult
+    from alligatr.sim.scoring import BandWatch
 
 __all__ = ["KINDS", "MISSED", "Outcome", "fly", "misses", "outcome_of", "reason_kind"]
 
@@ -47,6 +48,9 @@ class Outcome:
         predicted_m: Each target's predicted 2DRMS of each kind, metres (None: no estimate).
         wall_s: Wall seconds the run took.
         params: The simulation's parameters the run flew with.
+        flown_s: Seconds of autonomous flight over the field
+            (:class:`~alligatr.sim.scoring.BandWatch`).
+        in_band_s: ... of them with the true altitude inside the band.
     """
 
     index: int
@@ -62,6 +66,8 @@ class Outcome:
     predicted_m: Mapping[str, Mapping[str, float | None]] = field(default_factory=dict)
     wall_s: float = 0.0
     params: Mapping[str, Any] = field(default_factory=dict)
+    flown_s: float = 0.0
+    in_band_s: float = 0.0
 
     @property
     def crashed(self) -> bool:
@@ -111,8 +117,9 @@ def misses(result: RunResult, required_m: Mapping[str, float]) -> list[str]:
 
 
 def outcome_of(index: int, seed: int, result: RunResult, mission: Mission,
-               params: Mapping[str, Any] | None = None) -> Outcome:
-    """The campaign's view of one run's result."""
+               params: Mapping[str, Any] | None = None, band: BandWatch | None = None
+               ) -> Outcome:
+    """The campaign's view of one run's result (and of its time in the band, if watched)."""
     from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M
 
     phase_s: dict[str, float] = {}
@@ -132,7 +139,8 @@ def outcome_of(index: int, seed: int, result: RunResult, mission: Mission,
         reason, detail = reason_kind(result.reason, mission.phases), result.reason
     return Outcome(index, seed, result.success and not missed and not no_truth,
                    result.success, reason, detail, result.mission_time_s, result.duration_s,
-                   phase_s, error, predicted, result.wall_s, dict(params or {}))
+                   phase_s, error, predicted, result.wall_s, dict(params or {}),
+                   band.flown_s if band else 0.0, band.in_band_s if band else 0.0)
 
 
 def _predicted(estimate: tuple[float, float, float] | None) -> float | None:
@@ -143,8 +151,11 @@ _REGISTRY: list[Registry] = []
 
 
 def _registry() -> Registry:
-    """This process's plugin registry: one for all its runs, so that each plugin is found,
-    imported and its declaration checked once, not once a run (36 ms a run)."""
+    """This process's plugin registry, one for all its runs.
+
+    So each plugin is found, imported and its declaration checked once, not once a run
+    (36 ms a run).
+    """
     if not _REGISTRY:
         from alligatr.registry import Registry
 
@@ -163,14 +174,16 @@ def fly(mission: Mission, index: int, seed: int, params: Mapping[str, Any]) -> O
     """
     from alligatr.campaign.campaign import run_options
     from alligatr.run import Run
+    from alligatr.sim.scoring import BandWatch
 
     start = time.perf_counter()
+    band = BandWatch(mission)
     try:
-        result = Run(mission, run_options(seed, params), _registry()).run()
+        result = Run(mission, run_options(seed, params), _registry(), observers=[band]).run()
     except Exception as exc:  # a crash is one run's failure, never the campaign's
         frames = traceback.extract_tb(exc.__traceback__)
         where = f" at {frames[-1].filename}:{frames[-1].lineno}" if frames else ""
         return Outcome(index, seed, False, False, "crashed",
                        f"{type(exc).__name__}: {exc}{where}", None, math.nan,
                        wall_s=time.perf_counter() - start, params=dict(params))
-    return outcome_of(index, seed, result, mission, params)
+    return outcome_of(index, seed, result, mission, params, band)

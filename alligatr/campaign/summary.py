@@ -83,12 +83,24 @@ def summarize(result: CampaignResult, required_m: Mapping[str, float]) -> dict[s
             "p90": _quantile(times, 0.9),
             "min": min(times, default=math.nan), "max": max(times, default=math.nan)},
         "phase_s": {p: s / n for p, s in phases.items()} if n else {},
+        "altitude": _in_band(outcomes),
         "accuracy": {kind: _accuracy(outcomes, kind, required_m.get(kind, math.nan))
                      for kind in KINDS},
         "failures": {reason: {"count": len(seeds), "seeds": seeds}
                      for reason, seeds in sorted(reasons.items(),
                                                  key=lambda kv: (-len(kv[1]), kv[0]))},
     }
+
+
+def _in_band(outcomes: Sequence[Outcome]) -> dict[str, Any]:
+    """The share of autonomous flight over the field with the true altitude in the band."""
+    flown = sum(o.flown_s for o in outcomes)
+    inside = sum(o.in_band_s for o in outcomes)
+    shares = [o.in_band_s / o.flown_s for o in outcomes if o.flown_s > 0.0]
+    return {"flown_s": flown, "in_band_s": inside,
+            "in_band": inside / flown if flown > 0.0 else math.nan,
+            "runs_always_in_band": sum(s >= 1.0 for s in shares),
+            "runs": len(shares)}
 
 
 def _accuracy(outcomes: Sequence[Outcome], kind: str, required: float) -> dict[str, Any]:
@@ -121,7 +133,7 @@ def runs_csv(result: CampaignResult, mission_targets: Sequence[str],
     """One row per run: its seed, verdict, times, each estimate's error and prediction."""
     params = sorted(result.params)
     columns = ["index", "seed", "success", "completed", "reason", "mission_time_s",
-               "duration_s", "wall_s", *params]
+               "duration_s", "wall_s", "flown_s", "in_band_s", *params]
     for target in mission_targets:
         for kind in KINDS:
             columns += [f"{target}_{kind}_error_m", f"{target}_{kind}_predicted_m"]
@@ -132,7 +144,8 @@ def runs_csv(result: CampaignResult, mission_targets: Sequence[str],
     writer.writerow(columns)
     for o in result.outcomes:
         row: list[Any] = [o.index, o.seed, int(o.success), int(o.completed), o.reason,
-                          _num(o.mission_time_s), _num(o.duration_s), _num(o.wall_s)]
+                          _num(o.mission_time_s), _num(o.duration_s), _num(o.wall_s),
+                          _num(o.flown_s), _num(o.in_band_s)]
         row += [o.params.get(p, result.params.get(p)) for p in params]
         for target in mission_targets:
             for kind in KINDS:

@@ -258,6 +258,11 @@ def format_campaign(s: dict[str, Any], mission: str) -> str:
     if s["phase_s"]:
         lines.append("  time per phase (mean): " + ", ".join(
             f"{p} {sec:.1f} s" for p, sec in s["phase_s"].items()))
+    band = s.get("altitude") or {}
+    if band.get("flown_s"):
+        lines.append(f"  true altitude in the band: {100 * band['in_band']:.1f}% of "
+                     f"{band['flown_s']:.0f} s of autonomous flight over the field; "
+                     f"{band['runs_always_in_band']} of {band['runs']} runs never left it")
     lines.append("  accuracy against the truth   2DRMS   required  within  predicted  "
                  "truth inside prediction")
     for kind, a in s["accuracy"].items():

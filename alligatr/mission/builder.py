@@ -9,7 +9,9 @@ the schema has no errors; each plugin's parameters go through the :class:`Plugin
 from __future__ import annotations
 
 import keyword
+import math
 from collections.abc import Mapping
+from dataclasses import replace
 from types import MappingProxyType
 from typing import Any, Protocol
 
@@ -21,6 +23,7 @@ from alligatr.mission.model import (
     Collection,
     Field,
     Mission,
+    Navigation,
     Operator,
     Phase,
     Planner,
@@ -119,7 +122,8 @@ class MissionBuilder:
     def build(self) -> Mission | None:
         """The mission from ``data``; every problem found on the way goes to ``diags``."""
         d = self.data
-        fld = self.field(d["field"])
+        navigation = Navigation((d.get("navigation") or {}).get("altitude_sigma", 0.0))
+        fld = replace(self.field(d["field"]), altitude_margin_m=navigation.altitude_sigma_m)
         targets = self.targets(d["targets"])
         constants = {
             "field.width": fld.width_m, "field.length": fld.length_m,
@@ -152,6 +156,7 @@ class MissionBuilder:
                        "start in a phase that does something, such as takeoff")
         phases = {name: self.phase(name, spec, phase_names, finals, targets, sensors)
                   for name, spec in d["phases"].items()}
+        self.altitude_margins(phases, fld)
         # Without a `then:`, the time limit leads to the first final phase.
         limits = {**limits, "then": limits.get("then") or (finals[0] if finals else "")}
         safety, safety_transitions = self.safety(d.get("safety") or [], limits, phase_names,
@@ -164,7 +169,7 @@ class MissionBuilder:
             timeout_phase=limits["then"], safety=tuple(safety),
             safety_transitions=MappingProxyType(safety_transitions), initial=initial,
             finals=frozenset(finals), phases=MappingProxyType(phases),
-            operator=self.operator(d.get("operator") or {}),
+            operator=self.operator(d.get("operator") or {}), navigation=navigation,
         )
 
     def field(self, f: dict[str, Any]) -> Field:
@@ -275,6 +280,38 @@ class MissionBuilder:
                           f"longer than limits.mission_time ({format_quantity(mission_s, TIME)}): "
                           "the time limit ends every run before it is gathered", path,
                           f"lengthen the time limit, or shorten collection.{kind}")
+
+    def altitude_margins(self, phases: Mapping[str, Phase], fld: Field) -> None:
+        """W504 for each motion whose ``altitude`` is within the altimeter's error of an edge.
+
+        With a per-flight error of one sigma, the true altitude leaves the band on the flights
+        whose error is larger than the margin the motion leaves.
+        """
+        sigma = fld.altitude_margin_m
+        if not sigma > 0.0:
+            return
+        lo, hi = fld.altitude_min_m, fld.altitude_max_m
+        fly_lo, fly_hi = fld.flying_band_m
+        for name, phase in phases.items():
+            ref = phase.motion
+            altitude = ref.params.get("altitude")
+            if not isinstance(altitude, int | float) or not lo <= altitude <= hi:
+                continue  # absent, or outside the band: the motion's own check says so
+            margin = min(altitude - lo, hi - altitude)
+            if margin + 1e-9 >= sigma:
+                continue
+            edge, which = (lo, "bottom") if altitude - lo <= hi - altitude else (hi, "top")
+            # The true altitude is the flown one minus a N(0, sigma) error, once per flight.
+            out = 0.5 * math.erfc(margin / sigma / math.sqrt(2.0))
+            self.warn("W504", f"phase {name!r} flies at {format_quantity(altitude, LENGTH)}, "
+                         f"{format_quantity(margin, LENGTH)} from the band's {which} "
+                         f"({format_quantity(edge, LENGTH)}), within the altimeter's "
+                         f"{format_quantity(sigma, LENGTH)} (navigation.altitude_sigma): the "
+                         f"true altitude is outside the band on about {100.0 * out:.0f}% of "
+                         f"flights", ("phases", name, "motion", "altitude"),
+                         f"fly from {format_quantity(fly_lo, LENGTH)} to "
+                         f"{format_quantity(fly_hi, LENGTH)}, or declare the altimeter's "
+                         f"real error if it is better")
 
     def operator(self, o: dict[str, Any]) -> Operator:
         """The operator's settings, with the defaults for what is absent."""

@@ -117,6 +117,10 @@ CODES: dict[str, tuple[str, str]] = {
              "multicopter's reach, and surely a slip of the unit."),
     "W503": ("launch pad far away", "The pad is more than 1 km from the field, beyond a "
              "pilot's sight of the copter (the operator must be able to take over)."),
+    "W504": ("altitude within the altimeter's error of the band's edge", "A phase's motion "
+             "flies closer to the altitude band's bottom or top than the altimeter's one-sigma "
+             "error (navigation.altitude_sigma). The true altitude is the flown one minus that "
+             "error, so on many flights it is outside the band: fly at least that far inside."),
     "E502": ("bad altitude band", "The band's bottom must be above the ground and below its "
              "top."),
 }

@@ -32,6 +32,9 @@ class Field:
         standoff_m: The least distance from the pad to the field's perimeter.
         heading_rad: The bearing of the field's y axis from true north, clockwise (its
             "north" on the compass; for a copter flown over MAVLink).
+        altitude_margin_m: How far inside the band the motions plan to fly: the altimeter's
+            one-sigma error (``navigation.altitude_sigma``), since the true altitude is the
+            flown one minus that error. 0 when the mission declares none.
     """
 
     width_m: float
@@ -41,6 +44,19 @@ class Field:
     home_m: tuple[float, float]
     standoff_m: float
     heading_rad: float = 0.0
+    altitude_margin_m: float = 0.0
+
+    @property
+    def flying_band_m(self) -> tuple[float, float]:
+        """The altitudes a motion plans in: the band, ``altitude_margin_m`` inside each edge.
+
+        A margin of half the band or more leaves its middle only.
+        """
+        lo, hi = self.altitude_min_m, self.altitude_max_m
+        m = self.altitude_margin_m
+        if 2.0 * m >= hi - lo:
+            return ((lo + hi) / 2.0, (lo + hi) / 2.0)
+        return (lo + m, hi - m)
 
     @property
     def center_m(self) -> tuple[float, float]:
@@ -178,6 +194,17 @@ class Operator:
 
 
 @dataclass(frozen=True)
+class Navigation:
+    """How the autopilot knows where the drone is, and how well (``navigation:``).
+
+    Attributes:
+        altitude_sigma_m: One-sigma error of the altitude it flies by; 0 if not declared.
+    """
+
+    altitude_sigma_m: float = 0.0
+
+
+@dataclass(frozen=True)
 class Collection:
     """How much data of each kind completes a target (seconds)."""
 
@@ -282,6 +309,7 @@ class Mission:
     finals: frozenset[str]
     phases: Mapping[str, Phase]
     operator: Operator = Operator()
+    navigation: Navigation = Navigation()
 
     def transitions_from(self, phase: str) -> tuple[Transition, ...]:
         """Every transition out of ``phase`` in evaluation order: safety first, then its own."""

@@ -101,6 +101,9 @@ class Joint(Motion):
       top of the band with some target unseen for ``patience`` (seen now and then is enough:
       near the edge of the footprint a target flickers), ``spin`` again.
 
+    "The band" is the one the motions fly in (:attr:`~alligatr.mission.model.Field.flying_band_m`):
+    the field's, the altimeter's declared error inside each edge.
+
     The centre is that of the estimates' bounding box in the image frame, which for two
     targets is their midpoint. With fewer than two estimates, hover at the top of the band
     over the one estimate, or the field's centre; the stage waits.
@@ -154,7 +157,7 @@ class Joint(Motion):
 
     def _setpoint(self, ctx: MotionContext, dt_s: float) -> Setpoint:
         field = ctx.field
-        top_m = field.altitude_max_m
+        floor_m, top_m = field.flying_band_m
         seen = _estimates(ctx)
         points = [xy for xy, _ in seen]
         if len(points) < 2:
@@ -198,7 +201,7 @@ class Joint(Motion):
                 self._unseen_s = {}
                 return Setpoint(*centre, top_m, yaw_rad=yaw_rad)
         self._extra_m = min(self._extra_m, max(0.0, top_m - need_m))
-        altitude_m = min(max(need_m + self._extra_m, field.altitude_min_m), top_m)
+        altitude_m = min(max(need_m + self._extra_m, floor_m), top_m)
         return Setpoint(*centre, altitude_m, yaw_rad=yaw_rad)
 
     def _fitted_yaw(self, points: Sequence[XY], sensor: Sensor, top_m: float,

@@ -133,7 +133,8 @@ class Lawnmower(Motion):
     description = "Sweep the field leg by leg, from the corner nearest the drone."
     params_schema = params_object({
         "sensor": sensor_property("whose footprint sets the spacing of the legs"),
-        "altitude": _quantity("length", "Altitude of the search; absent: the top of the band.",
+        "altitude": _quantity("length", "Altitude of the search; absent: the top of the band, "
+                              "less the altimeter's error (navigation.altitude_sigma).",
                               above=0.0),
         "overlap": _quantity("number", "Fraction of the footprint's width that neighbouring "
                              "legs share, from 0 to 0.9.", default=0.2, minimum=0.0,
@@ -192,7 +193,7 @@ class Lawnmower(Motion):
 
     def _pattern(self, field: Field, sensor: Sensor) -> _Pattern:
         """The altitude, swath and spacing of the legs for ``field`` and ``sensor``."""
-        altitude_m = (field.altitude_max_m if self._altitude_param_m is None
+        altitude_m = (field.flying_band_m[1] if self._altitude_param_m is None
                       else self._altitude_param_m)
         along_x_m, along_y_m = sensor.footprint_m(altitude_m)
         # The image axis with the wider footprint goes across the legs: the swath is then as

@@ -18,10 +18,12 @@ from alligatr.api import Observation, RunObserver
 from alligatr.tracking import KINDS, Track
 
 if TYPE_CHECKING:
+    from alligatr.engine.core import Decision
+    from alligatr.mission.model import Mission
     from alligatr.sim.world import World
     from alligatr.tracking.estimation import Estimate
 
-__all__ = ["EPISODE_GAP_S", "STILL_M", "GroundTruth", "KindEstimate", "TargetReport",
+__all__ = ["EPISODE_GAP_S", "STILL_M", "BandWatch", "GroundTruth", "KindEstimate", "TargetReport",
            "estimate_kind", "longest_episode", "longest_stop", "report_of", "target_report",
            "truth_at"]
 
@@ -70,6 +72,48 @@ class GroundTruth(RunObserver):
         now = run.time_us / 1_000_000
         for v in self._world.vehicles:
             self.paths.setdefault(v.name, []).append((now, v.x_m, v.y_m))
+
+
+class BandWatch(RunObserver):
+    """How long the drone truly flew inside the altitude band, of its autonomous flight.
+
+    Counted tick by tick over the field, in GUIDED with the engine running, after the
+    initial phase (the take-off climbs into the band) and before a final one: ``flown_s``
+    such seconds, ``in_band_s`` of them with the vehicle's true altitude (its ``truth()``,
+    a simulated vehicle's; none without one) inside the field's band.
+
+    Args:
+        mission: The mission flown.
+    """
+
+    def __init__(self, mission: Mission) -> None:
+        self._field = mission.field
+        self._skip = {mission.initial, *mission.finals}
+        self._last_s: float | None = None
+        self.flown_s = 0.0
+        self.in_band_s = 0.0
+
+    @property
+    def share(self) -> float | None:
+        """``in_band_s / flown_s``; None before any such flight."""
+        return self.in_band_s / self.flown_s if self.flown_s > 0.0 else None
+
+    def on_tick(self, decision: Decision, run: Any) -> None:
+        """Add the time since the last tick, if the drone flew autonomously over the field."""
+        last, self._last_s = self._last_s, decision.time_s
+        truth = getattr(run.vehicle, "truth", None)
+        state = run.state
+        if (last is None or truth is None or state is None or not state.guided
+                or decision.suspended or decision.phase in self._skip):
+            return
+        x, y, z, *_ = truth()
+        f = self._field
+        if not f.contains(x, y):
+            return
+        dt = decision.time_s - last
+        self.flown_s += dt
+        if f.altitude_min_m <= z <= f.altitude_max_m:
+            self.in_band_s += dt
 
 
 def target_report(name: str, track: Track, truth: Sequence[tuple[float, float, float]]

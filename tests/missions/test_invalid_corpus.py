@@ -572,7 +572,7 @@ def test_e402_plugin_fails_to_import(tmp_path: Path, target: str) -> None:
         _fake_distribution(tmp_path, "broken_plugins", {"broken": target}),
     ])
     text = REFERENCE.read_text(encoding="utf-8").replace(
-        "{use: trail, altitude: 30 ft}", "{use: broken, altitude: 30 ft}")
+        "{use: trail, altitude: 45 ft}", "{use: broken, altitude: 45 ft}")
     path = tmp_path / "broken.yaml"
     path.write_text(text, encoding="utf-8")
     result = validate_path(path, registry)
