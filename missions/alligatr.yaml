@@ -70,6 +70,22 @@ planner:
   vote: {window: 5, majority: 3}   # the phase smoother: 3 of the last 5 proposals must agree
   estimate_window: 15         # the computer-vision smoother: 15 frames per estimate
 
+# How the tracker makes targets of observations and decides what the guards read of them
+# (docs/guards.md). Every key is optional; these are the defaults.
+tracking:
+  lost_after: 3 s             # unseen this long: lost
+  stopped_below: 0.2 m/s      # slower than this for the hysteresis: stopped ...
+  moving_above: 0.5 m/s       # ... faster than this for the hysteresis: moving
+  hysteresis: 1 s             # so a pause at a turn is not a stop
+  speed_window: 4 s           # the speed is fitted over this long
+  confirm: {hits: 6, within: 1 s}   # a blob seen in 6 frames within 1 s becomes a target
+  gate: 13.8                  # squared Mahalanobis distance of a blob to its target (99.9 %)
+  prediction_sigma: 0.5 m     # added to every prediction: a vehicle's size, a turn
+  max_target_speed: 3 m/s     # how fast a vehicle may have driven while unseen
+  ignore_radius: 2 m          # blobs this close to a localized target are ignored (AUT 5.2)
+  marker_memory: 1 s          # with identified_takes_blobs: a marker read this recently wins
+  identified_takes_blobs: false   # a target identified by its marker takes no blobs
+
 # How much data of each kind localizes a target (AUT 4.4 to 4.6).
 collection:
   coarse: 60 s

@@ -2,8 +2,11 @@
 
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import pytest
+
+REFERENCE = Path(__file__).resolve().parents[1] / "missions" / "alligatr.yaml"
 
 # The top of a small valid mission: two targets, one camera, initial `start`, final `done`.
 PREAMBLE = """\
@@ -17,6 +20,15 @@ final: [done]
 """
 # The final phase that PREAMBLE names.
 DONE = "  done: {motion: {use: return_home, altitude: 30 ft}}\n"
+
+
+def with_tracking(section: str) -> str:
+    """The reference mission's text with its ``tracking:`` section (and the comment above it)
+    replaced by ``section``; "" leaves the section out."""
+    text = REFERENCE.read_text(encoding="utf-8")
+    start = text.index("# How the tracker makes")
+    end = text.index("\n\n", text.index("\ntracking:")) + 2
+    return text[:start] + section + text[end:]
 
 
 def wait_for(condition: Callable[[], bool], timeout_s: float = 5.0) -> None:

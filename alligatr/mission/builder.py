@@ -2,7 +2,8 @@
 
 :class:`MissionBuilder` makes the :class:`~alligatr.mission.model.Mission` and reports what
 the schema cannot say: names that name nothing, a launch pad inside the field, a majority that
-is none, guards that do not compile, safety rules that lead nowhere. The loader runs it once
+is none, tracker settings that contradict each other (a target lost while in view), guards
+that do not compile, safety rules that lead nowhere. The loader runs it once
 the schema has no errors; each plugin's parameters go through the :class:`PluginResolver`.
 """
 
@@ -28,12 +29,13 @@ from alligatr.mission.model import (
     SafetyRule,
     Sensor,
     Target,
+    Tracking,
     Transition,
 )
-from alligatr.mission.signals import RESERVED_ROOTS, TARGET_ALIASES, SignalTable
+from alligatr.mission.signals import MIN_IN_VIEW_S, RESERVED_ROOTS, TARGET_ALIASES, SignalTable
 from alligatr.mission.suggest import Suggestions
 from alligatr.mission.yamlsrc import Path_, SourceMap
-from alligatr.units import LENGTH, TIME, format_quantity
+from alligatr.units import LENGTH, SPEED, TIME, format_quantity
 
 TIME_LIMIT_RULE = "time_limit"
 # The launch pad is beside the field: farther than the first, a pilot at the pad cannot see
@@ -156,7 +158,7 @@ class MissionBuilder:
         limits = {**limits, "then": limits.get("then") or (finals[0] if finals else "")}
         safety, safety_transitions = self.safety(d.get("safety") or [], limits, phase_names,
                                                  finals)
-        return Mission(
+        mission = Mission(
             name=d["mission"], format=d["format"], description=d.get("description", ""),
             path=self.file, field=fld, targets=MappingProxyType(targets),
             sensors=MappingProxyType(sensors), localizers=localizers, planner=planner,
@@ -165,7 +167,10 @@ class MissionBuilder:
             safety_transitions=MappingProxyType(safety_transitions), initial=initial,
             finals=frozenset(finals), phases=MappingProxyType(phases),
             operator=self.operator(d.get("operator") or {}),
+            tracking=self.tracking(d.get("tracking")),
         )
+        self.tracking_fits(mission)
+        return mission
 
     def field(self, f: dict[str, Any]) -> Field:
         """The field, its size, altitude band and launch pad checked (E103, E50x, W503)."""
@@ -281,6 +286,56 @@ class MissionBuilder:
         default = Operator()
         return Operator(o.get("abort", default.abort_mode), o.get("manual", default.manual_mode),
                         o.get("on_crash", default.on_crash))
+
+    def tracking(self, t: dict[str, Any] | None) -> Tracking:
+        """The tracker's settings, the schema's defaults for what is absent (E103).
+
+        Between ``stopped_below`` and ``moving_above`` a target keeps its state: a band that is
+        empty or upside down is an error.
+        """
+        root = schema.mission_schema()
+        spec = root["properties"]["tracking"]
+        t = t or schema.convert(spec, {}, root)
+        confirm = t.get("confirm") or schema.convert(spec["properties"]["confirm"], {}, root)
+        tracking = Tracking(
+            lost_after_s=t["lost_after"], stopped_below_mps=t["stopped_below"],
+            moving_above_mps=t["moving_above"], hysteresis_s=t["hysteresis"],
+            speed_window_s=t["speed_window"], confirm_hits=confirm["hits"],
+            confirm_window_s=confirm["within"], gate_chi2=t["gate"],
+            prediction_sigma_m=t["prediction_sigma"], max_target_speed_mps=t["max_target_speed"],
+            ignore_radius_m=t["ignore_radius"], marker_memory_s=t["marker_memory"],
+            identified_takes_blobs=t["identified_takes_blobs"])
+        if tracking.moving_above_mps <= tracking.stopped_below_mps:
+            # The defaults make a band: at least one of the two is written.
+            key = "moving_above" if "moving_above" in self.raw["tracking"] else "stopped_below"
+            self.error("E103", f"tracking.moving_above "
+                       f"({format_quantity(tracking.moving_above_mps, SPEED)}) must be more than "
+                       f"tracking.stopped_below "
+                       f"({format_quantity(tracking.stopped_below_mps, SPEED)})",
+                       ("tracking", key), "a target stops under stopped_below and moves over "
+                       "moving_above, and keeps its state between the two: write moving_above "
+                       "above stopped_below, such as 0.2 m/s and 0.5 m/s")
+        return tracking
+
+    def tracking_fits(self, mission: Mission) -> None:
+        """A ``tracking.lost_after`` shorter than a target stays in view (E103).
+
+        Such a target would be in view and lost at once, which the guard analysis holds
+        impossible. Only a written ``lost_after`` is checked: the default is today's.
+        """
+        written = self.raw.get("tracking")
+        if not isinstance(written, dict) or "lost_after" not in written:
+            return
+        lost_s, in_view_s = mission.tracking.lost_after_s, mission.in_view_s
+        if lost_s < in_view_s:
+            self.error("E103", f"tracking.lost_after ({format_quantity(lost_s, TIME)}) is shorter "
+                       f"than a target stays in view ({format_quantity(in_view_s, TIME)}: "
+                       f"planner.estimate_window, {mission.planner.estimate_window} frames at the "
+                       "fastest camera's rate, and at least "
+                       f"{format_quantity(MIN_IN_VIEW_S, TIME)}): a target would be lost while "
+                       "in view", ("tracking", "lost_after"),
+                       f"lengthen lost_after to {format_quantity(in_view_s, TIME)} or more, such "
+                       "as 3 s, or shorten planner.estimate_window")
 
     def phase_list(self, names: list[str], path: Path_, phases: list[str]) -> list[str]:
         """Those of ``names`` that are phases; each other one is an error (E201)."""

@@ -16,6 +16,7 @@ from typing import Any, Literal
 from alligatr.errors import Span
 from alligatr.geometry import Box
 from alligatr.mission.guards import Guard
+from alligatr.mission.signals import MIN_IN_VIEW_S
 
 CollectKind = Literal["coarse", "fine", "joint"]
 
@@ -163,6 +164,49 @@ class Planner:
 
 
 @dataclass(frozen=True)
+class Tracking:
+    """How the tracker makes targets of observations and decides their states (``tracking:``).
+
+    The defaults are the schema's, in SI units: a mission without the section flies with them.
+
+    Attributes:
+        lost_after_s: A seen target with no observation for longer than this is lost.
+        stopped_below_mps: Under this speed a target is stopping...
+        moving_above_mps: ... and over this it is moving (more than ``stopped_below_mps``),
+        hysteresis_s: ... once the condition has held this long.
+        speed_window_s: The span of the speed fit.
+        confirm_hits: Frames a candidate must be seen in to become a target...
+        confirm_window_s: ... within this long.
+        gate_chi2: The association gate: squared Mahalanobis distance (2 degrees of
+            freedom; 13.8 holds 99.9% of true associations).
+        prediction_sigma_m: Uncertainty added to every prediction (a vehicle's size, a turn).
+        max_target_speed_mps: How fast a target may drive, for the prediction's uncertainty.
+        ignore_radius_m: Blobs this close to a localized target's estimate are ignored.
+        marker_memory_s: A target whose marker any camera read within this long takes no
+            blobs: its position comes from its marker.
+        identified_takes_blobs: Whether a target once identified by its marker takes blobs
+            at all (when its marker has not been read for ``marker_memory_s``). Off by
+            default: a blob near a target whose marker cannot be read right now is as likely
+            to be clutter, and following clutter loses the target; turn it on for markers
+            that are unreadable for long stretches (too small, too high).
+    """
+
+    lost_after_s: float = 3.0
+    stopped_below_mps: float = 0.2
+    moving_above_mps: float = 0.5
+    hysteresis_s: float = 1.0
+    speed_window_s: float = 4.0
+    confirm_hits: int = 6
+    confirm_window_s: float = 1.0
+    gate_chi2: float = 13.8
+    prediction_sigma_m: float = 0.5
+    max_target_speed_mps: float = 3.0
+    ignore_radius_m: float = 2.0
+    marker_memory_s: float = 1.0
+    identified_takes_blobs: bool = False
+
+
+@dataclass(frozen=True)
 class Operator:
     """What the operator's commands do on a copter flown over MAVLink (``operator:``).
 
@@ -282,6 +326,7 @@ class Mission:
     finals: frozenset[str]
     phases: Mapping[str, Phase]
     operator: Operator = Operator()
+    tracking: Tracking = Tracking()
 
     def transitions_from(self, phase: str) -> tuple[Transition, ...]:
         """Every transition out of ``phase`` in evaluation order: safety first, then its own."""
@@ -299,6 +344,23 @@ class Mission:
     def localizers_for(self, sensor: str) -> tuple[PluginRef, ...]:
         """The localizers for ``sensor``'s detections, in order: its own, or the mission's."""
         return self.sensors[sensor].localizers or self.localizers
+
+    @property
+    def estimate_window_s(self) -> float:
+        """The span the tracker smooths a target's position over, in seconds.
+
+        ``planner.estimate_window`` frames at the fastest camera's rate (30 Hz without one).
+        """
+        rate = max((s.rate_hz for s in self.sensors.values()), default=30.0)
+        return self.planner.estimate_window / rate
+
+    @property
+    def in_view_s(self) -> float:
+        """How recently a target must have been observed to be in view, in seconds.
+
+        The estimate window, and at least :data:`~alligatr.mission.signals.MIN_IN_VIEW_S`.
+        """
+        return max(self.estimate_window_s, MIN_IN_VIEW_S)
 
     @property
     def transition_count(self) -> int:

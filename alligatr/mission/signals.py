@@ -53,7 +53,8 @@ class Signal:
     Attributes:
         name: The full name a guard writes; target signals use ``<target>`` as a placeholder.
         type: Boolean, or a number of some dimension.
-        doc: One sentence: what it means, and when it is unknown.
+        doc: One sentence: what it means, and when it is unknown. A key of the mission file
+            in backticks (`tracking.lost_after`) is followed, in the docs, by its default.
         stale_after_s: The age beyond which a value counts as unknown; None if it cannot age.
         while_tracked: The value is unknown while its target is lost.
         implies: For boolean signals, the sibling boolean signals (same target) that must then
@@ -111,6 +112,9 @@ TARGET_COUNT = "the number of targets"
 HEADING_MAX_RAD = math.nextafter(2.0 * math.pi, 0.0)
 # Telemetry older than this is unknown: the autopilot streams it at 4 Hz or more.
 TELEMETRY_STALE_S = 1.0
+# A target observed this recently is in view even when the estimate window is shorter: a
+# camera that misses a few frames does not make it blink out of view.
+MIN_IN_VIEW_S = 0.5
 # What the tracker computes is refreshed every planner tick; older than this, the tracker has
 # stopped, and its last word must not keep a transition firing.
 TRACKER_STALE_S = 2.0
@@ -148,22 +152,31 @@ def _from_tracker(*signals: Signal) -> tuple[Signal, ...]:
 
 
 TARGET_SIGNALS: tuple[Signal, ...] = _from_tracker(
-    Signal(f"{TARGET}.in_view", BOOL, "Detected by a camera within the planner's estimate "
-           "window.", implies={"lost": False, "seen": True}),
-    Signal(f"{TARGET}.seen", BOOL, "Observed at least once: the target has an estimate."),
-    Signal(f"{TARGET}.lost", BOOL, "Seen before, but not for longer than the tracker's lost "
-           "timeout.", implies={"seen": True, "in_view": False}),
+    Signal(f"{TARGET}.in_view", BOOL, "Observed by a camera within the estimate window: "
+           "`planner.estimate_window` frames at the fastest camera's rate, or "
+           f"{MIN_IN_VIEW_S:g} s when that is shorter.", implies={"lost": False, "seen": True}),
+    Signal(f"{TARGET}.seen", BOOL, "Observed at least once: its marker read, or a blob seen in "
+           "`tracking.confirm.hits` frames within `tracking.confirm.within`; the target has an "
+           "estimate."),
+    Signal(f"{TARGET}.lost", BOOL, "Seen before, but not observed for longer than "
+           "`tracking.lost_after`.", implies={"seen": True, "in_view": False}),
     Signal(f"{TARGET}.x", NumType(LENGTH), "East position of the latest estimate; unknown before "
            "the target is seen."),
     Signal(f"{TARGET}.y", NumType(LENGTH), "North position of the latest estimate; unknown before "
            "the target is seen."),
     Signal(f"{TARGET}.distance", NumType(LENGTH), "Horizontal distance from the drone to the "
            "latest estimate.", range=(0.0, None)),
-    Signal(f"{TARGET}.speed", NumType(SPEED), "Estimated ground speed; unknown while lost.",
+    Signal(f"{TARGET}.speed", NumType(SPEED), "Estimated ground speed: the slope of a straight "
+           "line fitted to the last `tracking.speed_window` of observations; unknown while "
+           "lost, or with fewer than six observations spanning half that window.",
            while_tracked=True, range=(0.0, None)),
-    Signal(f"{TARGET}.stopped", BOOL, "Tracked and standing still, with hysteresis; false while "
-           "lost.", implies={"lost": False, "moving": False, "seen": True}),
-    Signal(f"{TARGET}.moving", BOOL, "Tracked and moving, with hysteresis; false while lost.",
+    Signal(f"{TARGET}.stopped", BOOL, "Tracked, and its speed under `tracking.stopped_below` for "
+           "`tracking.hysteresis`; it stays stopped until its speed is over "
+           "`tracking.moving_above` for as long; false while lost.",
+           implies={"lost": False, "moving": False, "seen": True}),
+    Signal(f"{TARGET}.moving", BOOL, "Tracked, and its speed over `tracking.moving_above` for "
+           "`tracking.hysteresis`; it stays moving until its speed is under "
+           "`tracking.stopped_below` for as long; false while lost.",
            implies={"lost": False, "stopped": False, "seen": True}),
     Signal(f"{TARGET}.accuracy", NumType(LENGTH), "Predicted 2DRMS error of the current estimate; "
            "unknown before enough observations.", while_tracked=False, range=(0.0, None)),

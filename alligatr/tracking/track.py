@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 from alligatr.api import Observation
-from alligatr.mission.model import Mission
+from alligatr.mission.model import Mission, Tracking
 
 __all__ = ["KINDS", "Track", "TrackerSettings"]
 
@@ -22,56 +22,28 @@ KINDS = ("coarse", "fine", "joint")
 
 
 @dataclass(frozen=True)
-class TrackerSettings:
+class TrackerSettings(Tracking):
     """How the tracker associates, smooths and decides.
+
+    The mission's ``tracking:`` section (every attribute of
+    :class:`~alligatr.mission.model.Tracking`, with its defaults), and the spans its planner
+    and cameras imply.
 
     Attributes:
         window_s: The smoother's span: the mission's ``planner.estimate_window`` frames at
             the fastest camera's rate.
-        lost_after_s: A seen target with no observation for this long is lost.
         in_view_s: A target observed within this long is in view.
-        gate_chi2: The association gate: squared Mahalanobis distance (2 degrees of
-            freedom; 13.8 holds 99.9% of true associations).
-        base_sigma_m: Uncertainty added to every prediction (a vehicle's size, a turn).
-        max_target_speed_mps: How fast a target may drive, for the prediction's uncertainty.
-        confirm_hits: Frames a candidate must be seen in to become a target.
-        confirm_window_s: ... within this long.
-        ignore_radius_m: Blobs this close to a localized target's estimate are ignored.
-        speed_window_s: The span of the speed fit.
-        stopped_below_mps: Under this speed a target is stopping...
-        moving_above_mps: ... and over this it is moving,
-        hysteresis_s: ... once the condition has held this long.
-        marker_memory_s: A target whose marker any camera read within this long takes no
-            blobs: its position comes from its marker.
-        identified_takes_blobs: Whether a target once identified by its marker takes blobs
-            at all (when its marker has not been read for ``marker_memory_s``). Off by
-            default: a blob near a target whose marker cannot be read right now is as likely
-            to be clutter, and following clutter loses the target; turn it on for markers
-            that are unreadable for long stretches (too small, too high).
     """
 
     window_s: float = 0.5
-    lost_after_s: float = 3.0
     in_view_s: float = 0.5
-    gate_chi2: float = 13.8
-    base_sigma_m: float = 0.5
-    max_target_speed_mps: float = 3.0
-    confirm_hits: int = 6
-    confirm_window_s: float = 1.0
-    ignore_radius_m: float = 2.0
-    speed_window_s: float = 4.0
-    stopped_below_mps: float = 0.2
-    moving_above_mps: float = 0.5
-    hysteresis_s: float = 1.0
-    marker_memory_s: float = 1.0
-    identified_takes_blobs: bool = False
 
     @classmethod
     def for_mission(cls, mission: Mission) -> TrackerSettings:
-        """The settings a mission implies: its estimate window at its fastest camera."""
-        rate = max((s.rate_hz for s in mission.sensors.values()), default=30.0)
-        window = mission.planner.estimate_window / rate
-        return cls(window_s=window, in_view_s=max(window, 0.5))
+        """The settings a mission declares, with its estimate window at its fastest camera."""
+        declared = mission.tracking
+        return cls(**{f.name: getattr(declared, f.name) for f in fields(Tracking)},
+                   window_s=mission.estimate_window_s, in_view_s=mission.in_view_s)
 
 
 class _Obs:

@@ -138,7 +138,7 @@ class Tracker:
         s = self.settings
         age = max(0.0, o.t - track.last_seen_s)
         reach = s.max_target_speed_mps * age
-        q = s.base_sigma_m * s.base_sigma_m + reach * reach
+        q = s.prediction_sigma_m * s.prediction_sigma_m + reach * reach
         xx, xy, yy = track.covariance_m2
         if not math.isfinite(xx + yy):
             xx, xy, yy = 0.0, 0.0, 0.0
@@ -188,7 +188,7 @@ class Tracker:
         s = self.settings
         horizon = o.t - s.confirm_window_s
         self._candidates = [c for c in self._candidates if c.hits[-1].t >= horizon]
-        gate = s.base_sigma_m * 2.0
+        gate = s.prediction_sigma_m * 2.0
         for c in self._candidates:
             last = c.hits[-1]
             if math.hypot(o.x - last.x, o.y - last.y) <= math.hypot(

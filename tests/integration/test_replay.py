@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from support import with_tracking
 
 from alligatr.cli import main
 from alligatr.engine.core import Decision
@@ -222,6 +223,20 @@ def test_a_flight_with_operator_commands_replays_identically(tmp_path: Path) -> 
     found = replay(Recording.of(f.flight))
     assert found.identical, found.divergence
     assert found.result.operator == f.result.operator
+    assert _summary(found.result) == _summary(f.result)
+
+
+def test_a_flight_replays_with_the_tracker_settings_its_mission_declared(tmp_path: Path) -> None:
+    section = "tracking:\n  lost_after: 1.5 s\n  stopped_below: 0.25 m/s\n  hysteresis: 1.5 s\n\n"
+    text = with_tracking(section).replace("mission_time: 8 min", "mission_time: 2 min")
+    declared = tmp_path / "tracking.yaml"
+    declared.write_text(text)
+    f = _fly(tmp_path / "tracking.mcap", 1, mission=load(declared))
+    found = replay(Recording.of(f.flight))  # under the mission the flight recorded
+    assert found.identical, found.divergence
+    settings = found.run.tracker.settings
+    assert (settings.lost_after_s, settings.stopped_below_mps, settings.hysteresis_s) == (
+        1.5, 0.25, 1.5)
     assert _summary(found.result) == _summary(f.result)
 
 

@@ -1,6 +1,7 @@
 from pathlib import Path
 
 import pytest
+from support import with_tracking
 
 from alligatr.validation import load, validate_text
 
@@ -149,3 +150,108 @@ def test_loading_pauses_the_garbage_collector_and_restores_it() -> None:
         assert not gc.isenabled()
     finally:
         gc.enable()
+
+
+# -- the tracking: section ------------------------------------------------------------------
+
+def test_a_mission_without_tracking_tracks_with_the_constants_it_always_had():
+    from alligatr.mission.model import Tracking
+
+    without = load_text(with_tracking(""))
+    assert "tracking:" not in with_tracking("")
+    # The trackers' constants before the section existed, in SI units.
+    assert without.tracking == Tracking(
+        lost_after_s=3.0, stopped_below_mps=0.2, moving_above_mps=0.5, hysteresis_s=1.0,
+        speed_window_s=4.0, confirm_hits=6, confirm_window_s=1.0, gate_chi2=13.8,
+        prediction_sigma_m=0.5, max_target_speed_mps=3.0, ignore_radius_m=2.0,
+        marker_memory_s=1.0, identified_takes_blobs=False)
+    assert without.tracking == Tracking()
+    # The reference mission writes every default out: the same settings, to the bit.
+    assert load(REFERENCE).tracking == without.tracking
+    assert load_text(with_tracking("tracking: {}\n\n")).tracking == without.tracking
+
+
+def test_the_tracking_section_is_read_in_si_units_with_defaults_for_what_it_leaves_out():
+    mission = load_text(with_tracking(
+        "tracking:\n  lost_after: 1500 ms\n  stopped_below: 1 ft/s\n  moving_above: 2 km/h\n"
+        "  confirm: {hits: 4}\n  ignore_radius: 10 ft\n  gate: 9\n"
+        "  identified_takes_blobs: true\n\n"))
+    t = mission.tracking
+    assert t.lost_after_s == 1.5
+    assert t.stopped_below_mps == pytest.approx(0.3048)
+    assert t.moving_above_mps == pytest.approx(2 / 3.6)
+    assert (t.confirm_hits, t.confirm_window_s) == (4, 1.0)  # within: its default
+    assert t.ignore_radius_m == pytest.approx(3.048)
+    assert t.gate_chi2 == 9.0
+    assert t.identified_takes_blobs is True
+    assert (t.hysteresis_s, t.speed_window_s, t.marker_memory_s) == (1.0, 4.0, 1.0)
+
+
+def _line_at(text: str, d) -> str:
+    return text.splitlines()[d.span.line - 1][d.span.col - 1:]
+
+
+@pytest.mark.parametrize(("section", "code", "at", "message", "hint"), [
+    ("lost_after: 3 m", "E111", "3 m", "'3 m' is a length, not a time", "unit of time"),
+    ("lost_after: 3 fortnights", "E110", "3 fortnights", "fortnights", ""),
+    ("stopped_below: 0.2", "E112", "0.2", "has no unit", "0.2 m/s"),
+    ("lost_after: 0 s", "E103", "0 s", "must be more than 0 s", "change the value"),
+    ("speed_window: -4 s", "E103", "-4 s", "must be more than 0 s", "change the value"),
+    ("hysteresis: -1 s", "E103", "-1 s", "must be at least 0 s", "change the value"),
+    ("confirm: {hits: 0}", "E103", "0}", "confirm.hits must be at least 1", "change"),
+    ("gate: 0", "E103", "0", "tracking.gate: 0 must be more than 0", "take no blob"),
+    ("ignore_radius: 0 m", "E103", "0 m", "must be more than 0 m", "AUT 5.2"),
+    ("moving_above: 0.2 m/s", "E103", "0.2 m/s",
+     "tracking.moving_above (0.2 m/s) must be more than tracking.stopped_below (0.2 m/s)",
+     "write moving_above above stopped_below"),
+    ("stopped_below: 1 m/s", "E103", "1 m/s",
+     "tracking.moving_above (0.5 m/s) must be more than tracking.stopped_below (1 m/s)",
+     "write moving_above above stopped_below"),
+    ("lost_after: 400 ms", "E103", "400 ms",
+     "tracking.lost_after (0.4 s) is shorter than a target stays in view (0.5 s", "0.5 s or more"),
+    ("lost_aftr: 3 s", "E101", "lost_aftr", "unknown key 'lost_aftr' in tracking",
+     "did you mean 'lost_after'?"),
+    ("confirm: {hits: 6, whithin: 1 s}", "E101", "whithin", "unknown key 'whithin'",
+     "did you mean 'within'?"),
+    ("identified_takes_blobs: 1", "E102", "1", "must be a boolean", "true or false"),
+])
+def test_a_bad_tracking_setting_is_an_error_where_it_stands(section, code, at, message, hint,
+                                                           tmp_path, capsys):
+    from alligatr import cli
+
+    text = with_tracking(f"tracking:\n  {section}\n\n")
+    result = validate_text(text, "m.yaml")
+    assert result.mission is None
+    [d] = result.diagnostics
+    assert (d.code, d.severity) == (code, "error"), d.format()
+    assert _line_at(text, d).startswith(at), d.format()
+    assert message in d.message, d.format()
+    assert d.hint
+    assert hint in d.hint, d.format()
+    path = tmp_path / "m.yaml"
+    path.write_text(text, encoding="utf-8")
+    assert cli.main(["validate", str(path)]) == 1
+    out = capsys.readouterr().out
+    assert f"{path}:{d.span.line}:{d.span.col}: error[{code}]: " in out
+
+
+def test_a_misspelt_tracking_section_is_told_its_name():
+    text = with_tracking("trackng:\n  lost_after: 3 s\n\n")
+    [d] = validate_text(text, "m.yaml").diagnostics
+    assert d.code == "E101"
+    assert _line_at(text, d).startswith("trackng:")
+    assert d.hint == "did you mean 'tracking'?"
+
+
+def test_lost_after_is_checked_against_the_window_the_mission_keeps_targets_in_view():
+    # 60 frames at 30 Hz keep a target in view for 2 s: lost after 1.5 s would contradict it.
+    slow = with_tracking("tracking:\n  lost_after: 1.5 s\n\n").replace(
+        "estimate_window: 15 ", "estimate_window: 60 ")
+    [d] = validate_text(slow, "m.yaml").diagnostics
+    assert d.code == "E103"
+    assert "in view (2 s: planner.estimate_window, 60 frames" in d.message
+    assert "lengthen lost_after to 2 s or more" in d.hint
+    assert load_text(slow.replace("lost_after: 1.5 s", "lost_after: 2 s")).tracking.lost_after_s \
+        == 2.0
+    # Unwritten, lost_after is the default the tracker always had, and is not checked.
+    assert load_text(with_tracking("").replace("estimate_window: 15 ", "estimate_window: 60 "))

@@ -8,10 +8,12 @@ import random
 from pathlib import Path
 
 import pytest
+from support import with_tracking
 
 from alligatr.api import Observation
+from alligatr.mission.model import Mission
 from alligatr.tracking import Tracker, TrackerSettings
-from alligatr.validation import load
+from alligatr.validation import load, validate_text
 
 ROOT = Path(__file__).resolve().parents[2]
 MISSION = load(ROOT / "missions" / "alligatr.yaml")
@@ -214,3 +216,118 @@ def test_blobs_beside_an_identified_target_never_become_another_target() -> None
     tracker.update(3.0)
     assert not tracker.tracks["rgv_a"].seen
     assert tracker.ignored == 60
+
+
+# -- the mission's tracking: section --------------------------------------------------------
+
+def _tracking(section: str) -> Mission:
+    """The reference mission with ``section`` (YAML lines under ``tracking:``)."""
+    result = validate_text(with_tracking(f"tracking:\n{section}\n"), "m.yaml")
+    assert result.mission is not None, [d.format() for d in result.diagnostics]
+    return result.mission
+
+
+def _lost(tracker: Tracker, now: float) -> bool:
+    tracker.update(now)
+    return bool(tracker.signals("rgv_a", now, (0.0, 0.0))["lost"])
+
+
+def test_a_shorter_lost_after_makes_a_target_lost_sooner() -> None:
+    quick = Tracker(_tracking("  lost_after: 1 s"))
+    usual = Tracker(MISSION)
+    for tracker in (quick, usual):
+        _feed(tracker, 0.0, 2.0, lambda t: (10.0, 10.0), marker=1)  # last seen at 2 s
+    assert (quick.settings.lost_after_s, usual.settings.lost_after_s) == (1.0, 3.0)
+    assert not _lost(quick, 2.9)
+    assert not _lost(usual, 2.9)
+    assert _lost(quick, 3.1)  # 1.1 s unseen
+    assert not _lost(usual, 3.1)
+    assert not _lost(usual, 4.9)
+    assert _lost(usual, 5.1)  # 3.1 s unseen
+
+
+def test_the_speed_thresholds_of_the_mission_decide_stopped_and_moving() -> None:
+    # 0.35 m/s: between the reference mission's 0.2 and 0.5 m/s, so neither stopped nor moving
+    # there; moving over 0.25 m/s, stopped under 0.45 m/s.
+    states = {}
+    slow = _tracking("  stopped_below: 0.1 m/s\n  moving_above: 0.25 m/s")
+    fast = _tracking("  stopped_below: 0.45 m/s\n  moving_above: 0.6 m/s")
+    for name, mission in (("usual", MISSION), ("slow", slow), ("fast", fast)):
+        tracker = Tracker(mission)
+        _feed(tracker, 0.0, 10.0, lambda t: (5.0 + 0.35 * t, 10.0), marker=1)
+        a = tracker.tracks["rgv_a"]
+        assert a.speed_mps == pytest.approx(0.35, abs=0.05)
+        states[name] = (a.stopped, a.moving)
+    assert states == {"usual": (False, False), "slow": (False, True), "fast": (True, False)}
+
+
+def test_a_longer_hysteresis_makes_a_target_moving_later() -> None:
+    def moving_at(mission: Mission, t: float) -> bool:
+        tracker = Tracker(mission)
+        _feed(tracker, 0.0, t, lambda t: (5.0 + 1.5 * t, 10.0), marker=1)
+        return tracker.tracks["rgv_a"].moving
+
+    slow = _tracking("  hysteresis: 3 s")
+    assert moving_at(MISSION, 4.0)  # a fit from 2 s (half the speed window), then 1 s more
+    assert not moving_at(slow, 4.0)
+    assert moving_at(slow, 6.0)
+
+
+def test_a_blob_becomes_a_target_after_as_many_hits_as_the_mission_asks() -> None:
+    def seen_after(mission: Mission, t: float) -> bool:
+        tracker = Tracker(mission)
+        _feed(tracker, 0.0, t, lambda t: (30.0, 5.0))  # blobs, 30 frames a second
+        return tracker.tracks["rgv_a"].seen
+
+    patient = _tracking("  confirm: {hits: 12, within: 1 s}")
+    assert seen_after(MISSION, 0.3)  # 9 frames: more than 6
+    assert not seen_after(patient, 0.3)
+    assert seen_after(patient, 0.5)  # 15 frames
+
+
+def test_every_key_of_the_section_reaches_the_tracker_of_a_run() -> None:
+    from alligatr.mission.model import Tracking
+    from alligatr.run import Run, RunOptions
+
+    mission = _tracking(
+        "  lost_after: 4 s\n  stopped_below: 0.1 m/s\n  moving_above: 0.7 m/s\n"
+        "  hysteresis: 2 s\n  speed_window: 5 s\n  confirm: {hits: 8, within: 2 s}\n"
+        "  gate: 9.2\n  prediction_sigma: 1 m\n  max_target_speed: 4 m/s\n"
+        "  ignore_radius: 3 m\n  marker_memory: 1.5 s\n  identified_takes_blobs: true")
+    expected = Tracking(4.0, 0.1, 0.7, 2.0, 5.0, 8, 2.0, 9.2, 1.0, 4.0, 3.0, 1.5, True)
+    assert all(getattr(expected, f.name) != getattr(Tracking(), f.name)
+               for f in dataclasses.fields(Tracking))
+    assert mission.tracking == expected
+    settings = TrackerSettings.for_mission(mission)
+    for f in dataclasses.fields(Tracking):
+        assert getattr(settings, f.name) == getattr(expected, f.name), f.name
+    assert (settings.window_s, settings.in_view_s) == (0.5, 0.5)  # 15 frames at 30 Hz
+    # A run (and so a replay and a resume, which are runs) tracks with them.
+    assert Run(mission, RunOptions(seed=0)).tracker.settings == settings
+
+
+def test_the_reference_missions_settings_are_the_trackers_defaults() -> None:
+    assert TrackerSettings.for_mission(MISSION) == TrackerSettings()
+    without = validate_text(with_tracking(""), "m.yaml").mission
+    assert without is not None
+    assert TrackerSettings.for_mission(without) == TrackerSettings()
+
+
+def test_the_guard_reference_gives_each_tracker_signal_its_settings_and_their_defaults() -> None:
+    from alligatr.mission import reference
+    from alligatr.mission.signals import TARGET_SIGNALS
+
+    page = reference.guards_markdown()
+    for sentence in ("not observed for longer than `tracking.lost_after` (default 3 s)",
+                     "under `tracking.stopped_below` (default 0.2 m/s) for "
+                     "`tracking.hysteresis` (default 1 s)",
+                     "over `tracking.moving_above` (default 0.5 m/s)",
+                     "`tracking.speed_window` (default 4 s)",
+                     "`tracking.confirm.hits` (default 6) frames within "
+                     "`tracking.confirm.within` (default 1 s)",
+                     "`planner.estimate_window` (default 15)"):
+        assert sentence in page
+    [lost] = [s for s in TARGET_SIGNALS if s.name.endswith(".lost")]
+    typo = dataclasses.replace(lost, doc="Unseen for `tracking.lost_aftr`.")
+    with pytest.raises(ValueError, match=r"tracking\.lost_aftr"):
+        reference.signal_doc(typo)
