@@ -101,8 +101,11 @@ class Joint(Motion):
       top of the band with some target unseen for ``patience`` (seen now and then is enough:
       near the edge of the footprint a target flickers), ``spin`` again.
 
-    "The band" is the one the motions fly in (:attr:`~alligatr.mission.model.Field.flying_band_m`):
-    the field's, the altimeter's declared error inside each edge.
+    The altimeter's declared error (:attr:`~alligatr.mission.model.Field.flying_band_m`) keeps
+    it inside the band: ``rise`` and ``spin`` fly that far below the top whenever the
+    estimates fit in the footprint from there (only targets further apart, or a full turn of
+    ``spin`` that did not find them all, need the very top), and ``descend`` stays that far
+    above the bottom; climbing to find a target lost from view may still take it to the top.
 
     The centre is that of the estimates' bounding box in the image frame, which for two
     targets is their midpoint. With fewer than two estimates, hover at the top of the band
@@ -144,6 +147,8 @@ class Joint(Motion):
         self._spin_yaw_rad = 0.0
         self._extra_m = 0.0
         self._unseen_s: dict[str, float] = {}
+        self._spun_rad = 0.0  # turned in this spin
+        self._to_top = False  # the flying band's top was not enough: use the band's
 
     @property
     def stage(self) -> JointStage:
@@ -154,38 +159,49 @@ class Joint(Motion):
         self._stage = "rise"
         self._extra_m = 0.0
         self._unseen_s = {}
+        self._spun_rad = 0.0
+        self._to_top = False
 
     def _setpoint(self, ctx: MotionContext, dt_s: float) -> Setpoint:
         field = ctx.field
-        floor_m, top_m = field.flying_band_m
+        floor_m, flying_top_m = field.flying_band_m
+        top_m = field.altitude_max_m
         seen = _estimates(ctx)
         points = [xy for xy, _ in seen]
         if len(points) < 2:
             x, y = points[0] if points else field.center_m
-            return Setpoint(x, y, top_m)
+            return Setpoint(x, y, flying_top_m)
         sensor = self._sensor(ctx)
         yaw_rad = self._fitted_yaw(points, sensor, top_m, ctx.drone.yaw_rad)
         centre, half_x_m, half_y_m = _image_extents(points, yaw_rad)
         all_in_view = all(in_view for _, in_view in seen)
+        # The footprint's half-size along each image axis is altitude * tan(fov / 2); each
+        # axis needs the estimates' half-spread plus the margin, so the higher need wins.
+        tan_x, tan_y = (math.tan(f / 2.0) for f in sensor.fov_rad)
+        need_m = max((half_x_m + self._margin_m) / tan_x, (half_y_m + self._margin_m) / tan_y)
+        # Rise and spin inside the flying band (the altimeter's error below the top) when the
+        # estimates fit under it; only targets further apart need the band's very top.
+        # A full turn there without every target in view (an altimeter reading high puts the
+        # camera lower than planned) sends it to the top.
+        rise_m = flying_top_m if need_m <= flying_top_m and not self._to_top else top_m
         if self._stage == "rise":
             if (horizontal_distance(ctx, centre) <= self._tolerance_m
-                    and abs(ctx.drone.z_m - top_m) <= _VERTICAL_TOLERANCE_M):
+                    and abs(ctx.drone.z_m - rise_m) <= _VERTICAL_TOLERANCE_M):
                 self._stage = "descend" if all_in_view else "spin"
-                self._spin_yaw_rad = yaw_rad
+                self._spin_yaw_rad, self._spun_rad = yaw_rad, 0.0
         elif self._stage == "spin":
             if all_in_view:
                 self._stage = "descend"
                 self._unseen_s = {}
             else:
                 self._spin_yaw_rad = wrap_angle(self._spin_yaw_rad + self._yaw_rate_radps * dt_s)
+                self._spun_rad += self._yaw_rate_radps * dt_s
+                if self._spun_rad >= 2.0 * math.pi and rise_m < top_m:
+                    self._to_top, self._stage = True, "rise"
         if self._stage == "spin":
-            return Setpoint(*centre, top_m, yaw_rad=self._spin_yaw_rad)
+            return Setpoint(*centre, rise_m, yaw_rad=self._spin_yaw_rad)
         if self._stage == "rise":
-            return Setpoint(*centre, top_m, yaw_rad=yaw_rad)
-        # The footprint's half-size along each image axis is altitude * tan(fov / 2); each
-        # axis needs the estimates' half-spread plus the margin, so the higher need wins.
-        tan_x, tan_y = (math.tan(f / 2.0) for f in sensor.fov_rad)
-        need_m = max((half_x_m + self._margin_m) / tan_x, (half_y_m + self._margin_m) / tan_y)
+            return Setpoint(*centre, rise_m, yaw_rad=yaw_rad)
         unseen = self._unseen_s
         for name, view in ctx.targets.items():
             if view.has_estimate:
@@ -196,10 +212,10 @@ class Joint(Motion):
             self._extra_m += self._climb_step_m
             if (need_m + self._extra_m >= top_m
                     and max(unseen.values(), default=0.0) >= self._patience_s):
-                self._stage, self._spin_yaw_rad = "spin", yaw_rad
+                self._stage, self._spin_yaw_rad, self._spun_rad = "spin", yaw_rad, 0.0
                 self._extra_m = 0.0
                 self._unseen_s = {}
-                return Setpoint(*centre, top_m, yaw_rad=yaw_rad)
+                return Setpoint(*centre, rise_m, yaw_rad=yaw_rad)
         self._extra_m = min(self._extra_m, max(0.0, top_m - need_m))
         altitude_m = min(max(need_m + self._extra_m, floor_m), top_m)
         return Setpoint(*centre, altitude_m, yaw_rad=yaw_rad)
