@@ -143,8 +143,11 @@ _REGISTRY: list[Registry] = []
 
 
 def _registry() -> Registry:
-    """This process's plugin registry: one for all its runs, so that each plugin is found,
-    imported and its declaration checked once, not once a run (36 ms a run)."""
+    """This process's plugin registry, one for all its runs.
+
+    So each plugin is found, imported and its declaration checked once, not once a run (36 ms
+    a run).
+    """
     if not _REGISTRY:
         from alligatr.registry import Registry
 
