@@ -9,24 +9,43 @@ from alligatr.api import ParamProblem
 from alligatr.errors import Diagnostic, MissionError, PluginError, plugins_fault, sort_key
 from alligatr.mission.codes import CODES
 from alligatr.mission.loader import LoadResult, check_path, check_text
-from alligatr.mission.model import Mission, PluginRef
+from alligatr.mission.model import Intrinsics, Mission, PluginRef
 from alligatr.registry import Registry
 
 
 def validate_path(path: str | Path, registry: Registry | None = None) -> LoadResult:
-    """Check a mission file completely: YAML, schema, units, guards, graph and plugins.
+    """Check a mission file completely: YAML, schema, units, guards, graph, cameras, plugins.
 
-    Never raises for a user's mistake; problems are in the result's ``diagnostics``.
+    Each sensor's calibration file is read (with OpenCV, which is imported only for a mission
+    that names one) and held to the sensor. Never raises for a user's mistake; problems are
+    in the result's ``diagnostics``.
     """
     registry = registry if registry is not None else Registry()
-    return _with_plugin_checks(check_path(path, registry), registry)
+    return _with_plugin_checks(check_path(path, registry, read_calibration=read_calibration),
+                               registry)
 
 
 def validate_text(text: str, file: str = "<mission>",
                   registry: Registry | None = None) -> LoadResult:
-    """As :func:`validate_path`, for a mission held in memory."""
+    """As :func:`validate_path`, for a mission held in memory.
+
+    Calibration files are relative to ``file``'s directory (the working directory for
+    ``<mission>``).
+    """
     registry = registry if registry is not None else Registry()
-    return _with_plugin_checks(check_text(text, file, registry), registry)
+    return _with_plugin_checks(check_text(text, file, registry,
+                                          read_calibration=read_calibration), registry)
+
+
+def read_calibration(path: str) -> Intrinsics:
+    """A sensor's calibration file read by the camera model, as the run will read it.
+
+    Raises:
+        CalibrationError: The file is not a usable calibration.
+    """
+    from alligatr.perception.camera.model import read_intrinsics
+
+    return read_intrinsics(path)
 
 
 def load(path: str | Path, registry: Registry | None = None) -> Mission:

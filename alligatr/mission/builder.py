@@ -9,17 +9,24 @@ the schema has no errors; each plugin's parameters go through the :class:`Plugin
 from __future__ import annotations
 
 import keyword
-from collections.abc import Mapping
+import math
+import os
+import traceback
+from collections.abc import Callable, Mapping
+from dataclasses import replace
+from pathlib import Path
 from types import MappingProxyType
 from typing import Any, Protocol
 
-from alligatr.errors import Diagnostic, Severity, Span
+from alligatr.errors import CalibrationError, Diagnostic, Related, Severity, Span
 from alligatr.mission import schema
 from alligatr.mission.guards import Guard, GuardError, compile_guard
 from alligatr.mission.model import (
+    Calibration,
     Collect,
     Collection,
     Field,
+    Intrinsics,
     Mission,
     Operator,
     Phase,
@@ -47,6 +54,15 @@ PAD_MAX_DISTANCE_M = 10_000.0
 MAX_SAFETY_TRANSITIONS = 100_000
 # `all` names every target in collect.target, so no target may be called that.
 RESERVED_TARGETS = RESERVED_ROOTS | {"all"}
+#: How far a sensor's fov may be from its calibration's, on either axis, before W603: about
+#: 2 % of the footprint the motion primitives plan with, at the IMX708's fields of view.
+FOV_TOLERANCE_RAD = math.radians(1.0)
+
+#: Reads a calibration file into the mission's pure data; raises CalibrationError for a file
+#: that is not a usable calibration. ``validate``'s is the camera model's
+#: (:func:`alligatr.perception.camera.read_intrinsics`): the mission layer itself reads no
+#: file but the mission, and imports no OpenCV.
+CalibrationReader = Callable[[str], Intrinsics]
 
 
 class PluginResolver(Protocol):
@@ -58,6 +74,14 @@ class PluginResolver(Protocol):
     ) -> tuple[dict[str, Any] | None, list[Diagnostic]]:
         """The parameters in SI units with defaults filled, or None with diagnostics."""
         ...
+
+
+def calibration_path(mission_file: str, written: str) -> str:
+    """Where a sensor's calibration file is: ``written`` in the mission file's directory.
+
+    An absolute ``written`` is taken as it is.
+    """
+    return str(Path(mission_file).parent / written)
 
 
 def guard_span(source: SourceMap, path: Path_, offset: int) -> Span:
@@ -84,12 +108,14 @@ class MissionBuilder:
     """Builds the model from schema-valid, SI-converted data."""
 
     def __init__(self, file: str, data: dict[str, Any], raw: dict[str, Any], source: SourceMap,
-                 resolver: PluginResolver | None) -> None:
+                 resolver: PluginResolver | None,
+                 read_calibration: CalibrationReader | None = None) -> None:
         self.file = file
         self.data = data
         self.raw = raw
         self.source = source
         self.resolver = resolver
+        self.read_calibration = read_calibration
         self.diags: list[Diagnostic] = []
         self.suggestions = Suggestions()
         # Each guard text compiled once: a text written again is a copy (a guard of its own).
@@ -230,7 +256,7 @@ class MissionBuilder:
         return out
 
     def sensors(self, s: dict[str, Any]) -> dict[str, Sensor]:
-        """The sensors, each with its detector and localizer plugins."""
+        """The sensors, each with its detector and localizer plugins and its calibration."""
         out: dict[str, Sensor] = {}
         for name, spec in s.items():
             mount = spec.get("mount") or {"roll": 0.0, "pitch": 0.0, "yaw": 0.0}
@@ -238,11 +264,110 @@ class MissionBuilder:
                                      ("sensors", name, "detector"))
             localizers = self.plugins("localizers", spec.get("localizer"),
                                       ("sensors", name, "localizer"))
-            out[name] = Sensor(name, (spec["resolution"][0], spec["resolution"][1]),
-                               (spec["fov"][0], spec["fov"][1]), spec["rate"],
-                               (mount["roll"], mount["pitch"], mount["yaw"]), detectors,
-                               self.source.key(("sensors", name)), localizers)
+            spans = {key: self.source.value(("sensors", name, key))
+                     for key in self._raw_at(("sensors", name))}
+            sensor = Sensor(name, (spec["resolution"][0], spec["resolution"][1]),
+                            (spec["fov"][0], spec["fov"][1]), spec["rate"],
+                            (mount["roll"], mount["pitch"], mount["yaw"]), detectors,
+                            self.source.key(("sensors", name)), localizers,
+                            spans=MappingProxyType(spans))
+            if "calibration" in spec:
+                sensor = replace(sensor, calibration=self.calibration(sensor,
+                                                                      spec["calibration"]))
+            out[name] = sensor
         return out
+
+    # -- calibration files -------------------------------------------------------------
+
+    def calibration(self, sensor: Sensor, written: str) -> Calibration:
+        """A sensor's calibration file, read and held to the sensor when there is a reader.
+
+        E600 for a file that is not there, E601 for one that is not a calibration, E602 for a
+        calibration of another image size than the sensor's ``resolution``, W603 for a field
+        of view more than :data:`FOV_TOLERANCE_RAD` from the sensor's ``fov``.
+        """
+        at: Path_ = ("sensors", sensor.name, "calibration")
+        found = Calibration(calibration_path(self.file, written), written, self.source.value(at))
+        if self.read_calibration is None:
+            return found  # the mission layer alone reads no file but the mission
+        intrinsics = self._read_calibration(sensor.name, found, at)
+        if intrinsics is None:
+            return found
+        self._check_calibration(sensor, found, intrinsics)
+        return replace(found, intrinsics=intrinsics)
+
+    def _read_calibration(self, sensor: str, found: Calibration,
+                          at: Path_) -> Intrinsics | None:
+        """The file's intrinsics, or None with the diagnostic that says why not."""
+        assert self.read_calibration is not None
+        path, what = found.path, f"sensor {sensor!r}: calibration {found.written!r}"
+        folder, shown = str(Path(self.file).parent), os.path.normpath(path)
+        missing = None
+        if not found.written.strip():
+            missing = f"sensor {sensor!r}: calibration names no file"
+        elif not os.path.exists(path):
+            missing = f"{what} not found: there is no {shown}"
+        elif os.path.isdir(path):
+            missing = f"{what} is a directory ({shown}), not a file"
+        elif not os.access(path, os.R_OK):
+            missing = f"{what} cannot be read: {shown} is not readable (permission denied)"
+        if missing is not None:
+            self.error("E600", missing, at,
+                       f"the path is relative to the mission file's directory ({folder}); "
+                       "copy missions/cameras/imx708-wide-binned.yaml, or write one with "
+                       "CameraModel.save_calibration (docs/mission-file.md)")
+            return None
+        hint = ("a calibration is an OpenCV FileStorage file (YAML, XML or JSON) with "
+                "camera_matrix (3 x 3), distortion_coefficients, image_width and image_height, "
+                "as CameraModel.save_calibration writes it (see "
+                "missions/cameras/imx708-wide-binned.yaml)")
+        if os.path.getsize(path) == 0:  # OpenCV's word for it is an assertion on a buffer
+            self.error("E601", f"{what} is not a calibration: the file is empty", at, hint)
+            return None
+        try:
+            return self.read_calibration(path)
+        except CalibrationError as exc:
+            reason = str(exc).removeprefix(f"read calibration {path!r}: ")
+            self.error("E601", f"{what} is not a calibration: {reason.rstrip('.')}", at, hint)
+        except Exception as exc:  # the reader's (OpenCV's) failure is told, never raised
+            self.diags.append(Diagnostic(
+                "E601", "error", f"{what} is not a calibration: reading it failed "
+                f"({type(exc).__name__}: {' '.join(str(exc).split())})",
+                self.source.value(at), hint, details=traceback.format_exc()))
+        return None
+
+    def _check_calibration(self, sensor: Sensor, found: Calibration,
+                           lens: Intrinsics) -> None:
+        """The calibration's image size is the sensor's resolution (E602), its fov its (W603)."""
+        width, height = sensor.resolution
+        if (lens.width_px, lens.height_px) != (width, height):
+            self.diags.append(Diagnostic(
+                "E602", "error", f"sensor {sensor.name!r}: resolution [{width}, {height}] is not "
+                f"the image size of its calibration, {lens.width_px} x {lens.height_px}",
+                sensor.spans.get("resolution", sensor.span),
+                f"fly the mode it was calibrated in (resolution: [{lens.width_px}, "
+                f"{lens.height_px}]), or calibrate at {width} x {height}; a binned mode of the "
+                f"same lens is its calibration scaled: CameraModel.from_calibration_file(FILE)"
+                f".scaled({width}, {height}).save_calibration(NEW)",
+                (Related(found.span, f"calibrated at {lens.width_px} x {lens.height_px}"),)))
+            return
+        if not all(math.isfinite(f) for f in lens.fov_rad):
+            return  # a lens whose edges undistort to nothing: its fov cannot be compared
+        if max(abs(a - b) for a, b in zip(sensor.fov_rad, lens.fov_rad, strict=True)
+               ) <= FOV_TOLERANCE_RAD:
+            return
+
+        def degrees(fov: tuple[float, float]) -> str:
+            return f"[{math.degrees(fov[0]):.1f} deg, {math.degrees(fov[1]):.1f} deg]"
+
+        self.diags.append(Diagnostic(
+            "W603", "warning", f"sensor {sensor.name!r}: fov {degrees(sensor.fov_rad)} is not "
+            f"the field of view of its calibration, {degrees(lens.fov_rad)}",
+            sensor.spans.get("fov", sensor.span),
+            "the motion primitives plan the footprint with fov and the localizers place with "
+            f"the calibration: write fov: {degrees(lens.fov_rad)}",
+            (Related(found.span, "the lens's field of view through its principal point, its "
+                                 "distortion undone"),)))
 
     def planner(self, p: dict[str, Any]) -> Planner:
         """The planner's settings; a vote's majority that is none is an error (E209)."""

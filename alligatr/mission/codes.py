@@ -119,4 +119,19 @@ CODES: dict[str, tuple[str, str]] = {
              "pilot's sight of the copter (the operator must be able to take over)."),
     "E502": ("bad altitude band", "The band's bottom must be above the ground and below its "
              "top."),
+    # Cameras
+    "E600": ("cannot read calibration file", "A sensor's calibration: names no file, or one "
+             "that is not there (the path is relative to the mission file's directory), a "
+             "directory, or a file that cannot be read."),
+    "E601": ("bad calibration", "The calibration file is not an OpenCV calibration: OpenCV "
+             "cannot parse it, it lacks camera_matrix, image_width or image_height, or its "
+             "values make no camera (a focal length that is not positive, a distortion vector "
+             "of a length OpenCV has none of)."),
+    "E602": ("calibration of another image size", "The calibration's image size is not the "
+             "sensor's resolution: a lens calibrated in one mode of the sensor does not map "
+             "the pixels of another. Fly the mode it was calibrated in, or calibrate (or scale "
+             "the calibration of a binned mode) at the resolution flown."),
+    "W603": ("field of view unlike the calibration's", "The sensor's fov is more than 1 deg "
+             "from its calibration's (through the principal point, the distortion undone): "
+             "the motion primitives would plan with a footprint the camera does not have."),
 }

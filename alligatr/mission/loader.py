@@ -22,7 +22,12 @@ from typing import Any
 
 from alligatr.errors import Diagnostic, MissionError
 from alligatr.mission import check, schema, yamlsrc
-from alligatr.mission.builder import MissionBuilder, PluginResolver, guard_span
+from alligatr.mission.builder import (
+    CalibrationReader,
+    MissionBuilder,
+    PluginResolver,
+    guard_span,
+)
 from alligatr.mission.guards import GuardError, compile_guard
 from alligatr.mission.model import Mission
 from alligatr.mission.names import is_name, suggest_name
@@ -65,32 +70,40 @@ class LoadResult:
         return [d for d in self.diagnostics if d.severity == "warning"]
 
 
-def load_mission(path: str | Path, resolver: PluginResolver | None = None) -> Mission:
+def load_mission(path: str | Path, resolver: PluginResolver | None = None, *,
+                 read_calibration: CalibrationReader | None = None) -> Mission:
     """Load and check a mission file.
 
     Raises:
         MissionError: The file has errors (warnings alone do not raise).
     """
-    result = check_path(path, resolver)
+    result = check_path(path, resolver, read_calibration=read_calibration)
     if result.mission is None:
         raise MissionError(result.diagnostics)
     return result.mission
 
 
-def check_path(path: str | Path, resolver: PluginResolver | None = None) -> LoadResult:
+def check_path(path: str | Path, resolver: PluginResolver | None = None, *,
+               read_calibration: CalibrationReader | None = None) -> LoadResult:
     """Load ``path`` and report every problem; never raises for bad input."""
     name = str(path)
     text, diags = yamlsrc.read_file(path)
     if text is None:
         return LoadResult(name, None, diags)
-    return check_text(text, name, resolver)
+    return check_text(text, name, resolver, read_calibration=read_calibration)
 
 
-def check_text(text: str, file: str = "<mission>",
-               resolver: PluginResolver | None = None) -> LoadResult:
-    """Load a mission from ``text``, named ``file`` in diagnostics; never raises for bad input."""
+def check_text(text: str, file: str = "<mission>", resolver: PluginResolver | None = None, *,
+               read_calibration: CalibrationReader | None = None) -> LoadResult:
+    """Load a mission from ``text``, named ``file`` in diagnostics; never raises for bad input.
+
+    A sensor's ``calibration:`` is a path relative to ``file``'s directory. With
+    ``read_calibration`` (``validate``'s reads it with OpenCV) the file is read and checked
+    against the sensor, and its intrinsics kept in the model; without, no file but the
+    mission is read, and the camera model reads the calibration when it is built.
+    """
     with _collector_paused():
-        return _check_text(text, file, resolver)
+        return _check_text(text, file, resolver, read_calibration)
 
 
 @contextlib.contextmanager
@@ -111,7 +124,8 @@ def _collector_paused() -> Iterator[None]:
             gc.enable()
 
 
-def _check_text(text: str, file: str, resolver: PluginResolver | None) -> LoadResult:
+def _check_text(text: str, file: str, resolver: PluginResolver | None,
+                read_calibration: CalibrationReader | None) -> LoadResult:
     doc = yamlsrc.parse(text, file)
     result = LoadResult(file, None, list(doc.diagnostics), doc.source)
     if doc.data is None or any(d.severity == "error" for d in doc.diagnostics):
@@ -129,7 +143,7 @@ def _check_text(text: str, file: str, resolver: PluginResolver | None) -> LoadRe
         result.diagnostics.extend(_salvage(doc.data, doc.source, resolver, problems))
         return _finish(result)
     data = schema.convert(schema.mission_schema(), doc.data)
-    builder = MissionBuilder(file, data, doc.data, doc.source, resolver)
+    builder = MissionBuilder(file, data, doc.data, doc.source, resolver, read_calibration)
     mission = builder.build()
     result.diagnostics.extend(builder.diags)
     if mission is not None:

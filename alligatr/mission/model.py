@@ -112,12 +112,55 @@ class Target:
 
 
 @dataclass(frozen=True)
+class Intrinsics:
+    """A lens as its calibration file gives it: pure data, read once when the mission loads.
+
+    Attributes:
+        width_px, height_px: The image size it was calibrated at.
+        matrix: The 3 x 3 intrinsic matrix ``K``, pixels, row by row.
+        distortion: OpenCV's distortion coefficients (``k1, k2, p1, p2, k3``, or 4, 8, 12 or
+            14 of them).
+        fov_rad: (horizontal, vertical) field of view through the principal point with the
+            distortion undone: the one whose footprint (:meth:`Sensor.footprint_m`) is the
+            lens's, which the sensor's ``fov`` should be.
+    """
+
+    width_px: int
+    height_px: int
+    matrix: tuple[tuple[float, float, float], tuple[float, float, float],
+                  tuple[float, float, float]]
+    distortion: tuple[float, ...]
+    fov_rad: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The calibration file a sensor names (``calibration:``).
+
+    Attributes:
+        path: Where the file is read: the written path, relative to the mission file's
+            directory unless absolute.
+        written: The path as the mission file writes it.
+        span: Where the mission file writes it.
+        intrinsics: What the file holds, as ``validate`` read it; None when the mission was
+            loaded without reading it (:func:`alligatr.mission.loader.check_text` without a
+            calibration reader), and then the camera model reads the file itself.
+    """
+
+    path: str
+    written: str
+    span: Span
+    intrinsics: Intrinsics | None = None
+
+
+@dataclass(frozen=True)
 class Sensor:
     """A camera.
 
     Attributes:
         resolution: (width, height) in pixels.
-        fov_rad: (horizontal, vertical) field of view.
+        fov_rad: (horizontal, vertical) field of view: the footprint the motion primitives
+            plan with. With a calibration, ``validate`` checks it against the lens's.
         rate_hz: Frame rate.
         mount_rad: (roll, pitch, yaw) of the camera relative to pointing straight down along
             the body's z-axis with the image's x-axis along the body's x-axis.
@@ -125,6 +168,10 @@ class Sensor:
             (empty: the camera records but detects nothing).
         localizers: The localizers that place its detections, if it names its own (otherwise
             the mission's); each detection goes to the first that accepts it.
+        calibration: The lens's calibration file, if it names one: then the camera model's
+            intrinsics and distortion are the file's, and ``resolution`` is its image size.
+            Without one, the camera is the ideal pinhole of ``resolution`` and ``fov_rad``.
+        spans: Where the value of each of its keys stands in the mission file.
     """
 
     name: str
@@ -135,6 +182,8 @@ class Sensor:
     detectors: tuple[PluginRef, ...]
     span: Span
     localizers: tuple[PluginRef, ...] = ()
+    calibration: Calibration | None = None
+    spans: Mapping[str, Span] = field(default_factory=dict)
 
     def footprint_m(self, altitude_m: float) -> tuple[float, float]:
         """Ground footprint (along image x, along image y) from ``altitude_m``.

@@ -279,6 +279,45 @@ def mission_markdown() -> str:
         "- A transition's `focus:` sets the focus target, which stays set until another "
         "transition changes it.",
         "",
+        "## Cameras and their calibration",
+        "",
+        "A sensor without `calibration:` is the ideal pinhole of its `resolution` and `fov` "
+        "(no distortion, the principal point at the image's centre). With one, the lens is "
+        "the calibration's:",
+        "",
+        "```yaml",
+        "sensors:",
+        "  primary:",
+        "    resolution: [2304, 1296]   # the calibration's image size",
+        "    fov: [102 deg, 67 deg]     # the lens's, for planning",
+        "    calibration: cameras/imx708-wide-binned.yaml   # beside this file",
+        "```",
+        "",
+        "- The file is an OpenCV FileStorage calibration (YAML, XML or JSON, by its suffix) "
+        "with `camera_matrix`, `distortion_coefficients`, `image_width` and `image_height`, "
+        "as `cv2.calibrateCamera` results are usually saved and as "
+        "`CameraModel.save_calibration` writes them; a path relative to the mission file's "
+        "directory. `missions/cameras/` holds the IMX708 presets written so, to copy and "
+        "fill with a calibrated unit's numbers. To write one: `python -c \"from "
+        "alligatr.perception.camera import PRESETS; "
+        "PRESETS['imx708-wide-binned'].save_calibration('cam.yaml')\"`, or save the result of "
+        "`alligatr.perception.camera.calibrate` (checkerboard views).",
+        "- Its intrinsics and distortion are the camera's everywhere the camera model is "
+        "used: the localizers, the simulated cameras (detections and rendered frames), a "
+        "flight over MAVLink, the flight file's camera records, and a replay (which reads the "
+        "file again, as `validate` does). The mount stays the sensor's (`mount:`).",
+        "- `resolution` must be the calibration's image size (E602): a calibration maps the "
+        "pixels of the mode it was made in. A binned mode of the same lens is the calibration "
+        "scaled (`CameraModel.from_calibration_file(FILE).scaled(w, h).save_calibration(NEW)`).",
+        "- `fov` stays what the motion primitives plan with (the search's spacing, the joint "
+        "phase's framing: `2 h tan(fov / 2)` of ground from height `h`), read from the "
+        "mission file alone. It should be the calibration's field of view through its "
+        "principal point with its distortion undone; more than 1 deg off on either axis is "
+        "W603, whose hint gives the value to write.",
+        "- `validate` reads the file as the run will, so a file that is missing (E600) or not "
+        "a calibration (E601) is a diagnostic at the `calibration:` value, never a failure in "
+        "flight. OpenCV is loaded only for a mission that names a calibration.",
+        "",
     ]
     return "\n".join(lines)
 

@@ -79,6 +79,7 @@ SUBPROCESS_FILES = [
     "e007_python_object_tag",
     "e009_duplicate_key",
     "e203_transition_target_typo",
+    "e601_calibration_opencv_cannot_parse",
     "e304_quoted_guard_column",
     "multi_structure_errors",
     "w302_overlapping_guards",
@@ -405,6 +406,10 @@ def test_valid_variants_cover_what_they_claim() -> None:
     assert any("\n" in s for s in sources), "no guard kept a line break (literal style)"
     pinned = mission("pinned_plugins")
     assert {p.distribution for p in pinned.plugins} == {"alligatr"}
+    calibrated = mission("calibrated_cameras")
+    for sensor in calibrated.sensors.values():
+        assert sensor.calibration is not None
+        assert sensor.calibration.intrinsics is not None, "validate did not read the file"
 
 
 # ---------------------------------------------------------------------------------------------

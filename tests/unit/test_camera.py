@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from alligatr.errors import Span
-from alligatr.mission.model import Sensor
+from alligatr.mission.model import Calibration, Sensor
 from alligatr.perception.camera import (
     PRESETS,
     CalibrationError,
@@ -23,6 +23,7 @@ from alligatr.perception.camera import (
     body_to_enu_columns,
     calibrate,
     preset,
+    read_intrinsics,
 )
 
 DEG = math.pi / 180.0
@@ -30,6 +31,7 @@ BARREL = (-0.12, 0.03, 0.0005, -0.0004, -0.004)
 SMALL = CameraModel(800, 600, ((700.0, 0.0, 400.0), (0.0, 690.0, 300.0), (0.0, 0.0, 1.0)))
 DISTORTED = dataclasses.replace(SMALL, distortion=BARREL, name="barrel")
 SPAN = Span("t.yaml", 1, 1)
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _sensor(mount=(0.0, 0.0, 0.0)) -> Sensor:
@@ -98,6 +100,33 @@ def test_from_sensor_takes_resolution_fov_and_mount_from_the_mission():
     assert cam.fov_rad == pytest.approx((102 * DEG, 67 * DEG))
     assert cam.mount_rad == (0.0, 0.1, 0.0)
     assert cam.name == "primary"
+
+
+def test_from_sensor_with_a_calibration_read_at_load_takes_its_lens_and_the_sensors_mount(
+        tmp_path):
+    path = tmp_path / "barrel.yaml"
+    DISTORTED.save_calibration(path)
+    calibration = Calibration(str(path), "barrel.yaml", SPAN, read_intrinsics(path))
+    sensor = dataclasses.replace(_sensor((0.0, 0.1, 0.0)), calibration=calibration)
+    path.unlink()  # read when the mission loaded: not read again
+
+    cam = CameraModel.from_sensor(sensor)
+
+    assert cam == dataclasses.replace(DISTORTED, name="primary", mount_rad=(0.0, 0.1, 0.0))
+
+
+def test_from_sensor_reads_a_calibration_the_mission_was_loaded_without_reading(tmp_path):
+    path = tmp_path / "barrel.yaml"
+    DISTORTED.save_calibration(path)
+    sensor = dataclasses.replace(_sensor((0.1, 0.0, 0.0)),
+                                 calibration=Calibration(str(path), "barrel.yaml", SPAN))
+
+    cam = CameraModel.from_sensor(sensor)
+
+    assert cam == dataclasses.replace(DISTORTED, name="primary", mount_rad=(0.1, 0.0, 0.0))
+    path.unlink()
+    with pytest.raises(CalibrationError, match=r"barrel\.yaml"):
+        CameraModel.from_sensor(sensor)
 
 
 def test_as_camera_accepts_a_model_a_sensor_or_a_preset_name_and_nothing_else():
@@ -262,7 +291,48 @@ def test_footprint_with_barrel_distortion_is_wider_than_the_ideal_lens():
     assert wide[1] > ideal[1]
 
 
+def test_the_equivalent_fov_of_an_ideal_pinhole_is_its_fov():
+    for cam in (*PRESETS.values(), SMALL):
+        assert cam.equivalent_fov_rad == pytest.approx(cam.fov_rad, abs=1e-12)
+
+
+def test_the_equivalent_fov_is_the_one_whose_footprint_is_the_lenss():
+    hfov, vfov = DISTORTED.equivalent_fov_rad
+    along_x, along_y = DISTORTED.footprint_m(10.0)
+
+    assert 2 * 10.0 * math.tan(hfov / 2) == pytest.approx(along_x)
+    assert 2 * 10.0 * math.tan(vfov / 2) == pytest.approx(along_y)
+    assert hfov > SMALL.fov_rad[0]  # barrel distortion: the edges see further out
+
+
 # --- calibration files ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("file", "preset_name"), [
+    ("imx708-wide-binned.yaml", "imx708-wide-binned"), ("imx708-binned.yaml", "imx708-binned")])
+def test_the_example_calibrations_are_the_presets_as_save_calibration_writes_them(
+        tmp_path, file, preset_name):
+    written = tmp_path / file
+    PRESETS[preset_name].save_calibration(written)
+
+    assert (ROOT / "missions" / "cameras" / file).read_bytes() == written.read_bytes()
+    back = CameraModel.from_calibration_file(ROOT / "missions" / "cameras" / file)
+    assert (back.matrix, back.distortion) == (PRESETS[preset_name].matrix,
+                                            PRESETS[preset_name].distortion)
+
+
+def test_intrinsics_are_the_lens_as_pure_data_with_its_equivalent_fov(tmp_path):
+    path = tmp_path / "barrel.yaml"
+    DISTORTED.save_calibration(path)
+
+    lens = read_intrinsics(path)
+
+    assert (lens.width_px, lens.height_px) == (800, 600)
+    assert (lens.matrix, lens.distortion) == (DISTORTED.matrix, DISTORTED.distortion)
+    assert lens.fov_rad == DISTORTED.equivalent_fov_rad
+    assert lens == DISTORTED.intrinsics
+
+
 
 
 @pytest.mark.parametrize("suffix", [".yaml", ".xml", ".json"])
@@ -324,8 +394,11 @@ def test_a_file_opencv_cannot_parse_is_a_calibration_error(tmp_path):
     path = tmp_path / "junk.yaml"
     path.write_text("%YAML:1.0\n: : [\n")
 
-    with pytest.raises(CalibrationError, match=r"junk\.yaml"):
+    with pytest.raises(CalibrationError, match=r"junk\.yaml") as caught:
         CameraModel.from_calibration_file(path)
+    # OpenCV's words, without its version and the source file of its own that raised them
+    assert "OpenCV(" not in str(caught.value)
+    assert ".cpp:" not in str(caught.value)
 
 
 # --- rotations ----------------------------------------------------------------------------------

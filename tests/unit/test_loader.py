@@ -1,7 +1,12 @@
+import dataclasses
+import math
+import os
 from pathlib import Path
 
 import pytest
 
+from alligatr.mission.loader import check_text
+from alligatr.perception.camera import PRESETS, CalibrationError, CameraModel, read_intrinsics
 from alligatr.validation import load, validate_text
 
 REFERENCE = Path(__file__).parents[2] / "missions" / "alligatr.yaml"
@@ -149,3 +154,163 @@ def test_loading_pauses_the_garbage_collector_and_restores_it() -> None:
         assert not gc.isenabled()
     finally:
         gc.enable()
+
+
+# --- calibration files ------------------------------------------------------------------------
+
+SECONDARY_FOV = "    fov: [66 deg, 41 deg]\n"
+
+
+def _calibrated(written: str, fov: str = SECONDARY_FOV) -> str:
+    """The reference mission with the secondary camera's calibration at ``written``."""
+    text = REFERENCE.read_text(encoding="utf-8")
+    assert text.count(SECONDARY_FOV) == 1
+    return text.replace(SECONDARY_FOV, f"{fov}    calibration: '{written}'\n")
+
+
+def _barrel(path: Path, width: int = 2304, height: int = 1296) -> Path:
+    """A distorting lens of the secondary camera's field of view, saved at ``path``."""
+    lens = dataclasses.replace(PRESETS["imx708-binned"], distortion=(-0.1, 0.02, 0.0, 0.0, 0.0))
+    lens.scaled(width, height).save_calibration(path)
+    return path
+
+
+def test_a_calibration_is_read_beside_the_mission_file_and_kept_in_the_model(tmp_path):
+    (tmp_path / "cameras").mkdir()
+    _barrel(tmp_path / "cameras" / "lens.yaml")
+    lens = read_intrinsics(tmp_path / "cameras" / "lens.yaml")
+    mission_file = tmp_path / "m.yaml"
+    fov = "    fov: [{:.1f} deg, {:.1f} deg]\n"  # the lens's: nothing to report
+    mission_file.write_text(_calibrated("cameras/lens.yaml", fov.format(
+        *(math.degrees(f) for f in lens.fov_rad))), encoding="utf-8")
+
+    mission = load(mission_file)
+
+    calibration = mission.sensors["secondary"].calibration
+    assert calibration is not None
+    assert calibration.path == str(tmp_path / "cameras" / "lens.yaml")
+    assert calibration.written == "cameras/lens.yaml"
+    assert calibration.intrinsics == lens
+    assert mission.sensors["primary"].calibration is None
+
+
+def test_an_absolute_calibration_path_is_taken_as_it_is_and_text_resolves_from_the_cwd(
+        tmp_path, monkeypatch):
+    lens = str(_barrel(tmp_path / "lens.yaml"))
+    fov = "    fov: [69.3 deg, 42.6 deg]\n"  # roughly: the fov is not what this is about
+    absolute = validate_text(_calibrated(lens, fov), "elsewhere/m.yaml")
+    assert absolute.errors == []
+    assert absolute.mission.sensors["secondary"].calibration.path == lens
+    monkeypatch.chdir(tmp_path)
+    relative = validate_text(_calibrated("lens.yaml", fov))
+    assert relative.errors == []
+    assert relative.mission.sensors["secondary"].calibration.path == "lens.yaml"
+
+
+def test_the_mission_layer_alone_reads_no_calibration_file(tmp_path):
+    result = check_text(_calibrated("nowhere.yaml"), str(tmp_path / "m.yaml"))
+
+    assert result.diagnostics == []
+    calibration = result.mission.sensors["secondary"].calibration
+    assert (calibration.path, calibration.intrinsics) == (str(tmp_path / "nowhere.yaml"), None)
+    with pytest.raises(CalibrationError, match=r"nowhere\.yaml"):  # read when built
+        CameraModel.from_sensor(result.mission.sensors["secondary"])
+
+
+@pytest.mark.parametrize(("written", "message"), [
+    ("", "sensor 'secondary': calibration names no file"),
+    ("  ", "sensor 'secondary': calibration names no file"),
+    ("nowhere.yaml", "sensor 'secondary': calibration 'nowhere.yaml' not found: there is no "
+                     "{dir}/nowhere.yaml"),
+    (".", "sensor 'secondary': calibration '.' is a directory ({dir}), not a file"),
+])
+def test_a_calibration_that_names_no_file_is_e600_at_its_value(tmp_path, written, message):
+    text = _calibrated(written)
+    result = validate_text(text, str(tmp_path / "m.yaml"))
+
+    [d] = result.diagnostics
+    assert (d.code, d.message) == ("E600", message.format(dir=tmp_path))
+    assert "relative to the mission file's directory" in d.hint
+    assert text.splitlines()[d.span.line - 1][d.span.col - 1:].startswith(f"'{written}'")
+    assert result.mission is None
+
+
+def test_a_calibration_that_cannot_be_read_is_e600(tmp_path, monkeypatch):
+    _barrel(tmp_path / "lens.yaml")
+    monkeypatch.setattr(os, "access", lambda path, mode: False)  # root reads anything
+
+    [d] = validate_text(_calibrated("lens.yaml"), str(tmp_path / "m.yaml")).diagnostics
+
+    assert (d.code, d.message) == ("E600", f"sensor 'secondary': calibration 'lens.yaml' cannot "
+                                           f"be read: {tmp_path}/lens.yaml is not readable "
+                                           "(permission denied)")
+
+
+@pytest.mark.parametrize(("content", "reason"), [
+    ("", "the file is empty"),
+    ("%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\n", "no camera_matrix node"),
+    ("%YAML:1.0\n: : [\n", "OpenCV cannot parse it (Parsing error: "),
+    ("%YAML:1.0\n---\nimage_width: 640\nimage_height: 480\ncamera_matrix: !!opencv-matrix\n"
+     "   rows: 3\n   cols: 3\n   dt: d\n   data: [ 500, 0, 320, 0, -500, 240, 0, 0, 1 ]\n",
+     "focal lengths must be positive, not fx=500.0, fy=-500.0"),
+], ids=["empty", "no matrix", "not parsed", "no camera"])
+def test_a_file_that_is_not_a_calibration_is_e601_with_opencvs_reason(tmp_path, content,
+                                                                       reason):
+    (tmp_path / "lens.yaml").write_text(content)
+
+    [d] = validate_text(_calibrated("lens.yaml"), str(tmp_path / "m.yaml")).diagnostics
+
+    assert d.code == "E601"
+    assert d.message.startswith(f"sensor 'secondary': calibration 'lens.yaml' is not a "
+                                f"calibration: {reason}")
+    assert "\n" not in d.message
+    assert "camera_matrix (3 x 3)" in d.hint
+
+
+def test_a_calibration_readers_own_failure_is_e601_never_raised(tmp_path):
+    (tmp_path / "lens.yaml").write_text("anything")
+
+    def broken(path: str):  # type: ignore[no-untyped-def]
+        raise RuntimeError("the reader's bug\non two lines")
+
+    result = check_text(_calibrated("lens.yaml"), str(tmp_path / "m.yaml"),
+                        read_calibration=broken)
+
+    [d] = result.diagnostics
+    assert (d.code, d.message) == ("E601", "sensor 'secondary': calibration 'lens.yaml' is not "
+                                           "a calibration: reading it failed (RuntimeError: "
+                                           "the reader's bug on two lines)")
+    assert "RuntimeError" in (d.details or "")
+    assert result.mission is None
+
+
+def test_a_calibration_of_another_size_is_e602_at_the_resolution_and_not_also_w603(tmp_path):
+    _barrel(tmp_path / "lens.yaml", 4608, 2592)
+    text = _calibrated("lens.yaml", "    fov: [10 deg, 10 deg]\n")
+
+    [d] = validate_text(text, str(tmp_path / "m.yaml")).diagnostics
+
+    assert (d.code, d.message) == ("E602", "sensor 'secondary': resolution [2304, 1296] is not "
+                                           "the image size of its calibration, 4608 x 2592")
+    assert text.splitlines()[d.span.line - 1][d.span.col - 1:].startswith("[2304, 1296]")
+    [note] = d.related
+    assert text.splitlines()[note.span.line - 1][note.span.col - 1:].startswith("'lens.yaml'")
+    assert "resolution: [4608, 2592]" in d.hint
+    assert ".scaled(2304, 1296)" in d.hint
+
+
+def test_a_fov_unlike_the_calibrations_is_w603_whose_hint_is_a_fov_that_passes(tmp_path):
+    _barrel(tmp_path / "lens.yaml")  # barrel distortion: the edges see beyond 66 x 41 deg
+    text = _calibrated("lens.yaml")
+
+    result = validate_text(text, str(tmp_path / "m.yaml"))
+
+    [d] = result.diagnostics
+    assert d.code == "W603"
+    assert d.message.startswith("sensor 'secondary': fov [66.0 deg, 41.0 deg] is not the field "
+                                "of view of its calibration, [")
+    assert text.splitlines()[d.span.line - 1][d.span.col - 1:].startswith("[66 deg, 41 deg]")
+    assert result.mission is not None  # a warning
+    fixed = d.hint.rpartition("write fov: ")[2]
+    assert validate_text(_calibrated("lens.yaml", f"    fov: {fixed}\n"),
+                         str(tmp_path / "m.yaml")).diagnostics == []

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 from alligatr.errors import CalibrationError
 from alligatr.perception.camera.calibration import calibrate
-from alligatr.perception.camera.model import CameraModel
+from alligatr.perception.camera.model import CameraModel, read_intrinsics
 from alligatr.perception.camera.presets import PRESETS, as_camera, preset
 from alligatr.perception.camera.rotations import body_to_enu, body_to_enu_columns, rotation_zyx
 
@@ -54,5 +54,6 @@ __all__ = [
     "body_to_enu_columns",
     "calibrate",
     "preset",
+    "read_intrinsics",
     "rotation_zyx",
 ]

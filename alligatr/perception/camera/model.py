@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -24,7 +25,7 @@ from alligatr.errors import CalibrationError
 from alligatr.perception.camera.rotations import body_to_enu, rotation_zyx
 
 if TYPE_CHECKING:
-    from alligatr.mission.model import Sensor
+    from alligatr.mission.model import Intrinsics, Sensor
 
 FloatArray = npt.NDArray[np.float64]
 Matrix3 = tuple[tuple[float, float, float], tuple[float, float, float],
@@ -40,10 +41,20 @@ _DISTORTION_LENGTHS = (4, 5, 8, 12, 14)
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-10)
 
 
+# The head of an OpenCV error: its version, the source file and line that raised it, and the
+# error's number, as in "OpenCV(4.10.0) /io/opencv/.../persistence.cpp:684: error: (-212:
+# Parsing error) "; what follows is what a person needs.
+_OPENCV_HEAD = re.compile(r"^OpenCV\([^)]*\) \S+:\d+: error: \(-?\d+: ?([^)]*)\) ")
+
+
 def _opencv_message(exc: BaseException, limit: int = 200) -> str:
-    """OpenCV's own words for a failure, on one line (a SystemError wraps them as its cause)."""
+    """OpenCV's own words for a failure, on one line (a SystemError wraps them as its cause).
+
+    Without the version and OpenCV's source file in front: ``Parsing error: parseValue in
+    function 'cam.yaml(1): Missing , between the elements'``.
+    """
     inner = exc.__cause__ or exc.__context__ if isinstance(exc, SystemError) else None
-    text = " ".join(str(inner or exc).split())
+    text = _OPENCV_HEAD.sub(r"\1: ", " ".join(str(inner or exc).split()))
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
@@ -130,11 +141,28 @@ class CameraModel:
 
     @classmethod
     def from_sensor(cls, sensor: Sensor) -> CameraModel:
-        """The ideal pinhole a mission's sensor declares: resolution, field of view, mount."""
-        return cls.from_fov(sensor.resolution[0], sensor.resolution[1], sensor.fov_rad[0],
-                            sensor.fov_rad[1], name=sensor.name,
-                            mount_rad=(float(sensor.mount_rad[0]), float(sensor.mount_rad[1]),
-                                       float(sensor.mount_rad[2])))
+        """The camera a mission's sensor declares, on its mount.
+
+        With a ``calibration:``, the lens is the calibration's (its intrinsics, distortion and
+        image size), as ``validate`` read it into the model, or read from its file now for a
+        mission loaded without reading it. Otherwise the ideal pinhole of its resolution and
+        field of view.
+
+        Raises:
+            CalibrationError: A calibration file that was not read and cannot be now.
+        """
+        mount = (float(sensor.mount_rad[0]), float(sensor.mount_rad[1]),
+                 float(sensor.mount_rad[2]))
+        calibration = sensor.calibration
+        if calibration is None:
+            return cls.from_fov(sensor.resolution[0], sensor.resolution[1], sensor.fov_rad[0],
+                                sensor.fov_rad[1], name=sensor.name, mount_rad=mount)
+        lens = calibration.intrinsics
+        if lens is None:
+            return cls.from_calibration_file(calibration.path, name=sensor.name,
+                                             mount_rad=mount)
+        return cls(lens.width_px, lens.height_px, lens.matrix, lens.distortion,
+                   name=sensor.name, mount_rad=mount)
 
     @classmethod
     def from_calibration_file(cls, path: str | os.PathLike[str], *, name: str | None = None,
@@ -302,6 +330,27 @@ class CameraModel:
         return (math.atan(cx / fx) + math.atan((self.width_px - cx) / fx),
                 math.atan(cy / fy) + math.atan((self.height_px - cy) / fy))
 
+    @property
+    def equivalent_fov_rad(self) -> tuple[float, float]:
+        """(horizontal, vertical) field of view of the ideal centred pinhole with this footprint.
+
+        ``2 atan(footprint / 2)`` per metre of height (:meth:`footprint_m`): the rays of the
+        image's edges through the principal point, its distortion undone. What a mission's
+        ``fov`` should be for this lens, since the motion primitives plan with the footprint
+        ``2 h tan(fov / 2)``; :attr:`fov_rad` for a lens without distortion whose principal
+        point is the image's centre. NaN where an edge does not undistort.
+        """
+        along_x, along_y = self.footprint_m(1.0)
+        return (2.0 * math.atan(along_x / 2.0), 2.0 * math.atan(along_y / 2.0))
+
+    @property
+    def intrinsics(self) -> Intrinsics:
+        """The lens as a mission's model keeps it (:class:`~alligatr.mission.model.Intrinsics`)."""
+        from alligatr.mission.model import Intrinsics
+
+        return Intrinsics(self.width_px, self.height_px, self.matrix, self.distortion,
+                          self.equivalent_fov_rad)
+
     def footprint_m(self, altitude_m: float) -> tuple[float, float]:
         """Ground covered (along image x, along image y), metres, looking straight down.
 
@@ -439,4 +488,15 @@ class CameraModel:
         return out
 
 
-__all__ = ["CameraModel"]
+def read_intrinsics(path: str | os.PathLike[str]) -> Intrinsics:
+    """A calibration file's lens, as a mission's model keeps it.
+
+    ``validate``'s calibration reader (:data:`alligatr.mission.builder.CalibrationReader`).
+
+    Raises:
+        CalibrationError: As :meth:`CameraModel.from_calibration_file` does.
+    """
+    return CameraModel.from_calibration_file(path).intrinsics
+
+
+__all__ = ["CameraModel", "read_intrinsics"]
