@@ -7,6 +7,7 @@ down): the MAVLink vehicle's one conversion, here so that it needs no pymavlink.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 
@@ -50,6 +51,33 @@ def wrap_angle(angle_rad: float) -> float:
     wrapped = (angle_rad + math.pi) % (2.0 * math.pi) - math.pi
     # Rounding can land on +pi (or just outside) for inputs a hair below -pi.
     return wrapped if -math.pi <= wrapped < math.pi else -math.pi
+
+
+# A mean resultant length this short is rounding: angles that cancel out (0 and pi).
+_CANCELLED = 1e-12
+
+
+def circular_mean(angles_rad: Iterable[float]) -> tuple[float, float] | None:
+    """The mean direction of angles and their spread, or None for no angles.
+
+    The mean is the direction of the sum of the angles' unit vectors, in [-pi, pi]; the spread
+    is the circular standard deviation ``sqrt(-2 ln R)``, ``R`` the length of their mean
+    (close to the ordinary standard deviation for angles close together, in radians;
+    infinite for angles that cancel out, whose mean is then 0). Angles that are not finite
+    are left out.
+    """
+    n, east, north = 0, 0.0, 0.0
+    for angle in angles_rad:
+        if math.isfinite(angle):
+            n += 1
+            east += math.cos(angle)
+            north += math.sin(angle)
+    if n == 0:
+        return None
+    resultant = min(math.hypot(east, north) / n, 1.0)  # rounding can reach past 1
+    if resultant < _CANCELLED:
+        return (0.0, math.inf)
+    return (math.atan2(north, east), math.sqrt(-2.0 * math.log(resultant)))
 
 
 def rect_corners(width_m: float, length_m: float) -> list[tuple[float, float]]:

@@ -100,6 +100,12 @@ class Observation:
             barometer's or rangefinder's bias persists), so the estimator models it as one
             shared error instead of averaging it away. (0, 0) for a localizer that does not
             use the altimeter.
+        heading_rad: The target's heading on the ground, as its marker shows it: the
+            direction of the vehicle's front in the field frame, from east, counter-clockwise
+            (ENU, as :attr:`VehicleAttitude.yaw_rad`), in ``[-pi, pi]``. The marker's top
+            edge (OpenCV's corners 0 to 1) is towards the vehicle's front, as the simulated
+            vehicles carry it (:mod:`alligatr.sim.detections`). None when the detection shows
+            no orientation (a blob) or the localizer does not place one.
     """
 
     x_m: float
@@ -110,6 +116,7 @@ class Observation:
     marker_id: int | None = None
     source: str = ""
     altitude_error_m: tuple[float, float] = (0.0, 0.0)
+    heading_rad: float | None = None
 
 
 @runtime_checkable

@@ -83,7 +83,12 @@ _OBSERVATION = _obj("a detection placed on the ground (alligatr.api.Observation)
     "x_m": _NUM, "y_m": _NUM,
     "covariance_m2": _array(_array(_NUM), "2 x 2, row by row: ((xx, xy), (yx, yy)), m^2"),
     "time_s": _NUM, "sensor": _STR, "marker_id": _opt(_INT), "source": _STR,
-    "altitude_error_m": _array(_NUM, "east, north: how far a 1-sigma altimeter error moves it")})
+    "altitude_error_m": _array(_NUM, "east, north: how far a 1-sigma altimeter error moves it"),
+    "heading_rad": _d(_NUM, "the target's heading on the ground, as its marker's top edge "
+                      "shows it: its front's direction from east, counter-clockwise; null "
+                      "for a blob (absent in files of alligatr before it)")},
+    required=("x_m", "y_m", "covariance_m2", "time_s", "sensor", "marker_id", "source",
+              "altitude_error_m"))
 _STATE = _obj("what the vehicle reported of itself (alligatr.api.VehicleState)", {
     "time_s": _NUM, "x_m": _NUM, "y_m": _NUM, "z_m": _NUM, "vx_mps": _NUM, "vy_mps": _NUM,
     "vz_mps": _NUM, "roll_rad": _NUM, "pitch_rad": _NUM, "yaw_rad": _NUM, "armed": _BOOL,

@@ -55,6 +55,7 @@ from alligatr.flightdata.format import (
     state_from,
 )
 from alligatr.flightdata.reader import FlightFile, FlightFileError, Record
+from alligatr.geometry import circular_mean
 from alligatr.sim.scoring import KindEstimate, TargetReport, estimate_kind, report_of
 from alligatr.tracking.track import KINDS
 
@@ -63,9 +64,9 @@ if TYPE_CHECKING:
     from alligatr.tracking.estimation import Estimate
 
 __all__ = ["FILES", "PACKAGE_FORMAT", "PACKAGE_VERSION", "REQUIRED_TWO_DRMS_M", "FlightEnd",
-           "KindData", "Observed", "Package", "Posed", "TargetData", "TrackPoint", "build_package",
-           "check_output", "default_output", "json_ready", "package_files", "read_package",
-           "summary", "write_files", "write_package"]
+           "Heading", "KindData", "Observed", "Package", "Posed", "TargetData", "TrackPoint",
+           "build_package", "check_output", "default_output", "heading_of", "json_ready",
+           "package_files", "read_package", "summary", "write_files", "write_package"]
 
 #: The package's format name and version, the first fields of ``summary.json``. The version
 #: changes only when a field changes meaning.
@@ -105,6 +106,31 @@ class FlightEnd:
 
 
 @dataclass(frozen=True)
+class Heading:
+    """A target's heading as its markers showed it: their headings' circular mean.
+
+    Attributes:
+        heading_rad: The direction of the vehicle's front in the field frame, from east,
+            counter-clockwise (ENU), in ``[-pi, pi]``.
+        spread_rad: The headings' circular standard deviation (:func:`~alligatr.geometry.
+            circular_mean`): small for a vehicle that stood still, large for one that turned;
+            infinite for headings that cancel out.
+        observations: How many marker observations it is made of.
+    """
+
+    heading_rad: float
+    spread_rad: float
+    observations: int
+
+
+def heading_of(observations: Iterable[Observation]) -> Heading | None:
+    """The heading of the observations that have one (markers), or None if none has."""
+    headings = [o.heading_rad for o in observations if o.heading_rad is not None]
+    found = circular_mean(headings)
+    return None if found is None else Heading(found[0], found[1], len(headings))
+
+
+@dataclass(frozen=True)
 class KindData:
     """One kind of one target's data, and its estimate.
 
@@ -141,6 +167,11 @@ class KindData:
         return () if self.found is None else tuple(sorted(
             {o.sensor for o in self.found.observations}))
 
+    @property
+    def heading(self) -> Heading | None:
+        """The heading of the markers among the observations the estimate used, or None."""
+        return None if self.found is None else heading_of(self.found.observations)
+
 
 @dataclass(frozen=True)
 class TargetData:
@@ -156,6 +187,17 @@ class TargetData:
     name: str
     kinds: Mapping[str, KindData]
     truth: tuple[tuple[float, float, float], ...] = ()
+
+    @property
+    def heading(self) -> Heading | None:
+        """The heading of every marker observation collected for the target, or None.
+
+        Each observation counts once, however many kinds of data it went into.
+        """
+        seen: dict[int, Observation] = {}
+        for data in self.kinds.values():
+            seen.update((id(o), o) for o in data.collected)
+        return heading_of(seen.values())
 
     def report(self) -> TargetReport:
         """The target as the run's summary reports it (``RunResult.targets``)."""
@@ -572,8 +614,15 @@ def _target_summary(target: TargetData, has_truth: bool) -> dict[str, Any]:
                        "complete": d.required_s is not None and d.data_s >= d.required_s}
                    for k, d in target.kinds.items()},
         "collected": {k: len(d.collected) for k, d in target.kinds.items()},
+        "heading": _heading_summary(target.heading),
         "estimates": {k: _estimate_summary(d, has_truth) for k, d in target.kinds.items()},
     }
+
+
+def _heading_summary(heading: Heading | None) -> dict[str, Any] | None:
+    return None if heading is None else {
+        "heading_rad": heading.heading_rad, "spread_rad": heading.spread_rad,
+        "observations": heading.observations}
 
 
 def _estimate_summary(data: KindData, has_truth: bool) -> dict[str, Any] | None:
@@ -588,7 +637,7 @@ def _estimate_summary(data: KindData, has_truth: bool) -> dict[str, Any] | None:
         "meets": data.meets, "model": found.model, "observations": est.used,
         "rejected": est.rejected, "sensors": list(data.sensors),
         "first_s": found.observations[0].time_s, "last_s": found.observations[-1].time_s,
-        "vx_mps": est.vx_mps, "vy_mps": est.vy_mps,
+        "vx_mps": est.vx_mps, "vy_mps": est.vy_mps, "heading": _heading_summary(data.heading),
     }
     if has_truth:
         out["error_m"] = found.error_m
@@ -599,7 +648,7 @@ def _estimate_summary(data: KindData, has_truth: bool) -> dict[str, Any] | None:
 _ESTIMATE_COLUMNS = ("target", "kind", "data_s", "required_s", "collected", "x_m", "y_m",
                      "cov_xx", "cov_xy", "cov_yy", "two_drms_m", "required_two_drms_m",
                      "meets", "observations", "sensors", "model", "epoch_s", "vx_mps",
-                     "vy_mps", "error_m")
+                     "vy_mps", "error_m", "heading_rad", "heading_spread_rad")
 
 
 def _estimate_rows(package: Package) -> Iterable[Sequence[Any]]:
@@ -610,16 +659,18 @@ def _estimate_rows(package: Package) -> Iterable[Sequence[Any]]:
             if found is None:
                 yield (*head, *([None] * (len(_ESTIMATE_COLUMNS) - len(head))))
                 continue
-            est = found.estimate
+            est, heading = found.estimate, d.heading
             (xx, xy), (_, yy) = est.covariance_m2
             yield (*head, est.x_m, est.y_m, xx, xy, yy, est.two_drms_m,
                    d.required_two_drms_m, _flag(d.meets), est.used, ";".join(d.sensors),
-                   found.model, est.epoch_s, est.vx_mps, est.vy_mps, found.error_m)
+                   found.model, est.epoch_s, est.vx_mps, est.vy_mps, found.error_m,
+                   *((None, None) if heading is None
+                     else (heading.heading_rad, _finite(heading.spread_rad))))
 
 
 _OBSERVATION_COLUMNS = ("tick_s", "time_s", "sensor", "marker_id", "source", "x_m", "y_m",
                         "cov_xx", "cov_xy", "cov_yy", "altitude_error_x_m",
-                        "altitude_error_y_m", "target", "kind")
+                        "altitude_error_y_m", "heading_rad", "target", "kind")
 
 
 def _observation_rows(package: Package) -> Iterable[Sequence[Any]]:
@@ -628,7 +679,7 @@ def _observation_rows(package: Package) -> Iterable[Sequence[Any]]:
         (xx, xy), (_, yy) = o.covariance_m2
         ex, ey = o.altitude_error_m
         yield (row.tick_s, o.time_s, o.sensor, o.marker_id, o.source, o.x_m, o.y_m, xx, xy,
-               yy, ex, ey, ";".join(n for n, _ in row.collected_by),
+               yy, ex, ey, o.heading_rad, ";".join(n for n, _ in row.collected_by),
                ";".join(k for _, k in row.collected_by))
 
 
@@ -666,6 +717,11 @@ def _track_table(package: Package) -> tuple[Sequence[str], Iterable[Sequence[Any
                    *(state.ages_s.get(name) for name in sources))
 
     return columns, rows()
+
+
+def _finite(value: float) -> float | None:
+    """A number a cell can hold: None (an empty cell) for one that is not finite."""
+    return value if math.isfinite(value) else None
 
 
 def _flag(value: bool | None) -> str | None:
@@ -713,15 +769,21 @@ summary.json
     and per kind the estimate: x_m, y_m, covariance_m2 (2 x 2), two_drms_m (predicted)
     against required_two_drms_m (SNS 6.2 to 6.4: 2 m coarse, 1 m fine, 1 m joint), meets,
     the model (stationary: the target's longest stop; moving: its longest episode, at its
-    end), the observations it used and their sensors, and, on a simulated flight, error_m
-    against the ground truth.
+    end), the observations it used and their sensors, its heading, and, on a simulated
+    flight, error_m against the ground truth. Each target's heading (and each estimate's,
+    from the observations it used): the circular mean of its marker observations' headings
+    (heading_rad: the vehicle's front, from east, counter-clockwise), their spread (the
+    circular standard deviation, spread_rad) and how many there were; null without markers.
 estimates.csv
-    The same estimates, one row per target and kind (empty cells: no estimate).
+    The same estimates, one row per target and kind (empty cells: no estimate), with the
+    heading and its spread (heading_rad, heading_spread_rad).
 observations.csv
     Every observation placed on the ground: the planner tick that placed it (tick_s), the
     frame's time (time_s), the sensor, the marker id, the localizer (source), the position,
     its covariance (cov_xx, cov_xy, cov_yy), how far a one-sigma altimeter error moves it,
-    and the target and kind of data it was collected into (empty: none).
+    the target's heading its marker showed (heading_rad: from east, counter-clockwise; empty
+    for a blob, or a flight recorded before alligatr placed headings), and the target and
+    kind of data it was collected into (empty: none).
 poses.csv
     Each camera sighting: its tick, frame time and sensor, the drone's pose the localizers
     placed its detections with (position, altitude above the ground, roll, pitch, yaw, and

@@ -24,7 +24,7 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 from alligatr.api import (
@@ -165,6 +165,15 @@ class Recording:
         """The recorded tick at ``time_s``, or the last before it (None before the first)."""
         i = bisect.bisect_right(self.tick_times, time_s + 1e-9) - 1
         return self.ticks[i] if i >= 0 else None
+
+    @property
+    def has_headings(self) -> bool:
+        """Whether its observations carry the marker's heading (``heading_rad``).
+
+        A flight recorded before alligatr placed headings has none, which is not a heading of
+        None: its observations lack the field.
+        """
+        return any("heading_rad" in d for placed in self.observations.values() for d in placed)
 
     def collected(self) -> dict[str, dict[str, list[Any]]]:
         """Each target's observations of each kind, as the flight's tracker kept them."""
@@ -712,10 +721,16 @@ def _source(recording: Recording, mission: Mission, clock: ReplayClock, frames: 
 
 
 def _same_data(recording: Recording, run: Any) -> bool:
-    """Whether the replay's tracker collected what the flight's did, one for one."""
+    """Whether the replay's tracker collected what the flight's did, one for one.
+
+    A flight recorded before observations carried the marker's heading is held to the
+    replay's observations without theirs.
+    """
     recorded = recording.collected()
+    headed = recording.has_headings
     for name, track in run.tracker.tracks.items():
         for kind, obs in track.collected.items():
-            if list(obs) != recorded.get(name, {}).get(kind, []):
+            replayed = list(obs) if headed else [replace(o, heading_rad=None) for o in obs]
+            if replayed != recorded.get(name, {}).get(kind, []):
                 return False
     return True

@@ -166,6 +166,25 @@ def test_a_replay_is_its_flight_tick_for_tick(flown: Callable[[int | str], Flown
         assert found.result.reason == f.result.reason
 
 
+def test_a_flight_recorded_before_observations_had_a_heading_still_replays_identically(
+        flown: Callable[[int | str], Flown]) -> None:
+    f = flown(0)
+    old = read_flight(f.path)
+    for record in old.records:  # as alligatr recorded them before it placed headings
+        if record.topic == "/observations":
+            for observation in record.data["observations"]:
+                del observation["heading_rad"]
+    recording = Recording.of(old)
+    assert not recording.has_headings
+    assert Recording.of(f.flight).has_headings
+
+    found = replay(recording)
+
+    assert found.identical
+    assert any(o.heading_rad is not None for track in found.run.tracker.tracks.values()
+               for obs in track.collected.values() for o in obs)
+
+
 def test_a_replayed_failure_says_the_flight_s_reason(
         flown: Callable[[int | str], Flown]) -> None:
     f = flown(LIMITED)

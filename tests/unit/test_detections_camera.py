@@ -222,9 +222,14 @@ def test_noise_free_detections_localize_onto_the_vehicle(pose, cam, heading, aim
     assert _shoelace(list(marker.corners_px)) > 0  # clockwise in the image (v points down)
     [placed] = ArucoScaleLocalizer({"marker_size": MARKER_M}).locate([marker], attitude, cam)
     assert math.hypot(placed.x_m - target[0], placed.y_m - target[1]) < 0.01
+    # the vehicle's heading on the ground, whatever the drone's attitude and the image's
+    assert placed.heading_rad is not None
+    assert math.remainder(placed.heading_rad - heading, 2 * math.pi) == pytest.approx(
+        0.0, abs=1e-6)
     [blob] = _camera(cam, markers=False).frame(0.0, pose, [vehicle])
     [placed] = PinholeLocalizer({}).locate([blob], attitude, cam)
     assert math.hypot(placed.x_m - target[0], placed.y_m - target[1]) < 0.01
+    assert placed.heading_rad is None  # a blob shows no orientation
 
 
 @settings(max_examples=40, deadline=None)
@@ -268,6 +273,30 @@ def test_the_marker_heading_is_the_top_edge_in_the_image(yaw, heading):
     side = 0.5 * (WIDE.fx + WIDE.fy) * MARKER_M / 10.0
     assert det.area_px == pytest.approx(WIDE.fx * WIDE.fy * MARKER_M**2 / 100.0, rel=1e-6)
     assert side > 12.0
+
+
+@pytest.mark.parametrize("cam", CAMERAS, ids=["wide", "wide-barrel", "narrow", "tilted"])
+@pytest.mark.parametrize("heading", [-2.8, -0.9, 0.0, 1.3, 3.1])
+def test_a_vehicle_seen_at_an_angle_shows_its_heading_within_the_corner_noise(cam, heading):
+    # Banked, pitched and turned, the vehicle towards a corner of the image: its marker is a
+    # trapezium there, and its top edge in the image is turned by the yaw, the attitude and the
+    # lens; on the ground it points where the vehicle does.
+    pose = (10.0, 12.0, 12.0, 12 * DEG, -9 * DEG, 0.8)
+    target = _ground_at(cam, pose, (0.75 * cam.width_px, 0.3 * cam.height_px))
+    assert target is not None
+    vehicle = GroundVehicle("a", 2, target[0], target[1], heading_rad=heading)
+    mock = _camera(cam, seed=7, corner_sigma_px=0.5)
+    localizer = ArucoScaleLocalizer({"marker_size": MARKER_M, "pixel_sigma": 0.5})
+    frames = [(mock.frame(i / 30, pose, [vehicle]), _attitude(pose)) for i in range(200)]
+
+    placed = [o for obs in localizer.locate_frames(frames, cam) for o in obs]
+
+    assert len(placed) == 200
+    errors = [math.remainder(o.heading_rad - heading, 2 * math.pi) for o in placed
+              if o.heading_rad is not None]
+    assert len(errors) == 200
+    assert abs(sum(errors) / len(errors)) < 0.2 * DEG  # unbiased
+    assert max(map(abs, errors)) < 4 * DEG  # a marker 22 to 44 px wide, corners 0.5 px off
 
 
 # --- noise, misses, false positives -------------------------------------------------------------

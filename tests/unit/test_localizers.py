@@ -627,6 +627,11 @@ def test_aruco_scale_places_a_noise_free_marker_exactly_whatever_the_altimeter_s
     [obs] = ARUCO.locate([detection], lying, cam)
 
     assert (obs.x_m, obs.y_m) == pytest.approx(tuple(aim), abs=1e-6)
+    # _marker_corners_enu's top edge (corners 0 to 1) faces its local +y, a quarter turn
+    # counter-clockwise from heading: the direction the marker shows, whatever the attitude
+    assert obs.heading_rad is not None
+    assert math.remainder(obs.heading_rad - heading - math.pi / 2, 2 * math.pi) == pytest.approx(
+        0.0, abs=1e-6)
 
 
 def test_with_the_altimeter_8_2_ft_high_pinhole_is_metres_off_at_the_edge_but_aruco_is_not():
@@ -647,6 +652,24 @@ def test_with_the_altimeter_8_2_ft_high_pinhole_is_metres_off_at_the_edge_but_ar
     assert np.hypot(*(aruco.xy_m.mean(axis=0) - target)) < 0.03
     spread = np.sqrt(np.trace(np.cov(aruco.xy_m.T)))
     assert spread == pytest.approx(np.sqrt(np.trace(aruco.covariance_m2.mean(axis=0))), rel=0.2)
+
+
+def test_aruco_points_give_each_markers_heading_on_the_ground_and_pinhole_points_none():
+    pose = VehicleAttitude(20.0, 20.0, 9.0, 0.05, -0.04, 1.9)
+    shown = [-3.0, -1.0, 0.5, 2.9]  # the directions the markers' tops face
+    centres = [(21.0, 19.0), (18.5, 21.5), (20.0, 20.0), (22.0, 21.0)]
+    corners = np.array([_pixels_of(_marker_corners_enu(c, h - math.pi / 2), pose, WIDE_BARREL)
+                        for c, h in zip(centres, shown, strict=True)])
+    corners = np.concatenate([corners, corners[:1]])
+    corners[-1, 2] = np.nan  # a marker that cannot be placed
+
+    points = aruco_points(corners, pose, WIDE_BARREL, MARKER_M)
+
+    assert points.heading_rad is not None
+    assert points.ok.tolist() == [True] * 4 + [False]
+    assert points.heading_rad[:4] == pytest.approx(shown, abs=1e-9)
+    assert math.isnan(points.heading_rad[4])
+    assert pinhole_points(corners.mean(axis=1), pose, WIDE_BARREL).heading_rad is None
 
 
 def test_aruco_scale_drops_detections_without_four_corners_and_keeps_the_order_of_the_rest():

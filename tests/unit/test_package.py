@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -19,8 +20,10 @@ from alligatr.flightdata.package import (
     Package,
     build_package,
     default_output,
+    heading_of,
     package_files,
     summary,
+    write_files,
     write_package,
 )
 from alligatr.flightdata.reader import FlightFileError, read_flight
@@ -185,6 +188,79 @@ def test_a_flight_cut_short_is_packaged_with_the_data_it_holds(flown: Flown, pac
     written = json.loads(package_files(cut)["summary.json"])
     assert written["flight"]["cut_short"] is True
     assert written["end"] is None
+
+
+def test_each_target_and_each_estimate_has_the_heading_its_markers_showed(
+        package: Package, tmp_path: Path) -> None:
+    folder = write_files(package, tmp_path / "pkg")
+    written = json.loads((folder / "summary.json").read_text())
+    for t in package.targets:
+        markers = {id(o): o for d in t.kinds.values() for o in d.collected
+                   if o.heading_rad is not None}
+        assert markers, "no marker observations: nothing to test"
+        assert t.heading == heading_of(markers.values())
+        assert t.heading is not None
+        assert t.heading.observations == len(markers)  # each once, whatever its kinds
+        assert written["targets"][t.name]["heading"] == {
+            "heading_rad": t.heading.heading_rad, "spread_rad": t.heading.spread_rad,
+            "observations": t.heading.observations}
+        for kind, data in t.kinds.items():
+            assert data.found is not None
+            heading = data.heading
+            assert heading == heading_of(data.found.observations)
+            assert heading is not None
+            if data.found.model == "stationary":  # its markers agree to a degree or two
+                assert heading.spread_rad < 5 * math.pi / 180
+            assert written["targets"][t.name]["estimates"][kind]["heading"]["heading_rad"] == (
+                heading.heading_rad)
+    with (folder / "observations.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(package.observations)
+    for row, observed in zip(rows, package.observations, strict=True):
+        o = observed.observation
+        if o.source == "aruco_scale":
+            assert float(row["heading_rad"]) == o.heading_rad
+        else:
+            assert (o.heading_rad, row["heading_rad"]) == (None, "")
+
+
+def test_the_observations_schema_holds_the_heading_and_the_records_of_older_flights(
+        flown: Flown) -> None:
+    from jsonschema import Draft202012Validator
+
+    name, schema = CHANNELS["/observations"]
+    validator = Draft202012Validator(schema)
+    records = [r.data for r in read_flight(flown.path).records if r.topic == "/observations"]
+    headed = [o for r in records for o in r["observations"] if o["heading_rad"] is not None]
+    assert headed
+    assert all(o["source"] == "aruco_scale" for o in headed)
+    for record in records[::20]:
+        validator.validate(record)
+        for observation in record["observations"]:
+            del observation["heading_rad"]  # as alligatr recorded them before
+        validator.validate(record)
+    assert name == "alligatr.Observations"
+
+
+def test_a_flight_recorded_before_observations_had_a_heading_still_packages(
+        flown: Flown, package: Package) -> None:
+    flight = read_flight(flown.path)
+    for record in flight.records:  # as alligatr recorded them before it placed headings
+        if record.topic == "/observations":
+            for observation in record.data["observations"]:
+                del observation["heading_rad"]
+
+    old = build_package(flight)
+
+    assert old.warnings == ()
+    assert old.reports() == package.reports()  # the same estimates, bit for bit
+    assert all(o.observation.heading_rad is None for o in old.observations)
+    assert all(t.heading is None for t in old.targets)
+    files = package_files(old)
+    written = json.loads(files["summary.json"])
+    assert [t["heading"] for t in written["targets"].values()] == [None, None]
+    rows = list(csv.DictReader(files["observations.csv"].decode().splitlines()))
+    assert {r["heading_rad"] for r in rows} == {""}
 
 
 def test_a_flight_of_an_unknown_format_version_is_refused(tmp_path: Path) -> None:

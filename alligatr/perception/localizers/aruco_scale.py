@@ -19,6 +19,8 @@ class ArucoScaleLocalizer:
     camera, and the marker's centre is the mean of its corners on that plane
     (:func:`alligatr.perception.localizers.ground.aruco_points`). A biased altimeter therefore does
     not bias the point; ``pose.altitude_m`` is not read, and neither is ``altitude_sigma_m``.
+    The same corners on the ground give the marker's heading there, the direction its top edge
+    (corners 0 to 1) faces: the vehicle's front, :attr:`~alligatr.api.Observation.heading_rad`.
 
     Detections without four finite corners are dropped, as are markers whose rays do not point
     down or meet the ground farther than ten heights away; a pose whose position or attitude

@@ -67,12 +67,16 @@ class GroundPoints:
         ok: ``N`` booleans: the detection could be placed.
         altitude_error_m: ``N x 2``, the displacement for a one-sigma altimeter error (its
             outer product is part of ``covariance_m2``); zeros when the altimeter is not used.
+        heading_rad: ``N`` headings of the markers on the ground (ENU, from east,
+            counter-clockwise: :attr:`~alligatr.api.Observation.heading_rad`), NaN where not
+            ``ok``; None for points that have none (pinhole).
     """
 
     xy_m: FloatArray
     covariance_m2: FloatArray
     ok: BoolArray
     altitude_error_m: FloatArray
+    heading_rad: FloatArray | None = None
 
 
 # --- poses -----------------------------------------------------------------------------------
@@ -181,9 +185,13 @@ def _empty(n: int) -> GroundPoints:
 # row by row (xx, xy, yx, yy); its transpose's rows are what an Observation is built from.
 
 
-def _unpack(packed: FloatArray, ok: BoolArray) -> GroundPoints:
-    """:class:`GroundPoints` from a packed ``8 x N`` result."""
-    return GroundPoints(packed[0:2].T, packed[4:].T.reshape(-1, 2, 2), ok, packed[2:4].T)
+def _unpack(packed: FloatArray, ok: BoolArray,
+            heading: FloatArray | None = None) -> GroundPoints:
+    """:class:`GroundPoints` from a packed ``8 x N`` result (and the markers' headings)."""
+    if heading is not None and not _all(ok, axis=None):
+        heading[~ok] = np.nan
+    return GroundPoints(packed[0:2].T, packed[4:].T.reshape(-1, 2, 2), ok, packed[2:4].T,
+                        heading)
 
 
 def _finish(packed: FloatArray, ok: BoolArray, usable: BoolArray | None) -> BoolArray:
@@ -261,8 +269,11 @@ def pinhole_points(pixels_px: npt.ArrayLike, pose: VehicleAttitude | npt.ArrayLi
 
 def _aruco(corners: FloatArray, table: FloatArray, usable: BoolArray | None,
            camera: CameraModel, marker_size_m: float,
-           pixel_sigma_px: float) -> tuple[FloatArray, BoolArray]:
-    """:func:`aruco_points`, packed (``8 x N``, :func:`_unpack`); under ``np.errstate``."""
+           pixel_sigma_px: float) -> tuple[FloatArray, BoolArray, FloatArray]:
+    """:func:`aruco_points`, packed (``8 x N``, :func:`_unpack`), and the markers' headings.
+
+    Call under ``np.errstate``.
+    """
     n = corners.shape[0]
     # Corners before markers: 6 x 2 x 4 x N, the markers' poses broadcasting along the last.
     rays, corner_ok = _rays(corners.transpose(2, 1, 0), table[:, _ROLL:_YAW + 1].T, camera)
@@ -304,7 +315,23 @@ def _aruco(corners: FloatArray, table: FloatArray, usable: BoolArray | None,
     _sum(per_corner[2:], axis=2, out=columns[8:])
     columns[8:] *= table[:, _ATTITUDE_SIGMA]
     _sum(columns[:, :, None] * columns[:, None], axis=0, out=packed[4:].reshape(2, 2, n))
-    return packed, _finish(packed, ok, usable)
+    return packed, _finish(packed, ok, usable), _headings(edges)
+
+
+def _headings(edges: FloatArray) -> FloatArray:
+    """The headings on the ground of markers whose edges there are ``edges`` (``2 x 4 x N``).
+
+    The offsets ``g`` are the corners on the ground up to one scale, the marker's height, so
+    directions between them need no height. Corners 0 and 1 are the marker's top (the
+    vehicle's front-left and front-right), 2 and 3 its bottom: the sides from bottom to top
+    (edges 3 and -1) point to the front, the top and bottom edges from left to right (edges 0
+    and -2) to the right, which a quarter turn counter-clockwise takes to the front. Both
+    pairs, summed, are the front: ``atan2(front_y + right_x, front_x - right_y)``, ENU.
+    """
+    front = edges[:, 3] - edges[:, 1]
+    right = edges[:, 0] - edges[:, 2]
+    heading: FloatArray = np.arctan2(front[1] + right[0], front[0] - right[1])
+    return heading
 
 
 def aruco_points(corners_px: npt.ArrayLike, pose: VehicleAttitude | npt.ArrayLike,
@@ -324,6 +351,10 @@ def aruco_points(corners_px: npt.ArrayLike, pose: VehicleAttitude | npt.ArrayLik
     The covariance propagates ``pixel_sigma_px`` on each of the eight corner coordinates and
     ``pose.attitude_sigma_rad`` on each of roll, pitch and yaw (analytic derivatives of the
     centre in the ``g_i``, chained with theirs, :func:`_rays`).
+
+    Each marker's heading on the ground (:attr:`GroundPoints.heading_rad`) is the direction
+    its top edge (corners 0 to 1) faces, from the same corners on the ground
+    (:func:`_headings`).
 
     Args:
         corners_px: ``N x 4 x 2`` marker corners in order around the marker (OpenCV's);
@@ -346,8 +377,8 @@ def aruco_points(corners_px: npt.ArrayLike, pose: VehicleAttitude | npt.ArrayLik
         return _empty(n)
     # As in pinhole_points: overflow (a marker a fraction of a pixel wide) drops the row.
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        packed, ok = _aruco(corners, *poses, camera, marker_size_m, pixel_sigma_px)
-    return _unpack(packed, ok)
+        packed, ok, heading = _aruco(corners, *poses, camera, marker_size_m, pixel_sigma_px)
+    return _unpack(packed, ok, heading)
 
 
 # --- from detections to observations ---------------------------------------------------------
@@ -434,16 +465,22 @@ class _Batch:
     def empty(self) -> list[list[Observation]]:
         return [[] for _ in range(self.size)]
 
-    def observations(self, packed: FloatArray, ok: BoolArray,
-                     source: str) -> list[list[Observation]]:
-        """The placed rows as observations, frame by frame, in the detections' order."""
+    def observations(self, packed: FloatArray, ok: BoolArray, source: str,
+                     heading: FloatArray | None = None) -> list[list[Observation]]:
+        """The placed rows as observations, frame by frame, in the detections' order.
+
+        ``heading`` gives each row's heading on the ground; without it, they have none.
+        """
         out = self.empty()
+        headings = [None] * len(self.detections) if heading is None else heading.tolist()
         # Python floats in bulk: much faster than item by item.
-        for det, k, placed, (x, y, sx, sy, cxx, cxy, cyx, cyy) in zip(
-                self.detections, self.owner, ok.tolist(), packed.T.tolist(), strict=True):
+        for det, k, placed, (x, y, sx, sy, cxx, cxy, cyx, cyy), towards in zip(
+                self.detections, self.owner, ok.tolist(), packed.T.tolist(), headings,
+                strict=True):
             if placed:
                 out[k].append(Observation(x, y, ((cxx, cxy), (cyx, cyy)), det.time_s,
-                                          det.sensor, det.marker_id, source, (sx, sy)))
+                                          det.sensor, det.marker_id, source, (sx, sy),
+                                          towards))
         return out
 
 
@@ -495,8 +532,9 @@ def locate_aruco_frames(frames: Frames, camera: Any, marker_size_m: float,
         return batch.empty()
     corners = _corner_array(batch.detections)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        packed, ok = _aruco(corners, batch.table, None, model, marker_size_m, pixel_sigma_px)
-    return batch.observations(packed, ok, source)
+        packed, ok, heading = _aruco(corners, batch.table, None, model, marker_size_m,
+                                     pixel_sigma_px)
+    return batch.observations(packed, ok, source, heading)
 
 
 def locate_aruco(detections: Sequence[Detection], pose: VehicleAttitude, camera: Any,
