@@ -161,8 +161,10 @@ def test_a_ground_station_sees_the_mission_and_commands_it(
     phases = list(MISSION.phases)
     seen = {phases[int(v)] for v in gcs.values["phase"]}
     assert {"takeoff", "search", "coarse"} <= seen
-    assert max(gcs.values["focus"]) == 1.0  # rgv_a, the first target
-    assert max(gcs.values["t1_coarse"]) > 0.0
+    # The focus is a target's number (1 rgv_a, 2 rgv_b), whose coarse data grew.
+    focus = max(gcs.values["focus"])
+    assert focus in (1.0, 2.0)
+    assert max(gcs.values[f"t{int(focus)}_coarse"]) > 0.0
     assert {"hover", "elapsed", "joint", "t2_fine"} <= set(gcs.values)
     assert max(gcs.values["hover"]) == 1.0
     # The companion's heartbeat crossed the autopilot too: the station knows it is there.

@@ -67,8 +67,11 @@ def test_package_writes_the_files_with_the_estimates_the_run_summed_up(
     assert (code, err) == (0, "")
     assert sorted(p.name for p in folder.iterdir()) == sorted(FILES)
     lines = out.splitlines()
+    # The run's own words, as its summary printed them.
+    flown = re.search(r"SUCCESS: complete in (\d+\.\d) s, all data gathered", recorded.stdout)
+    assert flown, recorded.stdout
     assert lines[0] == (f"flight {recorded.flight}: mission 'alligatr': SUCCESS: complete in "
-                        "265.5 s, all data gathered")
+                        f"{flown.group(1)} s, all data gathered")
     assert lines[-1] == f"data package: {folder}"
     summary = json.loads((folder / "summary.json").read_text())
     printed = _printed_targets(recorded.stdout)
@@ -118,7 +121,8 @@ def test_package_of_a_flight_cut_short_says_so_and_keeps_what_it_holds(
     assert summary["flight"]["cut_short"] is True
     assert summary["flight"]["complete"] is False
     assert summary["end"] is None
-    coarse = summary["targets"]["rgv_a"]["estimates"]["coarse"]
+    # Seed 3 localizes rgv_b first: by 40 % of the file its coarse data is in.
+    coarse = summary["targets"]["rgv_b"]["estimates"]["coarse"]
     assert coarse is not None
     assert coarse["two_drms_m"] <= coarse["required_two_drms_m"]
 

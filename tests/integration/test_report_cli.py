@@ -156,5 +156,5 @@ def test_a_report_says_when_an_estimate_is_off_the_truth(tmp_path):
     out = tmp_path / "r.html"
     assert main(["report", str(path), "-o", str(out)]) == 0
     page = out.read_text()
-    assert "OFF THE TRUTH: rgv_a joint: 3.59 m from the truth, required 1 m" in page
+    assert "OFF THE TRUTH: rgv_a joint: 3.33 m from the truth, required 1 m" in page
     assert page.count('<tr class="over">') >= 1

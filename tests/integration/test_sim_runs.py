@@ -22,17 +22,21 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_rendered_frames_find_a_vehicle_by_its_marker_and_trail_it() -> None:
-    # Seed 3 finds its first vehicle about 15 s in. Every frame of both cameras is drawn at
-    # 1280 x 720 and goes through the mission's own detectors ([aruco, blob] and aruco).
+    # Seed 1 trails its first vehicle about 12 s in. Every frame of both cameras is drawn at
+    # 1280 x 720 and goes through the mission's own detectors ([aruco, blob] and aruco). At
+    # that size a marker seen from 45 ft is 11 px wide in the primary camera, at the edge of
+    # what aruco reads, so the run goes on until the focus's marker is read (or 60 ticks).
     mission = load(ROOT / "missions" / "alligatr.yaml")
     ticks = [0]
 
     def stop_when_trailing(decision: object, run: Run) -> None:
         ticks[0] += 1
-        if run.engine.phase == "trail" or ticks[0] >= 60:
+        focus = run.engine.focus
+        identified = focus is not None and run.tracker.tracks[focus].identified
+        if (run.engine.phase == "trail" and identified) or ticks[0] >= 60:
             raise KeyboardInterrupt  # ends the run cleanly, as Ctrl-C does
 
-    run = Run(mission, RunOptions(seed=3, camera="render"),
+    run = Run(mission, RunOptions(seed=1, camera="render"),
               observers=[Callbacks(on_tick=stop_when_trailing)])
     result = run.run()
     assert result.interrupted

@@ -45,18 +45,18 @@ def test_each_run_is_the_run_of_its_seed_in_any_process():
 
 
 def test_a_run_that_completes_with_an_estimate_off_the_truth_is_a_failure():
-    # seed 8: rgv_a's joint estimate is 3.59 m off, its predicted 2DRMS 0.19 m
+    # seed 8: rgv_a's joint estimate is 3.33 m off, its predicted 2DRMS 0.17 m
     o = fly(MISSION, 0, 8, {})
     assert o.completed is True
     assert o.success is False
     assert o.reason == MISSED
-    assert "rgv_a joint: 3.59 m from the truth, required 1 m" in o.detail
+    assert "rgv_a joint: 3.33 m from the truth, required 1 m" in o.detail
 
 
 def test_run_says_so_too(tmp_path):
     out = subprocess.run([*CLI, "run", str(MISSION_PATH), "--seed", "8", "--no-record"],
                          capture_output=True, text=True, timeout=120, cwd=ROOT)
-    assert "OFF THE TRUTH: rgv_a joint: 3.59 m from the truth" in out.stdout
+    assert "OFF THE TRUTH: rgv_a joint: 3.33 m from the truth" in out.stdout
 
 
 def test_a_run_that_raises_is_recorded_with_its_seed_and_reason():
@@ -261,8 +261,12 @@ def test_a_sweep_flies_every_point_on_the_same_seeds_and_plots_it(tmp_path, caps
 @pytest.fixture(scope="module")
 def dask_scheduler():
     distributed = pytest.importorskip("distributed")
+    # The scheduler's HTTP server listens even without a dashboard, on 8787 unless told
+    # otherwise, and warns (an error here) when another cluster of the run holds that port:
+    # a port of its own, on loopback.
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None, silence_logs=40) as cluster:
+                                  host="127.0.0.1", dashboard_address="127.0.0.1:0",
+                                  silence_logs=40) as cluster:
         yield cluster.scheduler_address
 
 

@@ -32,6 +32,9 @@ def vote_ticks(drive: Drive) -> None:
 
 
 def test_takeoff_climbs_at_the_pad_until_in_band(drive: Drive, mission: Mission) -> None:
+    # The climb aims at 45 ft, inside the band by the altimeter's error; the band is reached
+    # (drone.in_band) at its 30 ft floor.
+    assert mission.phases["takeoff"].motion.params["altitude"] > mission.field.altitude_min_m
     hx, hy = mission.field.home_m
     drive.drone = (hx, hy, 0.0)
     for d in drive.ticks(6):
@@ -41,7 +44,7 @@ def test_takeoff_climbs_at_the_pad_until_in_band(drive: Drive, mission: Mission)
         assert d.setpoint is not None
         assert d.setpoint.transit
         assert (d.setpoint.x_m, d.setpoint.y_m) == pytest.approx((hx, hy))
-        assert d.setpoint.z_m == pytest.approx(mission.field.altitude_min_m)
+        assert d.setpoint.z_m == pytest.approx(mission.phases["takeoff"].motion.params["altitude"])
     # Outside the field the whole time, but takeoff is exempt from the boundary rule.
     drive.drone = (hx, hy, mission.field.altitude_min_m + 0.1)
     vote_ticks(drive)

@@ -83,9 +83,9 @@ def test_the_fields_heading_and_the_operator_modes_are_read_with_their_defaults(
 
 def test_an_unusual_value_is_a_warning_and_the_mission_still_loads():
     text = REFERENCE.read_text(encoding="utf-8")
+    assert "  rate: 2 Hz " in text and "radius: 15 ft, speed: 2 m/s," in text
     slow = text.replace("  rate: 2 Hz ", "  rate: 0.5 Hz ", 1).replace(
-        "speed: 2 m/s, altitude: 40 ft}", "speed: 15 m/s, altitude: 40 ft}", 1)
-    assert slow != text
+        "radius: 15 ft, speed: 2 m/s,", "radius: 15 ft, speed: 15 m/s,", 1)
     result = validate_text(slow, "slow.yaml")
     assert [(d.code, d.severity) for d in result.diagnostics] == [("W103", "warning")] * 2
     assert result.mission is not None

@@ -854,7 +854,7 @@ def test_validate_reports_a_lawnmower_footprint_too_small_at_its_sensor() -> Non
     tiny = text.replace("fov: [66 deg, 41 deg]", "fov: [0.001 deg, 0.001 deg]").replace(
         "{use: lawnmower, sensor: primary", "{use: lawnmower, sensor: secondary")
     assert tiny.count("0.001 deg") == 2
-    assert "sensor: secondary, altitude: 50 ft" in tiny
+    assert "sensor: secondary, altitude: 45 ft" in tiny
 
     result = validate_text(tiny, "m.yaml")
 

@@ -36,9 +36,9 @@ ROOT = Path(__file__).resolve().parents[2]
 MISSION = ROOT / "missions" / "alligatr.yaml"
 REFERENCE = MISSION.read_text(encoding="utf-8")
 # The reference mission's fine phase; tests swap its motion for a fake plugin.
-FINE_MOTION = "motion: {use: hold, altitude: 30 ft}"
+FINE_MOTION = "motion: {use: hold, altitude: 45 ft}"
 FINE_LINE = next(i for i, line in enumerate(REFERENCE.splitlines(), 1) if FINE_MOTION in line)
-COARSE_MOTION = "motion: {use: orbit, radius: 15 ft, speed: 2 m/s, altitude: 40 ft}"
+COARSE_MOTION = "motion: {use: orbit, radius: 15 ft, speed: 2 m/s, altitude: 45 ft}"
 ALLIGATR = md.distribution("alligatr")
 
 GOOD = '''
@@ -140,7 +140,7 @@ def site(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         del sys.modules[name]
 
 
-def with_fine_motion(label: str, params: str = ", altitude: 30 ft") -> str:
+def with_fine_motion(label: str, params: str = ", altitude: 45 ft") -> str:
     """The reference mission with the fine phase flying ``label``."""
     text = REFERENCE.replace(FINE_MOTION, f"motion: {{use: {label}{params}}}")
     assert text != REFERENCE
@@ -729,7 +729,7 @@ def test_a_mission_naming_a_good_third_party_plugin_is_valid_with_si_parameters(
     assert result.mission is not None
     motion = result.mission.phases["fine"].motion
     assert (motion.name, motion.distribution) == ("zigzag", "fake" if ":" in label else None)
-    assert motion.params["altitude"] == pytest.approx(30 * 0.3048)
+    assert motion.params["altitude"] == pytest.approx(45 * 0.3048)
 
 
 @pytest.mark.parametrize(("label", "words"), [
@@ -764,7 +764,7 @@ def test_validate_reports_parameters_against_the_plugins_schema_as_e401(
 @pytest.mark.parametrize("label", ["zigzag", "fake:zigzag"])
 def test_validate_reports_an_unknown_parameter_of_a_plugin_as_e401(
         fake: Registry, label: str) -> None:
-    result = validate_text(with_fine_motion(label, ", altitude: 30 ft, wiggle: 2"), "m.yaml",
+    result = validate_text(with_fine_motion(label, ", altitude: 45 ft, wiggle: 2"), "m.yaml",
                            fake)
 
     d = only(result.diagnostics, "E401")

@@ -68,7 +68,7 @@ def test_figure8_mean_speed_matches_its_parameter():
 
 def test_a_mission_using_figure8_validates_and_reports_a_bad_altitude():
     text = REFERENCE.read_text().replace(
-        "motion: {use: orbit, radius: 15 ft, speed: 2 m/s, altitude: 40 ft}",
+        "motion: {use: orbit, radius: 15 ft, speed: 2 m/s, altitude: 45 ft}",
         "motion: {use: figure8, size: 40 ft, altitude: 40 ft}")
     assert "figure8" in text
     assert validate_text(text, "m.yaml").mission is not None
