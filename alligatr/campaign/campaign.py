@@ -64,6 +64,8 @@ PARAMETERS: Mapping[str, Parameter] = {p.name: p for p in (
               "estimate window, 0 off (each frame's observations alone)", switch=True),
     Parameter("smoothers", "", 0.0, 1.0, "both smoothers, the phase vote and the "
               "computer-vision smoother, as the seed's Figure 26 compares them", switch=True),
+    Parameter("field-errors", "", 0.0, 1.0, "the mock's error model: 0 seed (the seed "
+              "design's), 1 field (what a real flight adds, docs/errors.md)", switch=True),
 )}
 
 
@@ -85,8 +87,10 @@ def run_options(seed: int, params: Mapping[str, Any]) -> RunOptions:
     """The options of one run, as ``alligatr-fsm run --seed SEED`` with them would fly it."""
     from alligatr.run import RunOptions
 
-    values = {PARAMETERS[name].option: value for name, value in params.items()
-              if PARAMETERS[name].option}
+    values: dict[str, Any] = {PARAMETERS[name].option: value for name, value in params.items()
+                              if PARAMETERS[name].option}
+    if params.get("field-errors"):
+        values["vehicle_params"] = {"errors": "field"}
     return RunOptions(seed=seed, **values)
 
 

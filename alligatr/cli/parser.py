@@ -124,6 +124,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="probability a camera misses a vehicle in view, per frame (default 0)")
     r.add_argument("--false-positive", type=float, default=0.0, metavar="Q",
                    help="probability of a false detection, per frame (default 0)")
+    r.add_argument("--errors", choices=("seed", "field"), default=None,
+                   help="the mock vehicle's error model: seed (the seed design's altimeter "
+                   "bias and attitude noise, the default) or field (with a wandering GPS "
+                   "error, attitude and camera-mount biases, frame delay and wind; "
+                   "docs/errors.md); each of its figures can be set with --vehicle-param")
     r.add_argument("--record", metavar="PATH",
                    help="the flight file to write (default: a new one under flights/, or "
                    "$ALLIGATR_FLIGHTS): every frame's detections, tick, transition, setpoint, "
@@ -211,6 +216,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="probability of a false detection, per frame")
     sm.add_argument("--fps", type=float, default=None, metavar="F",
                     help="every camera's frame rate (default: the mission's)")
+    sm.add_argument("--errors", choices=("seed", "field"), default="seed",
+                    help="the mock vehicle's error model (docs/errors.md): seed (default) or "
+                    "field; as a sweep's parameter, field-errors=0,1")
     sm.add_argument("--no-vote", action="store_true",
                     help="switch the phase vote off (every proposal taken at once)")
     sm.add_argument("--no-smoother", action="store_true",
@@ -218,7 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--sweep", action="append", default=[], metavar="NAME=START:STOP:STEP",
                     help="fly the campaign at each value (or NAME=V1,V2,...), one or two "
                     "parameters: detection-failure, false-positive, fps, vote (0 or 1), "
-                    "smoother (0 or 1); a table, and with --out a plot")
+                    "smoother (0 or 1), smoothers (0 or 1), field-errors (0 or 1); a table, "
+                    "and with --out a plot")
     sm.add_argument("--out", metavar="DIR",
                     help="write runs.csv (a row per run) and summary.json there; with "
                     "--sweep also sweep.csv, sweep.json and sweep.png")

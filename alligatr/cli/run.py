@@ -372,6 +372,11 @@ def _collect_vehicle_params(args: argparse.Namespace,
         if isinstance(link, str):
             return link
         params.update(link)
+    if getattr(args, "errors", None) is not None:
+        if vehicle is not None and "errors" not in vehicle.params_schema.get("properties", {}):
+            return (f"--errors: the {args.vehicle} vehicle has no error model: it is for a "
+                    "simulated vehicle such as mock")
+        params["errors"] = args.errors
     for item in args.vehicle_param:
         pair = split_pair(item, "--vehicle-param", "NAME=VALUE, such as setpoint_rate=20Hz")
         if isinstance(pair, str):

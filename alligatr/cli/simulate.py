@@ -64,6 +64,8 @@ def simulate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         params["vote"] = 0.0
     if args.no_smoother:
         params["smoother"] = 0.0
+    if args.errors == "field":
+        params["field-errors"] = 1.0
     if args.sweep:
         return _sweep(args, mission, params, workers, output, out, err)
     bar = _progress(args.runs, err, quiet=args.quiet)

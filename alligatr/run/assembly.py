@@ -147,14 +147,25 @@ def build_source(mission: Mission, options: RunOptions, vehicle: Vehicle, world:
                               {n: s.rate_hz for n, s in mission.sensors.items()},
                               lambda: vehicle.time_s, faults)
     truth = _true_pose(vehicle)
+    errors = _camera_errors(vehicle, options.seed)
     if options.camera == "render":
-        return RenderedFrames(cameras, world, truth, options.seed)
+        return RenderedFrames(cameras, world, truth, options.seed, errors)
     from alligatr.sim.detections import cameras_for
 
     return SimulatedDetections(
         cameras_for(mission, cameras, lambda what: seeded(options.seed, what),
                     detection_failure=options.detection_failure,
-                    false_positive=options.false_positive), world, truth)
+                    false_positive=options.false_positive), world, truth, errors)
+
+
+def _camera_errors(vehicle: Vehicle, seed: int) -> Any:
+    """The simulated cameras' errors of a simulated vehicle's error model, or None."""
+    model = getattr(vehicle, "errors", None) if isinstance(vehicle, SimulatedVehicle) else None
+    if model is None or model.cameras_exact:
+        return None
+    from alligatr.sim.errors import CameraErrors
+
+    return CameraErrors(model, seed)
 
 
 def build_truth(options: RunOptions, world: Any) -> GroundTruth | None:

@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from alligatr.perception.camera import CameraModel
     from alligatr.perception.pipeline import SensorPipeline
     from alligatr.run.faults import FaultLog
+    from alligatr.sim.errors import CameraErrors
     from alligatr.sim.world import World
 
 __all__ = ["POSE_GAP_S", "POSE_HISTORY", "RENDER_SIZE", "CapturedFrames", "RenderedFrames",
@@ -54,17 +55,29 @@ class SimulatedDetections(FrameSource):
         truth: Where the drone truly is, given what it reports.
     """
 
-    def __init__(self, cameras: Mapping[str, Any], world: World, truth: TruePose) -> None:
+    def __init__(self, cameras: Mapping[str, Any], world: World, truth: TruePose,
+                 errors: CameraErrors | None = None) -> None:
         self.cameras = dict(cameras)
-        self._world, self._truth = world, truth
+        self._world, self._truth, self._errors = world, truth, errors
 
     def capture(self, time_s: float, state: VehicleState,
                 sensors: Sequence[str]) -> list[Sighting]:
-        """Each due camera's detections, from the drone's true pose at ``time_s``."""
+        """Each due camera's detections, from the drone's true pose at ``time_s``.
+
+        With camera errors, from the pose each camera's image was truly taken from: a
+        frame's delay earlier, turned by its mount's error.
+        """
         truth, pose = self._truth(state), state.attitude()
         vehicles = self._world.vehicles
+        errors = self._errors
+        if errors is None:
+            return [Sighting(sensor, time_s, pose,
+                             self.cameras[sensor].frame(time_s, truth, vehicles))
+                    for sensor in sensors]
+        exposed = errors.delayed(time_s, truth)
         return [Sighting(sensor, time_s, pose,
-                         self.cameras[sensor].frame(time_s, truth, vehicles))
+                         self.cameras[sensor].frame(time_s, errors.pose(sensor, exposed),
+                                                    vehicles))
                 for sensor in sensors]
 
 
@@ -79,18 +92,25 @@ class RenderedFrames(FrameSource):
     """
 
     def __init__(self, cameras: Mapping[str, CameraModel], world: World, truth: TruePose,
-                 seed: int) -> None:
+                 seed: int, errors: CameraErrors | None = None) -> None:
         self._cameras, self._world, self._truth, self._seed = dict(cameras), world, truth, seed
+        self._errors = errors
         self._renderer: Any = None
         self._rng: Any = None
 
     def capture(self, time_s: float, state: VehicleState,
                 sensors: Sequence[str]) -> list[Sighting]:
-        """Each due camera's frame at ``time_s``."""
+        """Each due camera's frame at ``time_s`` (with camera errors, as the detections')."""
         truth, pose = self._truth(state), state.attitude()
-        return [Sighting(sensor, time_s, pose,
-                         frame=Frame(self._render(sensor, truth), time_s, sensor))
-                for sensor in sensors]
+        errors = self._errors
+        if errors is None:
+            return [Sighting(sensor, time_s, pose,
+                             frame=Frame(self._render(sensor, truth), time_s, sensor))
+                    for sensor in sensors]
+        exposed = errors.delayed(time_s, truth)
+        return [Sighting(sensor, time_s, pose, frame=Frame(
+            self._render(sensor, errors.pose(sensor, exposed)), time_s, sensor))
+            for sensor in sensors]
 
     def _render(self, sensor: str, truth: Sequence[float]) -> Any:
         import numpy as np

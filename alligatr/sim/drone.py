@@ -126,6 +126,9 @@ class SimDrone:
         self._vx = self._vy = self._vz = 0.0
         self._ax = self._ay = self._az = 0.0
         self._roll = self._pitch = 0.0
+        # The wind's drag, m/s^2, in the field frame: the thrust tilts against it (the
+        # autopilot holds its course), set by whoever simulates the wind.
+        self.wind_mps2 = (0.0, 0.0)
         self._yaw = wrap_angle(float(yaw_rad))
         self._armed = False
         self._mode = GUIDED
@@ -279,6 +282,15 @@ class SimDrone:
 
     # -- physics ----------------------------------------------------------------------------
 
+    def _tilt(self, ax: float, ay: float, az: float, yaw: float) -> None:
+        """Roll and pitch for the acceleration ``(ax, ay, az)``, against the wind's drag."""
+        wx, wy = self.wind_mps2
+        ax, ay = ax - wx, ay - wy
+        if ax != 0.0 or ay != 0.0 or az != 0.0:
+            self._roll, self._pitch = _tilted(ax, ay, az, yaw)
+        else:
+            self._roll = self._pitch = 0.0
+
     def step(self, dt_s: float) -> None:
         """Advance the simulation by ``dt_s`` seconds.
 
@@ -298,6 +310,8 @@ class SimDrone:
     def _integrate(self, h: float) -> None:
         self._time_s += h
         if self._settled or not self._armed:
+            if self._settled and self._armed and self.wind_mps2 != (0.0, 0.0) and self._z > 0.0:
+                self._tilt(0.0, 0.0, 0.0, self._yaw)  # holding still in the wind
             return
         x, y, z = self._x, self._y, self._z
         vx, vy, vz = self._vx, self._vy, self._vz
@@ -397,21 +411,23 @@ class SimDrone:
                     yaw += _TWO_PI
             self._yaw = yaw
 
-        if ax != 0.0 or ay != 0.0 or az != 0.0:
-            c, s = math.cos(yaw), math.sin(yaw)
-            a_forward = ax * c + ay * s
-            a_right = ax * s - ay * c
-            up = GRAVITY_MPS2 + az
-            self._pitch = math.atan2(-a_forward, up)
-            self._roll = math.atan2(a_right, math.sqrt(a_forward * a_forward + up * up))
-        else:
-            self._roll = self._pitch = 0.0
+        self._tilt(ax, ay, az, yaw)
 
         self._x, self._y, self._z = x, y, z
         self._vx, self._vy, self._vz = vx, vy, vz
         self._ax, self._ay, self._az = ax, ay, az
         if at_h and at_v and yaw == syaw:
             self._settled = True
+
+
+def _tilted(ax: float, ay: float, az: float, yaw: float) -> tuple[float, float]:
+    """The (roll, pitch) whose thrust gives the acceleration ``(ax, ay, az)`` at ``yaw``."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    a_forward = ax * c + ay * s
+    a_right = ax * s - ay * c
+    up = GRAVITY_MPS2 + az
+    return (math.atan2(a_right, math.sqrt(a_forward * a_forward + up * up)),
+            math.atan2(-a_forward, up))
 
 
 def _stopping_distance(speed: float, accel: float, gain: float, linear: float) -> float:

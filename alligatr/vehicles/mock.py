@@ -21,6 +21,7 @@ from alligatr.geometry import wrap_angle
 from alligatr.mission.model import Mission
 from alligatr.mission.schema import quantity_property
 from alligatr.sim.drone import GUIDED, DroneLimits, SimDrone
+from alligatr.sim.errors import ERROR_MODELS, GaussMarkov, error_model
 
 _FT = 0.3048
 BATTERY_LIFE_S = 20.0 * 60.0
@@ -37,6 +38,23 @@ _DEFAULTS: dict[str, float] = {
     "rate": 50.0,
 }
 _STEP_SLACK_S = 1e-9  # a step due within this of the clock is taken (1/30 s sums round)
+
+
+#: The error model's parameters a mission or the command line may set, with their kind.
+_ERROR_PARAMS: dict[str, tuple[str, str]] = {
+    "position_sigma": ("length", "The reported position's wandering error, one sigma per axis."),
+    "position_time": ("time", "That error's correlation time."),
+    "position_drift": ("number", "A GPS-denied frame's drift per metre flown (0.02: 2 %)."),
+    "attitude_bias": ("angle", "The reported roll's and pitch's per-flight bias, one sigma."),
+    "yaw_bias": ("angle", "The reported heading's per-flight bias, one sigma."),
+    "mount_bias": ("angle", "Each camera's per-flight mounting error per axis, one sigma."),
+    "frame_delay": ("time", "How much older a frame is than the telemetry paired with it."),
+    "frame_jitter": ("time", "The delay's variation, one sigma."),
+    "wind_speed": ("speed", "The mean wind, from a direction drawn per flight."),
+    "wind_gust": ("speed", "The gusts around it, one sigma per axis."),
+    "wind_time": ("time", "The gusts' correlation time."),
+    "wind_tilt": ("angle", "The tilt a steady wind_speed wind needs (sets the drag)."),
+}
 
 
 def _positive(dimension: str, default: str, description: str) -> dict[str, Any]:
@@ -85,6 +103,13 @@ class MockVehicle:
                                "description": "One-sigma noise on each reported attitude "
                                               "angle."},
             "rate": _positive("frequency", "50 Hz", "Rate of the physics step."),
+            "errors": {"enum": list(ERROR_MODELS), "default": "seed",
+                       "description": "The error model (alligatr.sim.errors): seed, the seed "
+                                      "design's altimeter bias and attitude noise; field, with "
+                                      "what a real flight adds. Its parameters below, each "
+                                      "set on its own, override the model's."},
+            **{name: quantity_property(dimension, description, minimum=0.0)
+               for name, (dimension, description) in _ERROR_PARAMS.items()},
         },
     }
     name: ClassVar[str] = "mock"
@@ -102,8 +127,12 @@ class MockVehicle:
             max_climb_rate_mps=number("max_climb_rate"),
             max_descent_rate_mps=number("max_descent_rate"),
             max_yaw_rate_radps=number("max_yaw_rate"))
-        self.altitude_sigma_m = number("altitude_sigma")
-        self.attitude_sigma_rad = number("attitude_sigma")
+        self.errors = error_model(str(params.get("errors") or "seed"), {
+            "altitude_sigma": params.get("altitude_sigma"),
+            "attitude_sigma": params.get("attitude_sigma"),
+            **{k: params.get(k) for k in _ERROR_PARAMS}})
+        self.altitude_sigma_m = self.errors.altitude_sigma
+        self.attitude_sigma_rad = self.errors.attitude_sigma
         self.rate_hz = number("rate")
         for key, value in (("altitude_sigma", self.altitude_sigma_m),
                            ("attitude_sigma", self.attitude_sigma_rad)):
@@ -115,6 +144,7 @@ class MockVehicle:
         self._rng = random.Random(self.seed)
         self._drone: SimDrone | None = None
         self._bias_m = 0.0
+        self._flight_errors()
         self._clock_s = 0.0
         self._steps = 0
         self._events: list[str] = []
@@ -134,8 +164,10 @@ class MockVehicle:
         """
         self._rng = random.Random(self.seed)
         self._bias_m = self._rng.gauss(0.0, self.altitude_sigma_m)
+        self._flight_errors()
         self._drone = SimDrone(mission.field.home_m, limits=self.limits)
         self._drone.arm()
+        self._last_xy = mission.field.home_m
         self._clock_s = 0.0
         self._steps = 0
         self._events = []
@@ -179,11 +211,12 @@ class MockVehicle:
         x, y, z = d.position
         vx, vy, vz = d.velocity
         t = self._steps * self._step_s
+        br, bp, by = self._attitude_bias
         return VehicleState(
             time_s=t, x_m=x, y_m=y, z_m=z, vx_mps=vx, vy_mps=vy, vz_mps=vz,
-            roll_rad=d.roll_rad + gauss(0.0, sigma),
-            pitch_rad=d.pitch_rad + gauss(0.0, sigma),
-            yaw_rad=wrap_angle(d.yaw_rad + gauss(0.0, sigma)),
+            roll_rad=d.roll_rad + br + gauss(0.0, sigma),
+            pitch_rad=d.pitch_rad + bp + gauss(0.0, sigma),
+            yaw_rad=wrap_angle(d.yaw_rad + by + gauss(0.0, sigma)),
             armed=d.armed, mode=self._auto or d.mode, guided=not self._auto and d.mode == GUIDED,
             battery=max(0.0, 1.0 - t / BATTERY_LIFE_S),
             altitude_sigma_m=self.altitude_sigma_m, attitude_sigma_rad=sigma)
@@ -286,11 +319,69 @@ class MockVehicle:
         h = self._step_s
         due = math.floor((self._clock_s + _STEP_SLACK_S) * self.rate_hz)
         step = d.step
+        if self._wind is not None:
+            self._blow(d, dt_s)
         while self._steps < due:
             step(h)
             self._steps += 1
             if self._auto:
                 self._fly_abort(d)
+        if self._position is not None:
+            self._wander(d, dt_s)
+
+    # -- the field error model ----------------------------------------------------------------
+
+    def _flight_errors(self) -> None:
+        """Draw the flight's errors of the model.
+
+        From generators of their own, so that the seed model's draws are the same whatever
+        the model.
+        """
+        m = self.errors
+        rng = random.Random(f"{self.seed}:flight errors")
+        self._attitude_bias = (rng.gauss(0.0, m.attitude_bias), rng.gauss(0.0, m.attitude_bias),
+                               rng.gauss(0.0, m.yaw_bias)) if (m.attitude_bias or m.yaw_bias) \
+            else (0.0, 0.0, 0.0)
+        self._position = (GaussMarkov(m.position_sigma, m.position_time,
+                                      random.Random(f"{self.seed}:position"))
+                          if m.position_sigma > 0.0 or m.position_drift > 0.0 else None)
+        heading = rng.uniform(-math.pi, math.pi)
+        self._drift_dir = (math.cos(heading), math.sin(heading))
+        self._drift_m = 0.0  # the GPS-denied frame's drift so far, along _drift_dir
+        self._offset = (self._position.x, self._position.y) if self._position else (0.0, 0.0)
+        self._wind = None
+        if m.wind_speed > 0.0 or m.wind_gust > 0.0:
+            towards = rng.uniform(-math.pi, math.pi)
+            self._wind = (m.wind_speed * math.cos(towards), m.wind_speed * math.sin(towards),
+                          GaussMarkov(m.wind_gust, m.wind_time,
+                                      random.Random(f"{self.seed}:gusts")))
+        self._last_xy = (0.0, 0.0)
+
+    def _wander(self, d: SimDrone, dt_s: float) -> None:
+        """Move the reported position's error on: its wander, and the drift per metre flown."""
+        wander = self._position
+        assert wander is not None
+        wander.step(dt_s)
+        x, y, _ = d.position
+        lx, ly = self._last_xy
+        self._last_xy = (x, y)
+        self._drift_m += self.errors.position_drift * math.hypot(x - lx, y - ly)
+        ux, uy = self._drift_dir
+        self._offset = (wander.x + self._drift_m * ux, wander.y + self._drift_m * uy)
+
+    def _blow(self, d: SimDrone, dt_s: float) -> None:
+        """The wind's drag on the drone: it tilts into it to hold its course."""
+        assert self._wind is not None
+        wx, wy, gusts = self._wind
+        gusts.step(dt_s)
+        ax, ay = wx + gusts.x, wy + gusts.y
+        k = self.errors.drag_per_mps2 * math.hypot(ax, ay)
+        d.wind_mps2 = (k * ax, k * ay)
+
+    @property
+    def position_error_m(self) -> tuple[float, float]:
+        """The reported horizontal position minus the true one, now (the field model's)."""
+        return self._offset
 
     def _fly_abort(self, d: SimDrone) -> None:
         """RTL: over the pad at the altitude it had, then down; LAND: down; disarm on the ground."""
@@ -312,7 +403,8 @@ class MockVehicle:
         if d is None:
             return (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         x, y, z = d.position
-        return (x, y, max(0.0, z - self._bias_m), d.roll_rad, d.pitch_rad, d.yaw_rad)
+        ox, oy = self._offset
+        return (x - ox, y - oy, max(0.0, z - self._bias_m), d.roll_rad, d.pitch_rad, d.yaw_rad)
 
     def set_mode(self, name: str) -> None:
         """Switch the autopilot's mode, as an operator's transmitter would; logged as an event.

@@ -83,7 +83,8 @@ def test_the_fields_heading_and_the_operator_modes_are_read_with_their_defaults(
 
 def test_an_unusual_value_is_a_warning_and_the_mission_still_loads():
     text = REFERENCE.read_text(encoding="utf-8")
-    assert "  rate: 2 Hz " in text and "radius: 15 ft, speed: 2 m/s," in text
+    assert "  rate: 2 Hz " in text
+    assert "radius: 15 ft, speed: 2 m/s," in text
     slow = text.replace("  rate: 2 Hz ", "  rate: 0.5 Hz ", 1).replace(
         "radius: 15 ft, speed: 2 m/s,", "radius: 15 ft, speed: 15 m/s,", 1)
     result = validate_text(slow, "slow.yaml")
