@@ -153,17 +153,30 @@ def format_summary(result: RunResult, run: Run) -> str:
         f"{p} {s:.1f} s{_suspended(result.suspended.get(p, {}))}" for p, s in spent.items()))
     need = {"coarse": m.collection.coarse_s, "fine": m.collection.fine_s,
             "joint": m.collection.joint_s}
+    from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M
+
     head = f"{'target':<8} " + " ".join(f"{k + ' s':>12}" for k in KIND_LABELS) + \
-        "   estimate error vs truth (coarse / fine / joint), m"
+        "   predicted 2DRMS      error vs truth (coarse / fine / joint), m"
     lines.append(head)
+    vague = []
     for t in result.targets:
         data = " ".join(f"{t.data_s[k]:6.1f}/{need[k]:<5.0f}" for k in KIND_LABELS)
+        claims = [None if t.estimates.get(k) is None else t.estimates[k][2]  # type: ignore[index]
+                  for k in KIND_LABELS]
+        predicted = " / ".join("-" if c is None else f"{c:.2f}" for c in claims)
         errs = " / ".join("-" if t.errors_m[k] is None else f"{t.errors_m[k]:.2f}"
                           for k in KIND_LABELS)
-        lines.append(f"{t.name:<8} {data}   {errs}")
+        lines.append(f"{t.name:<8} {data}   {predicted:<20} {errs}")
+        vague += [f"{t.name} {k}: predicted 2DRMS {c:.2f} m, required {REQUIRED_TWO_DRMS_M[k]:g} m"
+                  for k, c in zip(KIND_LABELS, claims, strict=True)
+                  if c is not None and k in REQUIRED_TWO_DRMS_M
+                  and not c <= REQUIRED_TWO_DRMS_M[k]]
+    # What the estimates claim of themselves, with or without a truth to compare with.
+    for line in vague:
+        lines.append(f"UNCERTAIN: {line} (the data does not localize the target as required, "
+                     "by its own account)")
     if result.success:
         from alligatr.campaign.outcome import misses
-        from alligatr.flightdata.package import REQUIRED_TWO_DRMS_M
 
         for line in misses(result, REQUIRED_TWO_DRMS_M):
             lines.append(f"OFF THE TRUTH: {line} (in simulation, a miss: the mission's data "

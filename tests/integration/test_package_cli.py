@@ -53,7 +53,7 @@ def _printed_targets(stdout: str) -> dict[str, tuple[list[str], list[str]]]:
     """The run summary's rows: per target, its data seconds and its errors, as printed."""
     rows = {}
     for line in stdout.splitlines():
-        m = re.match(r"(rgv_\w+)\s+(.*?)\s{3}(\S+ / \S+ / \S+)$", line)
+        m = re.match(r"(rgv_\w+)\s+(.*?)\s{3}\S+ / \S+ / \S+\s+(\S+ / \S+ / \S+)$", line)
         if m:
             data = [part.split("/")[0] for part in m.group(2).split()]
             rows[m.group(1)] = (data, m.group(3).split(" / "))

@@ -206,3 +206,26 @@ def test_a_stall_the_operator_interrupts_is_counted_as_the_overrun_it_was(
     assert told == ["lawnmower.step: ran 10.0 s until the run was interrupted, over its 0.5 s "
                     "budget"]
     assert result.faults == {"lawnmower": 1}
+
+
+def test_the_summary_gives_each_estimates_predicted_2drms_and_flags_one_over_its_need() -> None:
+    from dataclasses import replace
+
+    run = Run(load(ROOT / "missions" / "alligatr.yaml"), RunOptions(seed=0))
+    result = run.run()
+    plain = format_summary(result, run)
+    assert "predicted 2DRMS" in plain.splitlines()[3]
+    assert "UNCERTAIN" not in plain
+    first = result.targets[0]
+    x, y, claim = first.estimates["fine"]
+    row = next(line for line in plain.splitlines() if line.startswith(first.name))
+    predicted, errors = re.findall(r"\S+ / \S+ / \S+", row)  # beside the errors
+    assert predicted.split(" / ")[1] == f"{claim:.2f}"
+    assert errors.split(" / ")[1] == f"{first.errors_m['fine']:.2f}"
+    # A fine estimate that claims 1.5 m is flagged, truth or none (a real flight has none).
+    vague = replace(first, estimates={**first.estimates, "fine": (x, y, 1.5)},
+                    errors_m={k: None for k in first.errors_m})
+    flagged = format_summary(replace(result, targets=(vague, *result.targets[1:])), run)
+    assert (f"UNCERTAIN: {first.name} fine: predicted 2DRMS 1.50 m, required 1 m (the data "
+            "does not localize the target as required, by its own account)"
+            ) in flagged.splitlines()
