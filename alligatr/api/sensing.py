@@ -71,6 +71,9 @@ class VehicleAttitude:
             positive roll right wing down, positive pitch nose up).
         yaw_rad: Heading of the body's x-axis, from east, counter-clockwise (ENU).
         altitude_sigma_m, attitude_sigma_rad: One-sigma errors of the above, for covariance.
+        position_sigma_m: One-sigma error of ``x_m`` and ``y_m``, per axis: the autopilot's own
+            position error (a GPS's wander, a GPS-denied frame's drift), common to everything
+            placed from the poses of a minute or more, so never averaged away (0: exact).
     """
 
     x_m: float
@@ -81,6 +84,7 @@ class VehicleAttitude:
     yaw_rad: float = 0.0
     altitude_sigma_m: float = 0.0
     attitude_sigma_rad: float = 0.0
+    position_sigma_m: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -106,6 +110,10 @@ class Observation:
             edge (OpenCV's corners 0 to 1) is towards the vehicle's front, as the simulated
             vehicles carry it (:mod:`alligatr.sim.detections`). None when the detection shows
             no orientation (a blob) or the localizer does not place one.
+        position_error_m: The one-sigma error, per axis, of the drone's own position when
+            it placed this point (its pose's ``position_sigma_m``, stamped by the sensor's
+            pipeline whatever the localizer). Not in ``covariance_m2``: it moves every
+            observation of a stretch of flight alike, so an estimate counts it once, fully.
     """
 
     x_m: float
@@ -117,6 +125,7 @@ class Observation:
     source: str = ""
     altitude_error_m: tuple[float, float] = (0.0, 0.0)
     heading_rad: float | None = None
+    position_error_m: float = 0.0
 
 
 @runtime_checkable

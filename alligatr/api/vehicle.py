@@ -40,6 +40,8 @@ class VehicleState:
         ages_s: How old each source of this state is, in seconds, by name (a MAVLink
             vehicle: ``HEARTBEAT``, ``LOCAL_POSITION_NED``, ``ATTITUDE``, ...); empty for a
             simulated vehicle, whose state is all of one instant.
+        position_sigma_m: One-sigma error of the reported ``x_m`` and ``y_m``, per axis, as
+            the autopilot knows it (0: exact, or not said).
     """
 
     time_s: float
@@ -61,6 +63,7 @@ class VehicleState:
     latitude_deg: float | None = None
     longitude_deg: float | None = None
     ages_s: Mapping[str, float] = dataclasses.field(default_factory=lambda: _NO_AGES)
+    position_sigma_m: float = 0.0
 
     def drone(self) -> DroneState:
         """The planner's view of it."""
@@ -70,7 +73,8 @@ class VehicleState:
     def attitude(self) -> VehicleAttitude:
         """The pose a localizer needs."""
         return VehicleAttitude(self.x_m, self.y_m, self.z_m, self.roll_rad, self.pitch_rad,
-                               self.yaw_rad, self.altitude_sigma_m, self.attitude_sigma_rad)
+                               self.yaw_rad, self.altitude_sigma_m, self.attitude_sigma_rad,
+                               self.position_sigma_m)
 
 
 @runtime_checkable

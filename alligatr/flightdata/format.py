@@ -74,7 +74,9 @@ def _array(items: Mapping[str, Any], description: str = "") -> dict[str, Any]:
 
 _POSE = _obj("the drone's pose a frame was placed with (alligatr.api.VehicleAttitude)", {
     "x_m": _NUM, "y_m": _NUM, "altitude_m": _NUM, "roll_rad": _NUM, "pitch_rad": _NUM,
-    "yaw_rad": _NUM, "altitude_sigma_m": _NUM, "attitude_sigma_rad": _NUM})
+    "yaw_rad": _NUM, "altitude_sigma_m": _NUM, "attitude_sigma_rad": _NUM,
+    "position_sigma_m": _d(_NUM, "one-sigma error of x_m and y_m, per axis (absent in files "
+                           "of alligatr before it: 0)")})
 _DETECTION = _obj("something a detector found, in pixels (alligatr.api.Detection)", {
     "u_px": _NUM, "v_px": _NUM, "confidence": _NUM, "time_s": _NUM, "sensor": _STR,
     "marker_id": _opt(_INT), "corners_px": _opt(_array(_array(_NUM))),
@@ -86,7 +88,9 @@ _OBSERVATION = _obj("a detection placed on the ground (alligatr.api.Observation)
     "altitude_error_m": _array(_NUM, "east, north: how far a 1-sigma altimeter error moves it"),
     "heading_rad": _d(_NUM, "the target's heading on the ground, as its marker's top edge "
                       "shows it: its front's direction from east, counter-clockwise; null "
-                      "for a blob (absent in files of alligatr before it)")},
+                      "for a blob (absent in files of alligatr before it)"),
+    "position_error_m": _d(_NUM, "one-sigma error of the drone's own position, per axis, "
+                           "when it placed this (absent in files of alligatr before it: 0)")},
     required=("x_m", "y_m", "covariance_m2", "time_s", "sensor", "marker_id", "source",
               "altitude_error_m"))
 _STATE = _obj("what the vehicle reported of itself (alligatr.api.VehicleState)", {
@@ -95,7 +99,9 @@ _STATE = _obj("what the vehicle reported of itself (alligatr.api.VehicleState)",
     "mode": _STR, "guided": _BOOL, "battery": _NUM, "altitude_sigma_m": _NUM,
     "attitude_sigma_rad": _NUM, "latitude_deg": _NUM, "longitude_deg": _NUM,
     "ages_s": {"type": "object", "additionalProperties": _NUM,
-               "description": "how old each source of the state was, seconds"}})
+               "description": "how old each source of the state was, seconds"},
+    "position_sigma_m": _d(_NUM, "one-sigma error of x_m and y_m, per axis (absent in files "
+                           "of alligatr before it: 0)")})
 _SETPOINT = _obj("a position target, clamped to the geofence (alligatr.api.Setpoint)", {
     "x_m": _NUM, "y_m": _NUM, "z_m": _NUM, "yaw_rad": _NUM, "speed_mps": _NUM,
     "transit": _BOOL})

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from alligatr.api import Detection, Frame, Observation, VehicleAttitude
@@ -234,7 +234,7 @@ class SensorPipeline:
                 placed, more = self._call(name, plugin, batch, pose, time_s)
                 observations.extend(placed)
                 faults.extend(more)
-        return observations, faults
+        return _with_position_error(observations, pose), faults
 
     def locate_frames(self, frames: Sequence[tuple[Sequence[Detection], VehicleAttitude, float]]
                       ) -> tuple[list[Observation], list[Fault]]:
@@ -272,7 +272,8 @@ class SensorPipeline:
                 good, more = self._checked(name, placed, frames[j][2])
                 per_frame[j].extend(good)
                 faults.extend(more)
-        return [o for frame in per_frame for o in frame], faults
+        return [o for (_, pose, _), placed in zip(frames, per_frame, strict=True)
+                for o in _with_position_error(placed, pose)], faults
 
     def _call(self, name: str, plugin: Any, detections: Sequence[Detection],
               pose: VehicleAttitude, time_s: float) -> tuple[list[Observation], list[Fault]]:
@@ -301,3 +302,14 @@ class SensorPipeline:
         detections, faults = self.detect(frame, windows)
         observations, more = self.locate(detections, pose, frame.time_s)
         return SensorResult(tuple(detections), tuple(observations), tuple(faults + more))
+
+
+def _with_position_error(placed: list[Observation], pose: Any) -> list[Observation]:
+    """``placed`` stamped with the drone's own position error at ``pose``.
+
+    Whatever the localizer (:attr:`~alligatr.api.Observation.position_error_m`).
+    """
+    sigma = getattr(pose, "position_sigma_m", 0.0)
+    if not sigma > 0.0:
+        return placed
+    return [replace(o, position_error_m=sigma) for o in placed]

@@ -44,6 +44,7 @@ Frames and units: ENU metres in the field frame, seconds, metres per second.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 from collections.abc import Iterable
@@ -278,7 +279,8 @@ def estimate_stationary(observations: Iterable[Observation], *, loss: Loss = "hu
     scale = _check_loss(loss, f_scale)
     gate = _gate_threshold(gate_probability)
     _check_solver(solver)
-    return _stationary(_whiten(observations), loss, scale, solver, gate)
+    obs = list(observations)
+    return _with_position_error(_stationary(_whiten(obs), loss, scale, solver, gate), obs)
 
 
 def estimate_moving(observations: Iterable[Observation], *, loss: Loss = "huber",
@@ -308,7 +310,35 @@ def estimate_moving(observations: Iterable[Observation], *, loss: Loss = "huber"
     scale = _check_loss(loss, f_scale)
     gate = _gate_threshold(gate_probability)
     _check_solver(solver)
-    return _moving(_whiten(observations), loss, scale, solver, gate, epoch_s)
+    obs = list(observations)
+    return _with_position_error(_moving(_whiten(obs), loss, scale, solver, gate, epoch_s), obs)
+
+
+def _with_position_error(estimate: Estimate | None,
+                         observations: list[Observation]) -> Estimate | None:
+    """The estimate with the drone's own position error counted once, fully.
+
+    The error moves every observation of the stretch alike (a GPS's wander changes over a
+    minute, a GPS-denied frame drifts), and a common shift of all the observations shifts any
+    weighted fit of them by itself: the position's covariance gains ``sigma^2 I``, with
+    ``sigma`` the largest of the observations'
+    :attr:`~alligatr.api.Observation.position_error_m` (their velocity none).
+    """
+    if estimate is None:
+        return None
+    sigma = max((float(getattr(o, "position_error_m", 0.0)) for o in observations),
+                default=0.0)
+    if not (sigma > 0.0 and math.isfinite(sigma)):
+        return estimate
+    var = sigma * sigma
+    (cxx, cxy), (cyx, cyy) = estimate.covariance_m2
+    state = [list(row) for row in estimate.state_covariance]
+    state[0][0] += var
+    state[1][1] += var
+    return dataclasses.replace(
+        estimate, covariance_m2=((cxx + var, cxy), (cyx, cyy + var)),
+        state_covariance=tuple(tuple(row) for row in state),
+        two_drms_m=2.0 * math.sqrt(max(cxx + cyy + 2.0 * var, 0.0)))
 
 
 class WindowedEstimator:

@@ -219,7 +219,8 @@ class MockVehicle:
             yaw_rad=wrap_angle(d.yaw_rad + by + gauss(0.0, sigma)),
             armed=d.armed, mode=self._auto or d.mode, guided=not self._auto and d.mode == GUIDED,
             battery=max(0.0, 1.0 - t / BATTERY_LIFE_S),
-            altitude_sigma_m=self.altitude_sigma_m, attitude_sigma_rad=sigma)
+            altitude_sigma_m=self.altitude_sigma_m, attitude_sigma_rad=sigma,
+            position_sigma_m=self._position_sigma())
 
     def command(self, setpoint: Setpoint) -> None:
         """Fly to ``setpoint``; outside GUIDED it is ignored, and the first refusal reported."""
@@ -377,6 +378,15 @@ class MockVehicle:
         ax, ay = wx + gusts.x, wy + gusts.y
         k = self.errors.drag_per_mps2 * math.hypot(ax, ay)
         d.wind_mps2 = (k * ax, k * ay)
+
+    def _position_sigma(self) -> float:
+        """The reported position's one-sigma error per axis, as the autopilot would say it.
+
+        The wander's, and the drift's so far.
+        """
+        if self._position is None:
+            return 0.0
+        return math.hypot(self.errors.position_sigma, self._drift_m)
 
     @property
     def position_error_m(self) -> tuple[float, float]:

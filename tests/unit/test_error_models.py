@@ -192,3 +192,47 @@ def test_run_flies_the_field_model_on_the_mock_and_refuses_it_for_a_live_vehicle
     assert live.returncode == 2, live.stderr
     assert "--errors: the mavlink vehicle has no error model" in live.stderr
     assert "Traceback" not in live.stderr
+
+
+def test_an_estimate_counts_the_drones_own_position_error_once_fully() -> None:
+    from dataclasses import replace
+
+    from alligatr.api import Observation
+    from alligatr.tracking.estimation import estimate_moving, estimate_stationary
+
+    rng = random.Random(2)
+    obs = [Observation(10.0 + rng.gauss(0, 0.1), 5.0 + rng.gauss(0, 0.1),
+                       ((0.01, 0.0), (0.0, 0.01)), i / 30, "primary") for i in range(300)]
+    plain = estimate_stationary(obs)
+    assert plain is not None
+    assert plain.two_drms_m < 0.05  # 300 observations of 0.1 m average down
+    shifted = [replace(o, position_error_m=1.0) for o in obs]
+    counted = estimate_stationary(shifted)
+    assert counted is not None
+    assert (counted.x_m, counted.y_m) == (plain.x_m, plain.y_m)  # the same estimate
+    (cxx, _), (_, cyy) = plain.covariance_m2
+    assert counted.covariance_m2[0][0] == pytest.approx(cxx + 1.0)
+    assert counted.two_drms_m == pytest.approx(2 * math.sqrt(cxx + cyy + 2.0))
+    moving = estimate_moving(shifted)
+    assert moving is not None
+    assert moving.two_drms_m > 2 * math.sqrt(2.0)
+
+
+def test_the_pipeline_stamps_the_poses_position_error_on_whatever_a_localizer_places() -> None:
+    from alligatr.api import Observation, VehicleAttitude
+    from alligatr.perception.pipeline import _with_position_error
+
+    placed = [Observation(1.0, 2.0, ((0.1, 0.0), (0.0, 0.1)), 0.0, "primary")]
+    pose = VehicleAttitude(0.0, 0.0, 10.0, position_sigma_m=0.7)
+    assert [o.position_error_m for o in _with_position_error(placed, pose)] == [0.7]
+    exact = VehicleAttitude(0.0, 0.0, 10.0)
+    assert _with_position_error(placed, exact) is placed
+    v = _mock(errors="field")
+    _hover(v, 5.0)
+    state = v.state()
+    assert state is not None
+    assert state.position_sigma_m == pytest.approx(1.0)
+    assert state.attitude().position_sigma_m == state.position_sigma_m
+    seed_model = _mock()
+    _hover(seed_model, 5.0)
+    assert seed_model.state().position_sigma_m == 0.0  # type: ignore[union-attr]
