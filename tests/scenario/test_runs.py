@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import pytest
 from scenario.harness import MISSION_PATH, inside_fence
 
+from alligatr.budgets import Budgets
 from alligatr.engine.core import Change, Decision
 from alligatr.mission.model import Mission
 from alligatr.run import Callbacks, Run, RunOptions, RunResult
@@ -49,10 +50,17 @@ def _mission() -> Mission:
     return load(MISSION_PATH)
 
 
+# These runs assert that no plugin faulted. A wall-clock overrun is a fault, and on a loaded
+# machine a descheduled process can stall any call past its budget (0.75 s once, against the
+# 0.5 s tick), so the budgets are off here: they are tested with a clock the tests control
+# (tests/integration/test_sim_runs.py).
+UNTIMED = Budgets(math.inf, math.inf, math.inf)
+
+
 @functools.cache
 def _run(seed: int, copy: int = 0) -> Recorded:
     """The run of ``seed`` (``copy`` makes another, independent one)."""
-    return _record(_mission(), RunOptions(seed=seed))
+    return _record(_mission(), RunOptions(seed=seed, budgets=UNTIMED))
 
 
 def _still_world(mission: Mission, rng: random.Random) -> World:
@@ -67,7 +75,7 @@ def _still_world(mission: Mission, rng: random.Random) -> World:
 
 @functools.cache
 def _scripted() -> Recorded:
-    return _record(_mission(), RunOptions(seed=11, world=_still_world))
+    return _record(_mission(), RunOptions(seed=11, world=_still_world, budgets=UNTIMED))
 
 
 def _assert_complete(rec: Recorded) -> None:
