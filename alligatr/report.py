@@ -161,8 +161,7 @@ def format_summary(result: RunResult, run: Run) -> str:
     vague = []
     for t in result.targets:
         data = " ".join(f"{t.data_s[k]:6.1f}/{need[k]:<5.0f}" for k in KIND_LABELS)
-        claims = [None if t.estimates.get(k) is None else t.estimates[k][2]  # type: ignore[index]
-                  for k in KIND_LABELS]
+        claims = [None if (e := t.estimates.get(k)) is None else e[2] for k in KIND_LABELS]
         predicted = " / ".join("-" if c is None else f"{c:.2f}" for c in claims)
         errs = " / ".join("-" if t.errors_m[k] is None else f"{t.errors_m[k]:.2f}"
                           for k in KIND_LABELS)

@@ -69,16 +69,17 @@ class SimulatedDetections(FrameSource):
         """
         truth, pose = self._truth(state), state.attitude()
         vehicles = self._world.vehicles
-        errors = self._errors
-        if errors is None:
-            return [Sighting(sensor, time_s, pose,
-                             self.cameras[sensor].frame(time_s, truth, vehicles))
-                    for sensor in sensors]
-        exposed = errors.delayed(time_s, truth)
-        return [Sighting(sensor, time_s, pose,
-                         self.cameras[sensor].frame(time_s, errors.pose(sensor, exposed),
-                                                    vehicles))
-                for sensor in sensors]
+        seen = _seen_from(self._errors, time_s, truth, sensors)
+        return [Sighting(sensor, time_s, pose, self.cameras[sensor].frame(time_s, at, vehicles))
+                for sensor, at in zip(sensors, seen, strict=True)]
+
+
+def _seen_from(errors: CameraErrors | None, time_s: float, truth: Sequence[float],
+               sensors: Sequence[str]) -> Sequence[Sequence[float]]:
+    """The pose each camera's frame is taken from: the true one, or as the errors have it."""
+    if errors is None:
+        return [truth] * len(sensors)
+    return errors.poses(time_s, truth, sensors)
 
 
 class RenderedFrames(FrameSource):
@@ -102,15 +103,10 @@ class RenderedFrames(FrameSource):
                 sensors: Sequence[str]) -> list[Sighting]:
         """Each due camera's frame at ``time_s`` (with camera errors, as the detections')."""
         truth, pose = self._truth(state), state.attitude()
-        errors = self._errors
-        if errors is None:
-            return [Sighting(sensor, time_s, pose,
-                             frame=Frame(self._render(sensor, truth), time_s, sensor))
-                    for sensor in sensors]
-        exposed = errors.delayed(time_s, truth)
-        return [Sighting(sensor, time_s, pose, frame=Frame(
-            self._render(sensor, errors.pose(sensor, exposed)), time_s, sensor))
-            for sensor in sensors]
+        seen = _seen_from(self._errors, time_s, truth, sensors)
+        return [Sighting(sensor, time_s, pose,
+                         frame=Frame(self._render(sensor, at), time_s, sensor))
+                for sensor, at in zip(sensors, seen, strict=True)]
 
     def _render(self, sensor: str, truth: Sequence[float]) -> Any:
         import numpy as np

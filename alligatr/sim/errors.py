@@ -234,6 +234,12 @@ class CameraErrors:
                 return _between(p0, p1, f)
         return history[0][1]  # older than what is kept (or the first frames): the oldest
 
+    def poses(self, time_s: float, truth: Pose, sensors: Sequence[str]
+              ) -> list[tuple[float, ...]]:
+        """The pose each of ``sensors`` took its frame of ``time_s`` from (one trigger)."""
+        exposed = self.delayed(time_s, truth)
+        return [self.pose(sensor, exposed) for sensor in sensors]
+
     def pose(self, sensor: str, exposed: Pose) -> tuple[float, ...]:
         """The pose ``sensor``'s image was taken from, given the vehicle's at its exposure."""
         dr, dp, dy = self.mount(sensor)

@@ -134,10 +134,6 @@ class MockVehicle:
         self.altitude_sigma_m = self.errors.altitude_sigma
         self.attitude_sigma_rad = self.errors.attitude_sigma
         self.rate_hz = number("rate")
-        for key, value in (("altitude_sigma", self.altitude_sigma_m),
-                           ("attitude_sigma", self.attitude_sigma_rad)):
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{key} must be a number of at least 0, not {value!r}")
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
             raise ValueError(f"rate must be a positive number, not {self.rate_hz!r}")
         self._step_s = 1.0 / self.rate_hz
@@ -190,6 +186,7 @@ class MockVehicle:
             raise RuntimeError("start() first")
         d.place((state.x_m, state.y_m, state.z_m), (state.vx_mps, state.vy_mps, state.vz_mps),
                 state.yaw_rad, state.time_s)
+        self._last_xy = (state.x_m, state.y_m)  # the drift counts distance flown from here
         if state.armed:
             d.arm()
         else:
