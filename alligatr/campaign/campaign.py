@@ -14,6 +14,7 @@ import concurrent.futures
 import multiprocessing
 import os
 import signal
+import threading
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -244,6 +245,10 @@ def _renumbered(outcome: Outcome, index: int) -> Outcome:
     return outcome if outcome.index == index else replace(outcome, index=index)
 
 
+#: How often the loop looks whether Ctrl-C asked it to stop, seconds.
+_STOP_POLL_S = 0.2
+
+
 def _pool(path: str, workers: int) -> concurrent.futures.ProcessPoolExecutor:
     # spawn: a fresh interpreter per worker, never a fork of a process with threads
     return concurrent.futures.ProcessPoolExecutor(
@@ -259,13 +264,21 @@ def _fly_all(path: str, tasks: list[_Task], workers: int, done: dict[int, Outcom
     window = max(1, workers) * 4
     pool = _pool(path, workers)
     flying: dict[concurrent.futures.Future[Outcome], _Task] = {}
+    # Ctrl-C only sets a flag that the loop reads between waits: a KeyboardInterrupt raised
+    # at any instant could land inside the executor's own bookkeeping (a submit, the wait)
+    # and leave its shutdown hanging.
+    stop = threading.Event()
+    previous = (signal.signal(signal.SIGINT, lambda *_: stop.set())
+                if threading.current_thread() is threading.main_thread() else None)
     try:
         while pending or flying:
+            if stop.is_set():
+                raise KeyboardInterrupt
             while pending and len(flying) < window:
                 task = pending.pop()
                 flying[pool.submit(_fly, *task)] = task
             finished, _ = concurrent.futures.wait(
-                flying, return_when=concurrent.futures.FIRST_COMPLETED)
+                flying, timeout=_STOP_POLL_S, return_when=concurrent.futures.FIRST_COMPLETED)
             broken = False
             for future in finished:
                 task = flying.pop(future)
@@ -292,6 +305,9 @@ def _fly_all(path: str, tasks: list[_Task], workers: int, done: dict[int, Outcom
             if future.done() and not future.cancelled() and future.exception() is None:
                 done[task[0]] = future.result()
         raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
     pool.shutdown(wait=True)
 
 
