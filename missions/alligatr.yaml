@@ -177,8 +177,15 @@ phases:
         when: focus.lost and not focus.coarse_done
 
   fine:
-    description: hover over the focus target, gathering fine data with the secondary camera (AUT 8)
-    motion: {use: hold, altitude: 45 ft}
+    description: >-
+      circle tightly over the focus target, nose on it, gathering fine data with the secondary
+      camera (AUT 8.1: an informative manoeuvre, not a hover)
+    # Facing the target on a small circle turns the drone all the way round it, so a per-flight
+    # camera mount or attitude bias, fixed to the drone, pushes the estimate a different way
+    # from each side and averages out; a hover keeps it (docs/errors.md: under the field
+    # errors with an RTK position, 0.74 m hovering, 0.18 m on this circle). 12 ft from 45 ft is
+    # 15 deg off nadir, well inside the secondary camera's 33 deg half-width.
+    motion: {use: orbit, radius: 12 ft, speed: 1.5 m/s, altitude: 45 ft}
     collect: {kind: fine, target: focus, sensor: secondary}
     transitions:
       - to: joint

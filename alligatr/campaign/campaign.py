@@ -67,6 +67,9 @@ PARAMETERS: Mapping[str, Parameter] = {p.name: p for p in (
               "computer-vision smoother, as the seed's Figure 26 compares them", switch=True),
     Parameter("field-errors", "", 0.0, 1.0, "the mock's error model: 0 seed (the seed "
               "design's), 1 field (what a real flight adds, docs/errors.md)", switch=True),
+    Parameter("position-sigma", "", 0.0, 100.0, "the mock's reported horizontal position "
+              "error, metres, one sigma per axis: 1 under field (a standalone GPS), a few "
+              "centimetres with an RTK GPS (docs/errors.md)"),
 )}
 
 
@@ -90,8 +93,13 @@ def run_options(seed: int, params: Mapping[str, Any]) -> RunOptions:
 
     values: dict[str, Any] = {PARAMETERS[name].option: value for name, value in params.items()
                               if PARAMETERS[name].option}
+    vehicle: dict[str, Any] = {}
     if params.get("field-errors"):
-        values["vehicle_params"] = {"errors": "field"}
+        vehicle["errors"] = "field"
+    if "position-sigma" in params:
+        vehicle["position_sigma"] = f"{float(params['position-sigma'])!r} m"
+    if vehicle:
+        values["vehicle_params"] = vehicle
     return RunOptions(seed=seed, **values)
 
 

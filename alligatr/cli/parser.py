@@ -219,6 +219,10 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--errors", choices=("seed", "field"), default="seed",
                     help="the mock vehicle's error model (docs/errors.md): seed (default) or "
                     "field; as a sweep's parameter, field-errors=0,1")
+    sm.add_argument("--position-sigma", type=float, default=None, metavar="METRES",
+                    help="the mock's reported horizontal position error, metres, one sigma per "
+                    "axis, over the error model's (1 under field; 0.02 for an RTK GPS); as a "
+                    "sweep's parameter, position-sigma=0,0.02,1")
     sm.add_argument("--no-vote", action="store_true",
                     help="switch the phase vote off (every proposal taken at once)")
     sm.add_argument("--no-smoother", action="store_true",
@@ -226,8 +230,8 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--sweep", action="append", default=[], metavar="NAME=START:STOP:STEP",
                     help="fly the campaign at each value (or NAME=V1,V2,...), one or two "
                     "parameters: detection-failure, false-positive, fps, vote (0 or 1), "
-                    "smoother (0 or 1), smoothers (0 or 1), field-errors (0 or 1); a table, "
-                    "and with --out a plot")
+                    "smoother (0 or 1), smoothers (0 or 1), field-errors (0 or 1), "
+                    "position-sigma (metres); a table, and with --out a plot")
     sm.add_argument("--out", metavar="DIR",
                     help="write runs.csv (a row per run) and summary.json there; with "
                     "--sweep also sweep.csv, sweep.json and sweep.png")

@@ -66,6 +66,8 @@ def simulate(args: argparse.Namespace, out: TextIO, err: TextIO) -> int:
         params["smoother"] = 0.0
     if args.errors == "field":
         params["field-errors"] = 1.0
+    if args.position_sigma is not None:
+        params["position-sigma"] = args.position_sigma
     if args.sweep:
         return _sweep(args, mission, params, workers, output, out, err)
     bar = _progress(args.runs, err, quiet=args.quiet)
@@ -195,6 +197,9 @@ def _check(args: argparse.Namespace) -> str:
         return f"--seed {args.seed}: too large"
     if args.fps is not None and not (math.isfinite(args.fps) and 0.5 <= args.fps <= 120):
         return f"--fps {args.fps!r}: expected 0.5 to 120 frames per second"
+    if args.position_sigma is not None and not (math.isfinite(args.position_sigma)
+                                                and 0.0 <= args.position_sigma <= 100.0):
+        return f"--position-sigma {args.position_sigma!r}: expected 0 to 100 metres"
     if len(args.sweep) > 2:
         return "--sweep: one or two parameters at a time"
     if args.executor != "processes" and not (args.executor.startswith("dask://")
