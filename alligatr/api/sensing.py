@@ -74,6 +74,10 @@ class VehicleAttitude:
         position_sigma_m: One-sigma error of ``x_m`` and ``y_m``, per axis: the autopilot's own
             position error (a GPS's wander, a GPS-denied frame's drift), common to everything
             placed from the poses of a minute or more, so never averaged away (0: exact).
+        tilt_bias_sigma_rad, heading_bias_sigma_rad: One-sigma errors of the camera's tilt
+            (per axis) and heading that last the whole flight (an autopilot's attitude bias
+            and the camera's mounting error): common to every frame, so never averaged away
+            (0: none; :attr:`VehicleState.tilt_bias_sigma_rad`).
     """
 
     x_m: float
@@ -85,6 +89,8 @@ class VehicleAttitude:
     altitude_sigma_m: float = 0.0
     attitude_sigma_rad: float = 0.0
     position_sigma_m: float = 0.0
+    tilt_bias_sigma_rad: float = 0.0
+    heading_bias_sigma_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -114,6 +120,14 @@ class Observation:
             it placed this point (its pose's ``position_sigma_m``, stamped by the sensor's
             pipeline whatever the localizer). Not in ``covariance_m2``: it moves every
             observation of a stretch of flight alike, so an estimate counts it once, fully.
+        attitude_bias_m: How far (east, north) one sigma of each of the flight's lasting
+            attitude errors moves this point: the camera tilted forward, tilted right, and
+            turned (its pose's ``tilt_bias_sigma_rad`` and ``heading_bias_sigma_rad``, stamped
+            by the sensor's pipeline, which adds their outer products to ``covariance_m2``).
+            Like the altimeter's, each error is the same for every observation of the flight,
+            but moves each its own way, by where the drone was and which way it faced: the
+            estimator models them as shared errors, so a hover keeps their whole effect and a
+            circle facing the target cancels it. Empty when there is none.
     """
 
     x_m: float
@@ -126,6 +140,7 @@ class Observation:
     altitude_error_m: tuple[float, float] = (0.0, 0.0)
     heading_rad: float | None = None
     position_error_m: float = 0.0
+    attitude_bias_m: tuple[tuple[float, float], ...] = ()
 
 
 @runtime_checkable

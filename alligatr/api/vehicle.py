@@ -42,6 +42,12 @@ class VehicleState:
             simulated vehicle, whose state is all of one instant.
         position_sigma_m: One-sigma error of the reported ``x_m`` and ``y_m``, per axis, as
             the autopilot knows it (0: exact, or not said).
+        tilt_bias_sigma_rad: One-sigma error of the cameras' tilt that lasts the whole flight,
+            per axis: the reported roll's and pitch's bias with the cameras' mounting error
+            (unlike ``attitude_sigma_rad``, fresh at every report, it does not average away;
+            0: none, or not said).
+        heading_bias_sigma_rad: The same of the cameras' heading: the reported yaw's bias
+            (a compass's) with the mounting error about the vertical.
     """
 
     time_s: float
@@ -64,6 +70,8 @@ class VehicleState:
     longitude_deg: float | None = None
     ages_s: Mapping[str, float] = dataclasses.field(default_factory=lambda: _NO_AGES)
     position_sigma_m: float = 0.0
+    tilt_bias_sigma_rad: float = 0.0
+    heading_bias_sigma_rad: float = 0.0
 
     def drone(self) -> DroneState:
         """The planner's view of it."""
@@ -74,7 +82,8 @@ class VehicleState:
         """The pose a localizer needs."""
         return VehicleAttitude(self.x_m, self.y_m, self.z_m, self.roll_rad, self.pitch_rad,
                                self.yaw_rad, self.altitude_sigma_m, self.attitude_sigma_rad,
-                               self.position_sigma_m)
+                               self.position_sigma_m, self.tilt_bias_sigma_rad,
+                               self.heading_bias_sigma_rad)
 
 
 @runtime_checkable

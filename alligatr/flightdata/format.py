@@ -72,11 +72,17 @@ def _array(items: Mapping[str, Any], description: str = "") -> dict[str, Any]:
     return out
 
 
+_BIAS_SIGMAS = {
+    "tilt_bias_sigma_rad": _d(_NUM, "one-sigma error of the cameras' tilt lasting the flight, "
+                              "per axis (absent in files of alligatr before it: 0)"),
+    "heading_bias_sigma_rad": _d(_NUM, "the same of their heading (absent in files of "
+                                 "alligatr before it: 0)")}
 _POSE = _obj("the drone's pose a frame was placed with (alligatr.api.VehicleAttitude)", {
     "x_m": _NUM, "y_m": _NUM, "altitude_m": _NUM, "roll_rad": _NUM, "pitch_rad": _NUM,
     "yaw_rad": _NUM, "altitude_sigma_m": _NUM, "attitude_sigma_rad": _NUM,
     "position_sigma_m": _d(_NUM, "one-sigma error of x_m and y_m, per axis (absent in files "
-                           "of alligatr before it: 0)")})
+                           "of alligatr before it: 0)"),
+    **_BIAS_SIGMAS})
 _DETECTION = _obj("something a detector found, in pixels (alligatr.api.Detection)", {
     "u_px": _NUM, "v_px": _NUM, "confidence": _NUM, "time_s": _NUM, "sensor": _STR,
     "marker_id": _opt(_INT), "corners_px": _opt(_array(_array(_NUM))),
@@ -90,7 +96,11 @@ _OBSERVATION = _obj("a detection placed on the ground (alligatr.api.Observation)
                       "shows it: its front's direction from east, counter-clockwise; null "
                       "for a blob (absent in files of alligatr before it)"),
     "position_error_m": _d(_NUM, "one-sigma error of the drone's own position, per axis, "
-                           "when it placed this (absent in files of alligatr before it: 0)")},
+                           "when it placed this (absent in files of alligatr before it: 0)"),
+    "attitude_bias_m": _array(_array(_NUM), "east, north: how far one sigma of each lasting "
+                              "attitude error moves it (the camera tilted forward, tilted "
+                              "right, turned); empty without (absent in files of alligatr "
+                              "before it)")},
     required=("x_m", "y_m", "covariance_m2", "time_s", "sensor", "marker_id", "source",
               "altitude_error_m"))
 _STATE = _obj("what the vehicle reported of itself (alligatr.api.VehicleState)", {
@@ -101,7 +111,8 @@ _STATE = _obj("what the vehicle reported of itself (alligatr.api.VehicleState)",
     "ages_s": {"type": "object", "additionalProperties": _NUM,
                "description": "how old each source of the state was, seconds"},
     "position_sigma_m": _d(_NUM, "one-sigma error of x_m and y_m, per axis (absent in files "
-                           "of alligatr before it: 0)")})
+                           "of alligatr before it: 0)"),
+    **_BIAS_SIGMAS})
 _SETPOINT = _obj("a position target, clamped to the geofence (alligatr.api.Setpoint)", {
     "x_m": _NUM, "y_m": _NUM, "z_m": _NUM, "yaw_rad": _NUM, "speed_mps": _NUM,
     "transit": _BOOL})
@@ -307,6 +318,7 @@ def observation_from(d: Mapping[str, Any]) -> Observation:
     fields = {k: d[k] for k in _OBSERVATION_FIELDS if k in d}
     fields["covariance_m2"] = _pairs(d["covariance_m2"])
     fields["altitude_error_m"] = tuple(d.get("altitude_error_m") or (0.0, 0.0))
+    fields["attitude_bias_m"] = _pairs(d.get("attitude_bias_m")) or ()
     return Observation(**fields)
 
 

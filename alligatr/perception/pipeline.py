@@ -305,11 +305,52 @@ class SensorPipeline:
 
 
 def _with_position_error(placed: list[Observation], pose: Any) -> list[Observation]:
-    """``placed`` stamped with the drone's own position error at ``pose``.
+    """``placed`` stamped with the drone's own lasting errors at ``pose``, whatever the localizer.
 
-    Whatever the localizer (:attr:`~alligatr.api.Observation.position_error_m`).
+    The position's (:attr:`~alligatr.api.Observation.position_error_m`) and the attitude's
+    (:attr:`~alligatr.api.Observation.attitude_bias_m`, by :func:`attitude_bias_m`).
     """
     sigma = getattr(pose, "position_sigma_m", 0.0)
-    if not sigma > 0.0:
+    tilt = getattr(pose, "tilt_bias_sigma_rad", 0.0)
+    heading = getattr(pose, "heading_bias_sigma_rad", 0.0)
+    if not (sigma > 0.0 or tilt > 0.0 or heading > 0.0):
         return placed
-    return [replace(o, position_error_m=sigma) for o in placed]
+    out = []
+    for o in placed:
+        if sigma > 0.0:
+            o = replace(o, position_error_m=sigma)
+        if tilt > 0.0 or heading > 0.0:
+            columns = attitude_bias_m(o.x_m, o.y_m, pose, tilt, heading)
+            (cxx, cxy), (cyx, cyy) = o.covariance_m2
+            for e, n in columns:  # the whole error's covariance, as the altimeter's is
+                cxx, cxy, cyx, cyy = cxx + e * e, cxy + e * n, cyx + e * n, cyy + n * n
+            o = replace(o, covariance_m2=((cxx, cxy), (cyx, cyy)), attitude_bias_m=columns)
+        out.append(o)
+    return out
+
+
+def attitude_bias_m(x_m: float, y_m: float, pose: Any, tilt_rad: float, heading_rad: float
+                    ) -> tuple[tuple[float, float], ...]:
+    """How far one sigma of each lasting attitude error moves a point placed at ``(x_m, y_m)``.
+
+    The camera's ray to a point ``a`` ahead and ``b`` to the right of the drone, at height
+    ``h``, is ``(a, b, h)`` in the body's level axes. Tilted forward by a small ``d`` it meets
+    the ground ``d (h + a^2 / h)`` further ahead and ``d a b / h`` further right; tilted right,
+    ``d a b / h`` ahead and ``d (h + b^2 / h)`` right; turned by ``d``, the offset from the
+    drone turns with it. So the three columns, east and north, for one sigma each: tilt
+    forward, tilt right (``tilt_rad``), heading (``heading_rad``). Small angles, exact to
+    first order; the direction of each is what matters, as each error is as likely either
+    way. ``()`` when the pose gives no height to work from.
+    """
+    h = float(pose.altitude_m)
+    dx, dy = x_m - float(pose.x_m), y_m - float(pose.y_m)
+    if not (h > 0.0 and math.isfinite(h) and math.isfinite(dx) and math.isfinite(dy)):
+        return ()
+    fx, fy = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)  # forward, ENU
+    rx, ry = fy, -fx  # right
+    a, b = dx * fx + dy * fy, dx * rx + dy * ry
+    ahead = (h + a * a / h) * tilt_rad, a * b / h * tilt_rad
+    right = a * b / h * tilt_rad, (h + b * b / h) * tilt_rad
+    return ((ahead[0] * fx + ahead[1] * rx, ahead[0] * fy + ahead[1] * ry),
+            (right[0] * fx + right[1] * rx, right[0] * fy + right[1] * ry),
+            (-dy * heading_rad, dx * heading_rad))

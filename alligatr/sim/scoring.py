@@ -188,24 +188,52 @@ def estimate_kind(observations: Sequence[Observation],
         observations: The kind's data, as the tracker collected it.
         truth: The target's true path, ``(time_s, x_m, y_m)`` at every planner tick, or empty.
     """
-    from alligatr.tracking import estimate_moving, estimate_stationary
+    from alligatr.tracking import estimate_stationary
 
     model: Literal["stationary", "moving"]
     where, episode = longest_stop(observations, truth)
     if episode:  # data taken while the target stood still: the seed's model
-        est = estimate_stationary(episode, solver="irls")
+        est = estimate_stationary(episode, solver="irls", misfit=True)
         model, at = "stationary", where
     else:  # it never stood still: where it was at the end of the longest run
         episode = longest_episode(observations)
         if not episode:
             return None
-        est = estimate_moving(episode, solver="irls")
+        episode, est = _latest_straight(episode)
         model, at = "moving", truth_at(truth, episode[-1].time_s)
     if est is None:
         return None
     # no truth for vehicles seen by real cameras
     error = None if at is None else math.hypot(est.x_m - at[0], est.y_m - at[1])
     return KindEstimate(est, model, tuple(episode), at, error)
+
+
+#: A moving estimate is cut back to no fewer observations than this, over no less time.
+STRETCH_MIN = 30
+STRETCH_MIN_S = 2.0
+
+
+def _latest_straight(episode: list[Observation]) -> tuple[list[Observation], Estimate | None]:
+    """The latest stretch of ``episode`` that the constant-velocity model fits, and its estimate.
+
+    The estimate is of where the vehicle is at the episode's end. One that turned during it
+    (at the field's edge, say) fits no straight line: the fit's residuals show it (its
+    ``misfit``), and its covariance is widened by them. Then the stretch is cut to its later
+    half, which is nearer the end and straighter, for as long as the fit still disagrees and
+    the half keeps :data:`STRETCH_MIN` observations over :data:`STRETCH_MIN_S`.
+    """
+    from alligatr.tracking import estimate_moving
+
+    est = estimate_moving(episode, solver="irls", misfit=True)
+    while est is not None and est.misfit > 1.0:
+        later = episode[len(episode) // 2:]
+        if len(later) < STRETCH_MIN or later[-1].time_s - later[0].time_s < STRETCH_MIN_S:
+            break
+        shorter = estimate_moving(later, solver="irls", misfit=True)
+        if shorter is None:
+            break
+        episode, est = later, shorter
+    return episode, est
 
 
 #: Collected observations more than this far apart in time are separate episodes.

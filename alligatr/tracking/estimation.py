@@ -107,6 +107,9 @@ class Estimate:
             degree of freedom: about 0.95 when the observations' covariances are right (the
             gate trims the tail), well above 1 when they are optimistic or the model is wrong
             (a stationary fit of a moving target); None without degrees of freedom.
+        misfit: The factor the covariance was widened by because the residuals disagree with
+            the model (:func:`~alligatr.tracking.least_squares.misfit_factor`); 1 when the
+            fit holds, or when the widening was not asked for.
     """
 
     x_m: float
@@ -122,6 +125,7 @@ class Estimate:
     vy_mps: float | None = None
     dropped: int = 0
     chi2_per_dof: float | None = None
+    misfit: float = 1.0
 
     @property
     def is_moving_model(self) -> bool:
@@ -163,11 +167,11 @@ def _estimate(fit: _Fit, batch: _Batch, epoch_s: float) -> Estimate:
         two_drms_m=2.0 * math.sqrt(max(float(cov[0, 0] + cov[1, 1]), 0.0)),
         used=batch.size, rejected=fit.rejected, converged=fit.converged,
         vx_mps=float(theta[2]) if moving else None, vy_mps=float(theta[3]) if moving else None,
-        dropped=batch.dropped, chi2_per_dof=fit.chi2_per_dof)
+        dropped=batch.dropped, chi2_per_dof=fit.chi2_per_dof, misfit=fit.misfit)
 
 
 def _stationary(batch: _Batch, loss: str, f_scale: float, solver: str,
-                gate: float) -> Estimate | None:
+                gate: float, misfit: bool = False) -> Estimate | None:
     if batch.size == 0:
         return None
     m = batch.linv.reshape(-1, 2)
@@ -175,16 +179,20 @@ def _stationary(batch: _Batch, loss: str, f_scale: float, solver: str,
     # The coordinate-wise median: a start no minority of outliers can drag, which matters for
     # the non-convex Cauchy loss (Huber and soft-l1 are convex and converge from anywhere).
     x0 = cast(FloatArray, np.median(batch.xy, axis=0))
-    fit = _fit(m, b, x0, loss, f_scale, solver, gate, _shared(batch))
+    fit = _fit(m, b, x0, loss, f_scale, solver, gate, _shared(batch), misfit)
     return None if fit is None else _estimate(fit, batch, float(batch.t.max()))
 
 
 def _shared(batch: _Batch) -> FloatArray | None:
-    return batch.sw.reshape(-1) if batch.shared else None
+    """The shared errors' whitened columns (``2n x k``): the altimeter's, the attitude's."""
+    columns = [batch.sw.reshape(-1, 1)] if batch.shared else []
+    if batch.bw is not None:
+        columns.append(batch.bw.reshape(-1, batch.bw.shape[2]))
+    return np.concatenate(columns, axis=1) if columns else None
 
 
 def _moving(batch: _Batch, loss: str, f_scale: float, solver: str, gate: float,
-            epoch_s: float | None) -> Estimate | None:
+            epoch_s: float | None, misfit: bool = False) -> Estimate | None:
     if batch.size == 0:
         return None
     t = batch.t
@@ -193,7 +201,7 @@ def _moving(batch: _Batch, loss: str, f_scale: float, solver: str, gate: float,
         raise ValueError(f"epoch_s={epoch_s!r}: expected a finite time")
     if float(t.max() - t.min()) <= 0.0:
         # One instant shows no velocity: the best is where the target is.
-        stationary = _stationary(batch, loss, f_scale, solver, gate)
+        stationary = _stationary(batch, loss, f_scale, solver, gate, misfit)
         return None if stationary is None else _at_epoch(stationary, epoch)
     # Solve at the mean time, where position and velocity are nearly uncorrelated (a well
     # conditioned normal matrix), then carry the state to the epoch.
@@ -202,15 +210,16 @@ def _moving(batch: _Batch, loss: str, f_scale: float, solver: str, gate: float,
     linv = batch.linv
     m = np.concatenate([linv, linv * dt[:, None, None]], axis=2).reshape(-1, 4)
     b = batch.zw.reshape(-1)
-    fit = _fit(m, b, _moving_start(batch, dt), loss, f_scale, solver, gate, _shared(batch))
+    fit = _fit(m, b, _moving_start(batch, dt), loss, f_scale, solver, gate, _shared(batch),
+               misfit)
     if fit is None:
-        stationary = _stationary(batch, loss, f_scale, solver, gate)
+        stationary = _stationary(batch, loss, f_scale, solver, gate, misfit)
         return None if stationary is None else _at_epoch(stationary, epoch)
     tau = epoch - t_mid
     carry = np.eye(4)
     carry[0, 2] = carry[1, 3] = tau
     moved = _Fit(carry @ fit.theta, carry @ fit.cov @ carry.T, fit.converged, fit.rejected,
-                 fit.chi2_per_dof)
+                 fit.chi2_per_dof, fit.misfit)
     return _estimate(moved, batch, epoch)
 
 
@@ -241,7 +250,7 @@ def _at_epoch(estimate: Estimate, epoch_s: float) -> Estimate:
     return Estimate(estimate.x_m, estimate.y_m, epoch_s, estimate.covariance_m2,
                     estimate.state_covariance, estimate.two_drms_m, estimate.used,
                     estimate.rejected, estimate.converged, dropped=estimate.dropped,
-                    chi2_per_dof=estimate.chi2_per_dof)
+                    chi2_per_dof=estimate.chi2_per_dof, misfit=estimate.misfit)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -250,7 +259,7 @@ def _at_epoch(estimate: Estimate, epoch_s: float) -> Estimate:
 
 def estimate_stationary(observations: Iterable[Observation], *, loss: Loss = "huber",
                         f_scale: float | None = None, gate_probability: float = 0.99,
-                        solver: Solver = "scipy") -> Estimate | None:
+                        solver: Solver = "scipy", misfit: bool = False) -> Estimate | None:
     """The position of a stationary target from all its observations.
 
     Minimizes ``sum f_scale^2 rho((r_j / f_scale)^2)`` over the whitened residual components
@@ -268,6 +277,9 @@ def estimate_stationary(observations: Iterable[Observation], *, loss: Loss = "hu
         gate_probability: The chi-square gate (2 degrees of freedom) that counts outliers.
         solver: ``"scipy"`` (``scipy.optimize.least_squares``) or ``"irls"`` (numpy,
             faster for small batches); both reach the same minimum.
+        misfit: Widen the covariance of a fit whose residuals plainly disagree with the model
+            (:func:`~alligatr.tracking.least_squares.misfit_factor`), so that it claims no
+            more precision than they show; :attr:`Estimate.misfit` says by how much.
 
     Returns:
         The estimate at the latest observation's time, or None when no observation is usable.
@@ -280,12 +292,14 @@ def estimate_stationary(observations: Iterable[Observation], *, loss: Loss = "hu
     gate = _gate_threshold(gate_probability)
     _check_solver(solver)
     obs = list(observations)
-    return _with_position_error(_stationary(_whiten(obs), loss, scale, solver, gate), obs)
+    return _with_position_error(_stationary(_whiten(obs), loss, scale, solver, gate, misfit),
+                                obs)
 
 
 def estimate_moving(observations: Iterable[Observation], *, loss: Loss = "huber",
                     f_scale: float | None = None, gate_probability: float = 0.99,
-                    solver: Solver = "scipy", epoch_s: float | None = None) -> Estimate | None:
+                    solver: Solver = "scipy", epoch_s: float | None = None,
+                    misfit: bool = False) -> Estimate | None:
     """Position and velocity of a target driving at constant velocity.
 
     The model is ``h_i = p + v (t_i - epoch)``; otherwise as :func:`estimate_stationary`, with
@@ -300,6 +314,7 @@ def estimate_moving(observations: Iterable[Observation], *, loss: Loss = "huber"
         gate_probability: As for :func:`estimate_stationary`.
         solver: As for :func:`estimate_stationary`.
         epoch_s: The time the state refers to; None for the latest observation's.
+        misfit: As for :func:`estimate_stationary`.
 
     Returns:
         The estimate, or None when no observation is usable.
@@ -311,7 +326,8 @@ def estimate_moving(observations: Iterable[Observation], *, loss: Loss = "huber"
     gate = _gate_threshold(gate_probability)
     _check_solver(solver)
     obs = list(observations)
-    return _with_position_error(_moving(_whiten(obs), loss, scale, solver, gate, epoch_s), obs)
+    return _with_position_error(
+        _moving(_whiten(obs), loss, scale, solver, gate, epoch_s, misfit), obs)
 
 
 def _with_position_error(estimate: Estimate | None,

@@ -75,6 +75,9 @@ class _Batch:
     dropped: int
     sw: FloatArray  # (n, 2) whitened displacement for one sigma of the shared altimeter error
     shared: bool  # some observation has a shared altimeter error
+    # (n, 2, BIASES) whitened displacements for one sigma of each lasting attitude error, or
+    # None when no observation has them
+    bw: FloatArray | None = None
 
     @property
     def size(self) -> int:
@@ -117,26 +120,62 @@ _BOUNDS = np.array([_MAX_ABS_POSITION_M, _MAX_ABS_POSITION_M, _MAX_VARIANCE_M2,
                     _MAX_SHARED_M, _MAX_SHARED_M])
 
 
+#: The lasting attitude errors an observation may say it moves by
+#: (:attr:`~alligatr.api.Observation.attitude_bias_m`): tilt forward, tilt right, heading.
+BIASES = 3
+
+
+def _bias_rows(obs: list[Any]) -> FloatArray | None:
+    """Each observation's ``attitude_bias_m`` as ``(n, BIASES, 2)`` (zeros for none), or None.
+
+    A malformed one is NaN, so that the observation is dropped as bad input.
+    """
+    found = [getattr(o, "attitude_bias_m", ()) for o in obs]
+    if not any(found):
+        return None
+    out = np.zeros((len(obs), BIASES, 2))
+    for i, columns in enumerate(found):
+        if not columns:
+            continue
+        try:
+            out[i] = [(float(e), float(n)) for e, n in columns]
+        except (TypeError, ValueError):
+            out[i] = math.nan
+    return out
+
+
 def _whiten(observations: Iterable[Observation]) -> _Batch:
-    raw = _raw_rows(observations)
+    obs = list(observations)
+    raw = _raw_rows(obs)
+    bias = _bias_rows(obs)
     total = raw.shape[0]
     # Within bounds first (NaN compares false, so this also drops NaNs and infinities): no
     # arithmetic below can overflow or warn.
-    raw = raw[(np.abs(raw) <= _BOUNDS).all(axis=1)]
+    bounded = (np.abs(raw) <= _BOUNDS).all(axis=1)
+    if bias is not None:
+        bounded &= (np.abs(bias) <= _MAX_SHARED_M).all(axis=(1, 2))
+        bias = bias[bounded]
+    raw = raw[bounded]
     x, y, a, b1, b2, c, t, sx, sy = raw.T
     b = 0.5 * (b1 + b2)
     ac = a * c
     keep = ((a >= 0.0) & (c >= 0.0) & (b * b <= (1.0 + _CORRELATION_SLACK) * ac)
             & (np.abs(b1 - b2) <= _SYMMETRY_SLACK * np.sqrt(np.abs(ac)) + 1e-300))
-    # The shared altimeter part must fit inside the covariance: what is left, the independent
-    # part, must still be one (within rounding of the total's scale).
+    # The shared parts (the altimeter's, the attitude's) must fit inside the covariance: what
+    # is left, the independent part, must still be one (within rounding of the total's scale).
     slack = _CORRELATION_SLACK * (a + c) + 1e-300
     ia, ib, ic = a - sx * sx, b - sx * sy, c - sy * sy
+    if bias is not None:
+        bx, by = bias[:, :, 0], bias[:, :, 1]
+        ia, ib, ic = (ia - (bx * bx).sum(axis=1), ib - (bx * by).sum(axis=1),
+                      ic - (by * by).sum(axis=1))
     keep &= ((ia >= -slack) & (ic >= -slack)
              & (ib * ib <= np.maximum(ia, 0.0) * np.maximum(ic, 0.0) + slack * (a + c)))
     if not keep.all():
         x, y, a, b, c, t, sx, sy = (x[keep], y[keep], a[keep], b[keep], c[keep], t[keep],
                                     sx[keep], sy[keep])
+        if bias is not None:
+            bias = bias[keep]
 
     # Raise the smallest eigenvalue to the floor by adding to the diagonal (which adds the same
     # to both eigenvalues and keeps the eigenvectors).
@@ -161,18 +200,25 @@ def _whiten(observations: Iterable[Observation]) -> _Batch:
     sw = np.empty((n, 2))
     sw[:, 0] = sx * linv[:, 0, 0]
     sw[:, 1] = sx * linv[:, 1, 0] + sy * linv[:, 1, 1]
+    bw = None
+    if bias is not None and bias.any():
+        bw = linv @ bias.transpose(0, 2, 1)  # (n, 2, BIASES), whitened like the positions
     return _Batch(np.stack([x, y], axis=1), zw, linv, np.ascontiguousarray(t), total - n, sw,
-                  bool((sx != 0.0).any() or (sy != 0.0).any()))
+                  bool((sx != 0.0).any() or (sy != 0.0).any()), bw)
 
 
 def _concat(batches: Iterable[_Batch]) -> _Batch:
     parts = list(batches)
     if len(parts) == 1:
         return parts[0]
+    bw = None
+    if any(p.bw is not None for p in parts):
+        bw = np.concatenate([p.bw if p.bw is not None else np.zeros((p.size, 2, BIASES))
+                             for p in parts])
     return _Batch(np.concatenate([p.xy for p in parts]), np.concatenate([p.zw for p in parts]),
                   np.concatenate([p.linv for p in parts]), np.concatenate([p.t for p in parts]),
                   sum(p.dropped for p in parts), np.concatenate([p.sw for p in parts]),
-                  any(p.shared for p in parts))
+                  any(p.shared for p in parts), bw)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -326,15 +372,20 @@ class _Fit:
     converged: bool
     rejected: int
     chi2_per_dof: float | None
+    misfit: float = 1.0
 
 
 def _fit(m: FloatArray, b: FloatArray, x0: FloatArray, loss: str, f_scale: float, solver: str,
-         gate: float, shared: FloatArray | None = None) -> _Fit | None:
+         gate: float, shared: FloatArray | None = None, misfit: bool = False) -> _Fit | None:
     """Solve, then the covariance and the gate at the solution; None if the fit is singular.
 
-    ``shared`` is the whitened displacement of every residual component for one sigma of an
-    error common to all the observations (the altimeter's); its effect on the solution,
-    through the same weights, is added to the covariance.
+    ``shared`` (``2n x k``) is the whitened displacement of every residual component for one
+    sigma of each of ``k`` errors common to all the observations (the altimeter's, the
+    attitude's); their effect on the solution, through the same weights, is added to the
+    covariance.
+
+    With ``misfit``, a fit whose residuals plainly disagree with the model has its covariance
+    widened by how much (:func:`misfit_factor`).
     """
     solve = _check_solver(solver)
     # An ill-conditioned moving fit (observations a nanosecond apart) may overflow on the way:
@@ -371,12 +422,41 @@ def _fit(m: FloatArray, b: FloatArray, x0: FloatArray, loss: str, f_scale: float
     inside = d2 <= gate
     dof = 2 * int(inside.sum()) - m.shape[1]
     chi2 = float(d2[inside].sum()) / dof if dof > 0 else None
-    return _Fit(theta, cov, converged, int((~inside).sum()), chi2)
+    factor = misfit_factor(d2) if misfit else 1.0
+    return _Fit(theta, cov * factor, converged, int((~inside).sum()), chi2, factor)
+
+
+#: The median of a chi-square with 2 degrees of freedom, 2 ln 2: an observation's squared
+#: Mahalanobis distance is below it half the time when the model and the covariances hold.
+_MEDIAN_D2 = 2.0 * math.log(2.0)
+#: A fit is a misfit when its median squared distance is this many times the expected one.
+MISFIT_LIMIT = 2.0
+
+
+def misfit_factor(d2: FloatArray) -> float:
+    """How much wider a fit's covariance must be for its residuals, or 1 for a fit that holds.
+
+    A model that does not describe the data (a constant velocity for a vehicle that turned, a
+    standstill for one that crept) leaves residuals far larger than the observations'
+    covariances: the gate then rejects a large share of them and the normal matrix, which
+    trusts each observation as its covariance says, claims a precision the fit does not have.
+    The median of the squared Mahalanobis distances over its expected value under the model
+    (``2 ln 2``) says by how much, robustly: a minority of true outliers does not move it, and
+    a fit that holds sits near 1 (below, with the localizers' conservative covariances). Over
+    :data:`MISFIT_LIMIT` the covariance is scaled by it, so the estimate states the precision
+    its residuals show; at or under the limit it is left as the covariances make it (scaling
+    every fit, as curve fitting does with unknown sigmas, would add noise to small windows and
+    hide a localizer that misstates its covariances: ``chi2_per_dof`` shows that instead).
+    """
+    if d2.size == 0:
+        return 1.0
+    ratio = float(np.median(d2)) / _MEDIAN_D2
+    return ratio if ratio > MISFIT_LIMIT and math.isfinite(ratio) else 1.0
 
 
 def _with_shared_error(m: FloatArray, w: FloatArray, shared: FloatArray, normal: FloatArray,
                        cov: FloatArray) -> FloatArray:
-    """The covariance when part of each observation's error is common to them all.
+    """The covariance when parts of each observation's error are common to them all.
 
     Each observation is weighed by its whole covariance (so an orbit leans on the directions
     an altimeter bias does not move, as it should), but ``N^-1`` (``N = M^T W M``) treats all of
@@ -387,10 +467,18 @@ def _with_shared_error(m: FloatArray, w: FloatArray, shared: FloatArray, normal:
     averages down as ``N - sum_i q_i q_i^T``. So the covariance is
     ``N^-1 (N - sum_i q_i q_i^T + (sum_i q_i)(sum_i q_i)^T) N^-1``: the same estimate, with the
     bias's effect counted once, fully, instead of averaged away over the frames.
+
+    With several shared errors (``shared``'s columns: the altimeter's, and the attitude's
+    tilt forward, tilt right and heading, each independent of the others) each is subtracted
+    and counted so. An error that moves every observation alike (the altimeter's from a
+    hover) keeps its whole effect; one that moves each its own way (the attitude's, circling
+    the target facing it) sums to little: the estimate knows an orbit cancels it.
     """
-    rows = m * (w * shared)[:, None]
-    q = rows[0::2] + rows[1::2]  # per observation, its two components summed
-    total = q.sum(axis=0)
-    middle = normal - q.T @ q + np.outer(total, total)
+    middle = normal.copy()
+    for column in shared.reshape(shared.shape[0], -1).T:
+        rows = m * (w * column)[:, None]
+        q = rows[0::2] + rows[1::2]  # per observation, its two components summed
+        total = q.sum(axis=0)
+        middle += np.outer(total, total) - q.T @ q
     out: FloatArray = cov @ middle @ cov
     return out

@@ -133,6 +133,10 @@ class MockVehicle:
             **{k: params.get(k) for k in _ERROR_PARAMS}})
         self.altitude_sigma_m = self.errors.altitude_sigma
         self.attitude_sigma_rad = self.errors.attitude_sigma
+        # What the vehicle says of its lasting attitude errors: the autopilot's bias with the
+        # cameras' mounting error, which a real one learns from its calibration (docs/errors.md).
+        self._tilt_bias = math.hypot(self.errors.attitude_bias, self.errors.mount_bias)
+        self._heading_bias = math.hypot(self.errors.yaw_bias, self.errors.mount_bias)
         self.rate_hz = number("rate")
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0.0):
             raise ValueError(f"rate must be a positive number, not {self.rate_hz!r}")
@@ -217,7 +221,8 @@ class MockVehicle:
             armed=d.armed, mode=self._auto or d.mode, guided=not self._auto and d.mode == GUIDED,
             battery=max(0.0, 1.0 - t / BATTERY_LIFE_S),
             altitude_sigma_m=self.altitude_sigma_m, attitude_sigma_rad=sigma,
-            position_sigma_m=self._position_sigma())
+            position_sigma_m=self._position_sigma(), tilt_bias_sigma_rad=self._tilt_bias,
+            heading_bias_sigma_rad=self._heading_bias)
 
     def command(self, setpoint: Setpoint) -> None:
         """Fly to ``setpoint``; outside GUIDED it is ignored, and the first refusal reported."""

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from alligatr.api import Observation
+from alligatr.sim.scoring import STRETCH_MIN, estimate_kind
 from alligatr.tracking import (
     Estimate,
     WindowedEstimator,
@@ -303,6 +304,76 @@ def test_the_stationary_model_is_biased_by_a_moving_target():
     assert stationary.chi2_per_dof is not None
     assert stationary.chi2_per_dof > 1.5  # bounded: it counts only residuals inside the gate
     assert np.linalg.norm(bias) > 20 * stationary.two_drms_m
+
+
+def turning(seed: int) -> tuple[list[Observation], np.ndarray]:
+    """A target driving east at 1.5 m/s for 6 s, then north for 6 s, seen at 15 Hz."""
+    rng = np.random.default_rng(seed)
+    east, _ = observe(rng, 90, (5.0, 5.0), velocity=(1.5, 0.0), rate_hz=15.0)
+    north, _ = observe(rng, 90, (14.0, 5.0), velocity=(0.0, 1.5), rate_hz=15.0)
+    obs = [*east, *(replace(o, time_s=o.time_s + 6.0) for o in north)]
+    end = np.array([14.0, 5.0 + 1.5 * north[-1].time_s])
+    return obs, end
+
+
+def test_a_fit_that_holds_is_not_widened():
+    obs, _, _ = driving(1, outliers=10)  # outliers are a minority: they do not widen it
+    plain = estimate_moving(obs)
+    widened = estimate_moving(obs, misfit=True)
+    assert plain is not None
+    assert widened is not None
+    assert widened.misfit == 1.0
+    assert widened == plain
+    # nor does a stationary target
+    rng = np.random.default_rng(3)
+    still, _ = observe(rng, 60, (3.0, 4.0))
+    assert estimate_stationary(still, misfit=True) == estimate_stationary(still)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_turning_target_widens_the_covariance_by_what_the_residuals_show(seed):
+    obs, end = turning(seed)
+    plain = estimate_moving(obs)
+    widened = estimate_moving(obs, misfit=True)
+    assert plain is not None
+    assert widened is not None
+    # The straight line through a right-angle turn misses the end by metres, while its
+    # covariance, built from the observations' own, claims a quarter of a metre.
+    assert np.linalg.norm(error(plain, tuple(end))) > 2.0
+    assert plain.two_drms_m < 0.3
+    assert plain.misfit == 1.0  # not asked for
+    # The residuals show the misfit; the same estimate is widened by it.
+    assert widened.misfit > 2.0
+    assert widened.two_drms_m == pytest.approx(plain.two_drms_m * math.sqrt(widened.misfit))
+    assert (widened.x_m, widened.y_m) == (plain.x_m, plain.y_m)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_turning_vehicle_is_placed_from_the_stretch_after_its_turn(seed):
+    # What a run reports of a vehicle that never stood still: where it is at the end.
+    obs, end = turning(seed)
+    found = estimate_kind(obs, [])  # no truth: a real flight's data
+    assert found is not None
+    assert found.model == "moving"
+    used = found.observations
+    assert list(used) == obs[len(obs) - len(used):]  # a latest stretch of the data
+    assert used[0].time_s >= 6.0 - 1e-9  # after the turn
+    assert len(used) >= STRETCH_MIN
+    est = found.estimate
+    assert est.misfit == 1.0  # the straight line fits it
+    off = np.linalg.norm(error(est, tuple(end)))
+    assert off < 0.5
+    assert off < est.two_drms_m
+
+
+def test_a_stationary_fit_of_a_moving_target_is_widened():
+    obs, _, _ = driving(1)
+    plain = estimate_stationary(obs)
+    widened = estimate_stationary(obs, misfit=True)
+    assert plain is not None
+    assert widened is not None
+    assert widened.misfit > 10.0
+    assert widened.two_drms_m == pytest.approx(plain.two_drms_m * math.sqrt(widened.misfit))
 
 
 def test_the_moving_model_at_one_instant_is_the_stationary_estimate():

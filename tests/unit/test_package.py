@@ -84,13 +84,16 @@ def test_the_package_estimates_exactly_what_the_run_reported(flown: Flown,
             # ... and the estimate is the estimator's on that data
             _, stop = longest_stop(track.collected[kind], truth.paths[name])
             if stop:
-                expected = estimate_stationary(stop, solver="irls")
+                expected = estimate_stationary(stop, solver="irls", misfit=True)
                 assert data.found is not None
                 assert data.found.model == "stationary"
             else:
-                expected = estimate_moving(longest_episode(track.collected[kind]),
-                                           solver="irls")
+                # the latest stretch of the longest episode the straight line fits
+                episode = longest_episode(track.collected[kind])
                 assert data.found is not None
+                used = list(data.found.observations)
+                assert used == episode[len(episode) - len(used):]
+                expected = estimate_moving(used, solver="irls", misfit=True)
                 assert data.found.model == "moving"
             assert data.estimate == expected
             assert data.required_two_drms_m == REQUIRED_TWO_DRMS_M[kind]
