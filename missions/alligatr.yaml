@@ -4,9 +4,9 @@
 #
 # A quadcopter takes off from a pad beside a 150 ft x 150 ft field, searches the field for two
 # ground vehicles (RGV-A, then RGV-B), trails each one until it stops, orbits it to gather 60 s
-# of coarse localization data, hovers over it for 30 s of fine data, then holds both in view for
-# 20 s of joint data and flies back to the pad for a manual landing. An operator can take over
-# at any moment by switching the autopilot out of GUIDED.
+# of coarse localization data, circles closely over it, facing it, for 30 s of fine data, then
+# holds both in view for 20 s of joint data and flies back to the pad for a manual landing. An
+# operator can take over at any moment by switching the autopilot out of GUIDED.
 #
 # How to read this file:
 #   - Quantities carry units: 150 ft, 60 s, 2 m/s, 70 deg, 30 Hz. alligatr converts them once.
@@ -180,12 +180,13 @@ phases:
     description: >-
       circle tightly over the focus target, nose on it, gathering fine data with the secondary
       camera (AUT 8.1: an informative manoeuvre, not a hover)
-    # Facing the target on a small circle turns the drone all the way round it, so a per-flight
-    # camera mount or attitude bias, fixed to the drone, pushes the estimate a different way
-    # from each side and averages out; a hover keeps it (docs/errors.md: under the field
-    # errors with an RTK position, 0.74 m hovering, 0.18 m on this circle). 12 ft from 45 ft is
-    # 15 deg off nadir, well inside the secondary camera's 33 deg half-width.
-    motion: {use: orbit, radius: 12 ft, speed: 1.5 m/s, altitude: 45 ft}
+    # Facing the target on a small circle turns the drone all the way round it, so a camera
+    # mount or attitude error that lasts the flight, fixed to the drone, pushes the estimate
+    # a different way from each side and cancels; a hover keeps all of it (docs/errors.md).
+    # 8 ft from 45 ft is 10 deg off nadir, along the image's wide axis (as the nose): inside
+    # the secondary camera's 33 deg half-width even as the copter tips by up to 17 deg to turn
+    # onto each tick's new point of the circle.
+    motion: {use: orbit, radius: 8 ft, speed: 1 m/s, altitude: 45 ft}
     collect: {kind: fine, target: focus, sensor: secondary}
     transitions:
       - to: joint

@@ -100,7 +100,7 @@ def reason_kind(reason: str, phases: Mapping[str, Any]) -> str:
 def misses(result: RunResult, required_m: Mapping[str, float]) -> list[str]:
     """Each estimate of a run further from the truth than its requirement, a line each.
 
-    For example ``rgv_a joint: 3.33 m from the truth, required 1 m, predicted 2DRMS 0.17 m``.
+    For example ``rgv_b joint: 2.70 m from the truth, required 1 m, predicted 2DRMS 3.09 m``.
     """
     out = []
     for target in result.targets:

@@ -1,4 +1,4 @@
-"""Coarse localization: ``orbit``, a circle around the focus target's estimate."""
+"""``orbit``, a circle around the focus target's estimate: coarse and fine localization."""
 
 from __future__ import annotations
 
@@ -21,7 +21,14 @@ from alligatr.units import LENGTH, format_quantity
 
 
 class Orbit(Motion):
-    """Coarse localization: circle the focus target's estimate at ``radius`` and ``speed``.
+    """Circle the focus target's estimate at ``radius`` and ``speed``, facing it.
+
+    The reference mission flies it for its coarse data (report 2.3.4) and, tighter, for its
+    fine data: the informative manoeuvre AUT 8.1 asks for. Facing the target all the way
+    round, the drone turns through every heading, so an error fixed to the drone that lasts
+    the flight (a camera's mounting error, the autopilot's attitude bias) pushes the
+    estimate a different way from each side and cancels out, where a hover keeps all of it
+    (docs/errors.md measures both).
 
     The tracked angle ``theta`` (report 2.3.4) starts at the bearing from the estimate to the
     drone, so the orbit begins where the drone is, and advances by ``speed / radius`` radians

@@ -217,15 +217,18 @@ def _latest_straight(episode: list[Observation]) -> tuple[list[Observation], Est
     """The latest stretch of ``episode`` that the constant-velocity model fits, and its estimate.
 
     The estimate is of where the vehicle is at the episode's end. One that turned during it
-    (at the field's edge, say) fits no straight line: the fit's residuals show it (its
-    ``misfit``), and its covariance is widened by them. Then the stretch is cut to its later
-    half, which is nearer the end and straighter, for as long as the fit still disagrees and
-    the half keeps :data:`STRETCH_MIN` observations over :data:`STRETCH_MIN_S`.
+    (at the field's edge, say) fits no straight line. If it turned early the fit's residuals
+    show it (its ``misfit``), and its covariance is widened by them. If it turned late, the
+    few observations after the turn are outvoted: the robust fit takes them for outliers and
+    carries the old line on past the turn, and only the residuals of the stretch's last
+    :data:`STRETCH_MIN_S` show it (:func:`_ends_misfit`). Either way the stretch is cut to
+    its later half, which is nearer the end and straighter, for as long as the fit still
+    disagrees and the half keeps :data:`STRETCH_MIN` observations over :data:`STRETCH_MIN_S`.
     """
     from alligatr.tracking import estimate_moving
 
     est = estimate_moving(episode, solver="irls", misfit=True)
-    while est is not None and est.misfit > 1.0:
+    while est is not None and (est.misfit > 1.0 or _ends_misfit(episode, est)):
         later = episode[len(episode) // 2:]
         if len(later) < STRETCH_MIN or later[-1].time_s - later[0].time_s < STRETCH_MIN_S:
             break
@@ -234,6 +237,40 @@ def _latest_straight(episode: list[Observation]) -> tuple[list[Observation], Est
             break
         episode, est = later, shorter
     return episode, est
+
+
+#: A stretch's end is off the line when its mean residual's squared Mahalanobis distance
+#: exceeds this: the chi-square's 99.9% point for 2 degrees of freedom, ``-2 ln 0.001``.
+ENDS_GATE = 13.8
+
+
+def _ends_misfit(stretch: Sequence[Observation], est: Estimate) -> bool:
+    """Whether the first or the last :data:`STRETCH_MIN_S` of ``stretch`` lie off the line.
+
+    After a turn the latest observations all fall on the side the vehicle turned to: their
+    mean residual from the fitted line is far from zero for its covariance (the mean of
+    theirs, ``sum C_i / n^2``), which a few noisy observations on a good line never are. A
+    line drawn through a turn in the middle of the stretch is off the other way at both ends,
+    so the first seconds are tested alike.
+    """
+    start, end = stretch[0].time_s, stretch[-1].time_s
+    return (_off_the_line([o for o in stretch if o.time_s >= end - STRETCH_MIN_S], est)
+            or _off_the_line([o for o in stretch if o.time_s <= start + STRETCH_MIN_S], est))
+
+
+def _off_the_line(part: Sequence[Observation], est: Estimate) -> bool:
+    """Whether the mean residual of ``part`` from the fitted line is beyond :data:`ENDS_GATE`."""
+    sx = sy = cxx = cxy = cyy = 0.0
+    for o in part:
+        x, y = est.position_at(o.time_s)
+        (a, b), (_, c) = o.covariance_m2
+        sx, sy = sx + o.x_m - x, sy + o.y_m - y
+        cxx, cxy, cyy = cxx + a, cxy + b, cyy + c
+    det = cxx * cyy - cxy * cxy
+    if not part or not det > 0.0:
+        return False
+    # the mean residual (sx, sy) / n, its covariance (cxx, cxy, cyy) / n^2: n cancels
+    return (cyy * sx * sx - 2.0 * cxy * sx * sy + cxx * sy * sy) / det > ENDS_GATE
 
 
 #: Collected observations more than this far apart in time are separate episodes.

@@ -152,9 +152,11 @@ def test_an_output_that_is_a_directory_is_exit_2(flight, tmp_path, capsys):
 
 def test_a_report_says_when_an_estimate_is_off_the_truth(tmp_path):
     path = tmp_path / "seed8.mcap"
-    Run(MISSION, RunOptions(seed=8), observers=[Recorder(path)]).run()
+    Run(MISSION, RunOptions(seed=8, vehicle_params={"errors": "field"}),
+        observers=[Recorder(path)]).run()
     out = tmp_path / "r.html"
     assert main(["report", str(path), "-o", str(out)]) == 0
     page = out.read_text()
-    assert "OFF THE TRUTH: rgv_a joint: 3.33 m from the truth, required 1 m" in page
+    assert "OFF THE TRUTH: rgv_a fine: 1.22 m from the truth, required 1 m" in page
+    assert "rgv_b joint: 2.70 m from the truth, required 1 m" in page
     assert page.count('<tr class="over">') >= 1

@@ -45,18 +45,21 @@ def test_each_run_is_the_run_of_its_seed_in_any_process():
 
 
 def test_a_run_that_completes_with_an_estimate_off_the_truth_is_a_failure():
-    # seed 8: rgv_a's joint estimate is 3.33 m off, its predicted 2DRMS 0.17 m
-    o = fly(MISSION, 0, 8, {})
+    # seed 8 under the field errors: a standalone GPS's metre moves every estimate, and
+    # rgv_b's joint one is 2.70 m off (predicting 3.09 m: it knows)
+    o = fly(MISSION, 0, 8, {"field-errors": 1.0})
     assert o.completed is True
     assert o.success is False
     assert o.reason == MISSED
-    assert "rgv_a joint: 3.33 m from the truth, required 1 m" in o.detail
+    assert "rgv_b joint: 2.70 m from the truth, required 1 m, predicted 2DRMS 3.09 m" in o.detail
+    # the seed's errors alone: every estimate of that flight within its requirement
+    assert fly(MISSION, 0, 8, {}).success is True
 
 
 def test_run_says_so_too(tmp_path):
-    out = subprocess.run([*CLI, "run", str(MISSION_PATH), "--seed", "8", "--no-record"],
-                         capture_output=True, text=True, timeout=120, cwd=ROOT)
-    assert "OFF THE TRUTH: rgv_a joint: 3.33 m from the truth" in out.stdout
+    out = subprocess.run([*CLI, "run", str(MISSION_PATH), "--seed", "8", "--errors", "field",
+                          "--no-record"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert "OFF THE TRUTH: rgv_b joint: 2.70 m from the truth" in out.stdout
 
 
 def test_a_run_that_raises_is_recorded_with_its_seed_and_reason():
@@ -96,14 +99,15 @@ def test_ctrl_c_stops_the_campaign_with_its_partial_summary(tmp_path):
 
 def test_the_command_prints_the_summary_and_writes_the_results(tmp_path, capsys):
     code = main(["simulate", str(MISSION_PATH), "--runs", "4", "--seed", "6", "--workers", "2",
-                 "--out", str(tmp_path)])
+                 "--errors", "field", "--out", str(tmp_path)])
     assert code == 0
     out = capsys.readouterr().out
     assert "4 runs (seeds 6 to 9)" in out
     assert "95% interval" in out
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["runs"] == 4
-    assert summary["failures"][MISSED]["seeds"] == [8]
+    assert summary["params"]["field-errors"] == 1.0
+    assert summary["failures"][MISSED]["seeds"] == [6, 7, 8, 9]  # a standalone GPS's metre
     header, *rows = (tmp_path / "runs.csv").read_text().splitlines()
     assert header.startswith("index,seed,success,completed,reason,mission_time_s")
     assert "rgv_a_joint_error_m" in header
@@ -115,6 +119,8 @@ def test_the_command_prints_the_summary_and_writes_the_results(tmp_path, capsys)
     (["--runs", "3", "--workers", "0"], "--workers 0: expected 1 to 512"),
     (["--runs", "3", "--detection-failure", "1.5"], "--detection-failure 1.5: expected a"),
     (["--runs", "3", "--false-positive", "nan"], "--false-positive nan: expected a"),
+    (["--runs", "3", "--position-sigma", "-1"], "--position-sigma -1.0: expected 0 to 100"),
+    (["--runs", "3", "--sweep", "position-sigma=0,101"], "position-sigma=101.0: expected 0"),
 ])
 def test_bad_options_are_usage_errors(args, words, capsys):
     assert main(["simulate", str(MISSION_PATH), *args]) == 2

@@ -552,8 +552,12 @@ def test_e403_ambiguous_plugin_and_pin(tmp_path: Path) -> None:
     path = tmp_path / "ambiguous.yaml"
     path.write_text(text, encoding="utf-8")
     result = validate_path(path, registry)
+    # each use of it: the coarse phase's and the fine phase's
+    first = _position(text, "{use: orbit", 6)
+    second = _position(text[text.index("{use: orbit") + 1:], "{use: orbit", 6)
+    second = (first[0] + second[0] - 1, second[1])  # lines after the first's (not on it)
     assert [where(d) for d in result.diagnostics] == [
-        ("E403", *_position(text, "{use: orbit", 6))], report(result)
+        ("E403", *first), ("E403", *second)], report(result)
     assert result.mission is None
     d = result.diagnostics[0]
     assert "orbits_one" in d.message

@@ -29,6 +29,8 @@ RAW = yaml.safe_load(REFERENCE)
 PHASES = list(RAW["phases"])  # in file order
 BUILTIN_MOTIONS = ["climb", "goto_center", "hold", "joint", "lawnmower", "orbit",
                    "return_home", "trail"]
+# the motion primitives the reference mission flies
+MISSION_MOTIONS = sorted({phase["motion"]["use"] for phase in RAW["phases"].values()})
 DIAGNOSTIC_KEYS = {"file", "line", "column", "code", "severity", "message", "hint"}
 SUBPROCESS_TIMEOUT_S = 60
 
@@ -116,8 +118,8 @@ def test_validate_the_reference_mission_exits_0_with_one_summary_line(
     assert "8 phases" in line
     assert f"{_own_transitions()} transitions" in line
     assert f"(+{_safety_transitions()} from 2 safety rules)" in line
-    named = sorted({*BUILTIN_MOTIONS, *_localizers()})
-    assert f"{len(BUILTIN_MOTIONS) + len(_localizers())} plugins (" + ", ".join(named) + ")" in line
+    named = sorted({*MISSION_MOTIONS, *_localizers()})
+    assert f"{len(MISSION_MOTIONS) + len(_localizers())} plugins (" + ", ".join(named) + ")" in line
     assert "warning" not in line
 
 
@@ -192,7 +194,7 @@ def test_validate_json_on_a_valid_file_summarises_it(
     assert summary["safety_transitions"] == _safety_transitions()
     # every use of a plugin, so the secondary camera's aruco is there beside the primary's
     names = [p["name"] for p in summary["plugins"]]
-    assert set(names) == {*BUILTIN_MOTIONS, *_localizers()}
+    assert set(names) == {*MISSION_MOTIONS, *_localizers()}
     assert names.count("aruco") == 2
 
 

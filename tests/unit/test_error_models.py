@@ -183,6 +183,37 @@ def test_a_field_run_misses_by_more_than_a_seed_run_and_is_reproducible() -> Non
     assert run_options(0, {"field-errors": 1.0}).vehicle_params == {"errors": "field"}
 
 
+def test_a_campaigns_position_sigma_sets_the_mocks_position_error() -> None:
+    options = run_options(0, {"field-errors": 1.0, "position-sigma": 0.02})
+    assert options.vehicle_params == {"errors": "field", "position_sigma": "0.02 m"}
+    from alligatr.mission.schema import resolve_params
+
+    # as the run builds it (alligatr.run.assembly), units converted by the schema
+    vehicle = MockVehicle(resolve_params(MockVehicle.params_schema,
+                                         {**options.vehicle_params, "seed": 0}))
+    assert vehicle.errors.position_sigma == pytest.approx(0.02)
+    assert vehicle.errors.mount_bias == ERROR_MODELS["field"].mount_bias  # the rest: field's
+
+
+def test_the_mock_says_how_large_its_lasting_attitude_errors_are() -> None:
+    # what the estimator needs to count them: the autopilot's bias with the mount's
+    field = _mock(errors="field")
+    _hover(field, 1.0)
+    state = field.state()
+    assert state is not None
+    m = ERROR_MODELS["field"]
+    assert state.tilt_bias_sigma_rad == pytest.approx(math.hypot(m.attitude_bias, m.mount_bias))
+    assert state.heading_bias_sigma_rad == pytest.approx(math.hypot(m.yaw_bias, m.mount_bias))
+    pose = state.attitude()
+    assert (pose.tilt_bias_sigma_rad, pose.heading_bias_sigma_rad) == (
+        state.tilt_bias_sigma_rad, state.heading_bias_sigma_rad)
+    seed = _mock()
+    _hover(seed, 1.0)
+    plain = seed.state()
+    assert plain is not None
+    assert (plain.tilt_bias_sigma_rad, plain.heading_bias_sigma_rad) == (0.0, 0.0)
+
+
 def test_run_flies_the_field_model_on_the_mock_and_refuses_it_for_a_live_vehicle() -> None:
     cli = [sys.executable, "-m", "alligatr.cli"]
     mission = str(ROOT / "missions" / "alligatr.yaml")

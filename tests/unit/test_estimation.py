@@ -366,6 +366,37 @@ def test_a_turning_vehicle_is_placed_from_the_stretch_after_its_turn(seed):
     assert off < est.two_drms_m
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_vehicle_that_turned_just_before_the_end_is_placed_from_after_its_turn(seed):
+    # East for 9 s, then north for the last 3 s: the 45 observations after the turn are
+    # outvoted by the 135 before it, and a robust fit of them all takes them for outliers
+    # and carries the eastward line on; only the last seconds' residuals, all to one side of
+    # it, show the turn.
+    rng = np.random.default_rng(seed)
+    east, _ = observe(rng, 135, (5.0, 5.0), velocity=(1.5, 0.0), rate_hz=15.0)
+    north, _ = observe(rng, 45, (18.5, 5.0), velocity=(0.0, 1.5), rate_hz=15.0)
+    obs = [*east, *(replace(o, time_s=o.time_s + 9.0) for o in north)]
+    end = np.array([18.5, 5.0 + 1.5 * north[-1].time_s])
+    whole = estimate_moving(obs, misfit=True)
+    assert whole is not None
+    assert np.linalg.norm(error(whole, tuple(end))) > 1.0
+    found = estimate_kind(obs, [])
+    assert found is not None
+    assert found.observations[0].time_s >= 6.0 - 1e-9  # cut to a later stretch
+    off = np.linalg.norm(error(found.estimate, tuple(end)))
+    assert off < found.estimate.two_drms_m
+    assert off < np.linalg.norm(error(whole, tuple(end))) / 2
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_a_vehicle_that_drove_straight_is_placed_from_all_its_data(seed):
+    obs, end, _ = driving(seed)
+    found = estimate_kind(obs, [])
+    assert found is not None
+    assert list(found.observations) == obs
+    assert np.linalg.norm(error(found.estimate, tuple(end))) < found.estimate.two_drms_m
+
+
 def test_a_stationary_fit_of_a_moving_target_is_widened():
     obs, _, _ = driving(1)
     plain = estimate_stationary(obs)

@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[2]
 MISSION = ROOT / "missions" / "alligatr.yaml"
 REFERENCE = MISSION.read_text(encoding="utf-8")
 # The reference mission's fine phase; tests swap its motion for a fake plugin.
-FINE_MOTION = "motion: {use: hold, altitude: 45 ft}"
+FINE_MOTION = "motion: {use: orbit, radius: 8 ft, speed: 1 m/s, altitude: 45 ft}"
 FINE_LINE = next(i for i, line in enumerate(REFERENCE.splitlines(), 1) if FINE_MOTION in line)
 COARSE_MOTION = "motion: {use: orbit, radius: 15 ft, speed: 2 m/s, altitude: 45 ft}"
 ALLIGATR = md.distribution("alligatr")
