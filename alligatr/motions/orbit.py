@@ -37,9 +37,11 @@ class Orbit(Motion):
     again from the drone's bearing when the estimate returns.
 
     With ``facing: target`` (the default) the nose points at the target, which puts it on the
-    cameras' wide image axis (image x is body x): from 40 ft on a 15 ft circle the target is
-    20 degrees off nadir, inside a 67 degree short side only with little room for the bank
-    and an altimeter that reads high (one that reads 6 m high puts it 36 degrees off nadir).
+    cameras' wide image axis (image x is body x): from 45 ft on a 15 ft circle the target is
+    18 degrees off nadir, inside the wide camera's 51 degree half-width with room for the
+    copter's pitch as it turns onto each new point of the circle and for an altimeter that
+    reads high (one that reads 6 m high puts it 31 degrees off nadir). The bank the circle
+    needs tips the image across, along its short axis, where the target is not.
 
     Attributes:
         theta_rad: The angle on the circle, from east, counter-clockwise, in [-pi, pi); None

@@ -121,8 +121,9 @@ def target_report(name: str, track: Track, truth: Sequence[tuple[float, float, f
     """``track``'s report at the end of a run, scored against ``truth`` when there is one.
 
     Each kind's data is estimated from the longest stop of the target during it (the seed's
-    stationary model), or, if it never stood still, from its longest episode (the moving
-    model, at the episode's end). ``truth`` is the target's true path, ``(time_s, x_m, y_m)``
+    stationary model), or, if it never stood still, from the latest stretch of its longest
+    episode that a straight line fits (the moving model, at the episode's end; see
+    :func:`estimate_kind`). ``truth`` is the target's true path, ``(time_s, x_m, y_m)``
     at every planner tick; empty for vehicles seen by real cameras, whose errors are None.
     """
     return report_of(name, track.data_s, track.collected, truth)
@@ -161,9 +162,9 @@ class KindEstimate:
     Attributes:
         estimate: The batch estimate (position, covariance, predicted 2DRMS).
         model: ``"stationary"`` (made from the target's longest stop) or ``"moving"`` (from
-            its longest episode, at the episode's end).
+            the latest straight stretch of its longest episode, at the episode's end).
         observations: The observations it was made from, in time order: the stop's or the
-            episode's, a part of the kind's data.
+            stretch's, a part of the kind's data.
         truth_m: Where the target truly was (during the stop; at the episode's end), or None
             without a truth.
         error_m: The estimate's horizontal distance from ``truth_m``, or None.
@@ -181,8 +182,10 @@ def estimate_kind(observations: Sequence[Observation],
     """The estimate of one kind's data, as :func:`target_report` makes it; None without one.
 
     From the longest stop of the target during the data (the seed's stationary model), or,
-    if it never stood still (or there is no truth to say so), from the longest episode (the
-    moving model, at the episode's end).
+    if it never stood still (or there is no truth to say so), from the latest stretch of the
+    longest episode that a straight line fits (the moving model, at the episode's end:
+    :func:`_latest_straight`). Either fit is widened by its misfit
+    (:attr:`~alligatr.tracking.Estimate.misfit`), allowing for the drone's own position error.
 
     Args:
         observations: The kind's data, as the tracker collected it.
@@ -248,29 +251,58 @@ def _ends_misfit(stretch: Sequence[Observation], est: Estimate) -> bool:
     """Whether the first or the last :data:`STRETCH_MIN_S` of ``stretch`` lie off the line.
 
     After a turn the latest observations all fall on the side the vehicle turned to: their
-    mean residual from the fitted line is far from zero for its covariance (the mean of
-    theirs, ``sum C_i / n^2``), which a few noisy observations on a good line never are. A
-    line drawn through a turn in the middle of the stretch is off the other way at both ends,
-    so the first seconds are tested alike.
+    mean residual from the fitted line is far from zero for its covariance, which a few noisy
+    observations on a good line seldom are (:func:`_off_the_line`). A line drawn through a
+    turn in the middle of the stretch is off the other way at both ends, so the first
+    seconds are tested alike.
     """
     start, end = stretch[0].time_s, stretch[-1].time_s
     return (_off_the_line([o for o in stretch if o.time_s >= end - STRETCH_MIN_S], est)
             or _off_the_line([o for o in stretch if o.time_s <= start + STRETCH_MIN_S], est))
 
 
+#: Residuals beyond this many sigmas of their observation weigh less in an end's mean (Huber's
+#: weight ``min(1, k / d)``): a false detection tens of sigmas off is not a turn, while a turn
+#: moves every observation after it by a few.
+_HUBER_SIGMAS = 3.0
+
+
 def _off_the_line(part: Sequence[Observation], est: Estimate) -> bool:
-    """Whether the mean residual of ``part`` from the fitted line is beyond :data:`ENDS_GATE`."""
-    sx = sy = cxx = cxy = cyy = 0.0
+    """Whether the residuals of ``part`` from the fitted line sit off to one side of it.
+
+    The test is on their mean, each weighed by Huber's weight at :data:`_HUBER_SIGMAS`: a turn
+    moves all of them by a few sigmas, a false detection or two far out barely moves it. Its
+    covariance is ``sum w_i^2 C_i / (sum w_i)^2``, with the drone's own position error, which
+    moves them together and does not average down (a GPS's wander over the stretch is not a
+    turn), added whole. Beyond :data:`ENDS_GATE` (squared Mahalanobis distance), the part is
+    off the line.
+    """
+    sigma = max((o.position_error_m for o in part), default=0.0)
+    var = sigma * sigma if math.isfinite(sigma) else 0.0
+    sx = sy = total = cxx = cxy = cyy = 0.0
     for o in part:
         x, y = est.position_at(o.time_s)
         (a, b), (_, c) = o.covariance_m2
-        sx, sy = sx + o.x_m - x, sy + o.y_m - y
-        cxx, cxy, cyy = cxx + a, cxy + b, cyy + c
-    det = cxx * cyy - cxy * cxy
-    if not part or not det > 0.0:
+        dx, dy = o.x_m - x, o.y_m - y
+        pa, pc = a + var, c + var
+        det = pa * pc - b * b
+        if not det > 0.0:  # not a covariance (NaN compares false)
+            continue
+        d2 = (pc * dx * dx - 2.0 * b * dx * dy + pa * dy * dy) / det
+        if not math.isfinite(d2):
+            continue
+        w = min(1.0, _HUBER_SIGMAS / math.sqrt(d2)) if d2 > 0.0 else 1.0
+        sx, sy, total = sx + w * dx, sy + w * dy, total + w
+        cxx, cxy, cyy = cxx + w * w * a, cxy + w * w * b, cyy + w * w * c
+    if not total > 0.0:
         return False
-    # the mean residual (sx, sy) / n, its covariance (cxx, cxy, cyy) / n^2: n cancels
-    return (cyy * sx * sx - 2.0 * cxy * sx * sy + cxx * sy * sy) / det > ENDS_GATE
+    # the weighted mean (sx, sy) / total, its covariance (cxx, cxy, cyy) / total^2 + var I:
+    # both sides times total^2
+    cxx, cyy = cxx + total * total * var, cyy + total * total * var
+    det = cxx * cyy - cxy * cxy
+    if not det > 0.0:
+        return False
+    return bool((cyy * sx * sx - 2.0 * cxy * sx * sy + cxx * sy * sy) / det > ENDS_GATE)
 
 
 #: Collected observations more than this far apart in time are separate episodes.

@@ -171,7 +171,7 @@ def _estimate(fit: _Fit, batch: _Batch, epoch_s: float) -> Estimate:
 
 
 def _stationary(batch: _Batch, loss: str, f_scale: float, solver: str,
-                gate: float, misfit: bool = False) -> Estimate | None:
+                gate: float, misfit: float | None = None) -> Estimate | None:
     if batch.size == 0:
         return None
     m = batch.linv.reshape(-1, 2)
@@ -192,7 +192,7 @@ def _shared(batch: _Batch) -> FloatArray | None:
 
 
 def _moving(batch: _Batch, loss: str, f_scale: float, solver: str, gate: float,
-            epoch_s: float | None, misfit: bool = False) -> Estimate | None:
+            epoch_s: float | None, misfit: float | None = None) -> Estimate | None:
     if batch.size == 0:
         return None
     t = batch.t
@@ -292,7 +292,8 @@ def estimate_stationary(observations: Iterable[Observation], *, loss: Loss = "hu
     gate = _gate_threshold(gate_probability)
     _check_solver(solver)
     obs = list(observations)
-    return _with_position_error(_stationary(_whiten(obs), loss, scale, solver, gate, misfit),
+    allow = _position_variance(obs) if misfit else None
+    return _with_position_error(_stationary(_whiten(obs), loss, scale, solver, gate, allow),
                                 obs)
 
 
@@ -326,8 +327,16 @@ def estimate_moving(observations: Iterable[Observation], *, loss: Loss = "huber"
     gate = _gate_threshold(gate_probability)
     _check_solver(solver)
     obs = list(observations)
+    allow = _position_variance(obs) if misfit else None
     return _with_position_error(
-        _moving(_whiten(obs), loss, scale, solver, gate, epoch_s, misfit), obs)
+        _moving(_whiten(obs), loss, scale, solver, gate, epoch_s, allow), obs)
+
+
+def _position_variance(observations: list[Observation]) -> float:
+    """The largest of the observations' position errors, squared (0 without one)."""
+    sigma = max((float(getattr(o, "position_error_m", 0.0)) for o in observations),
+                default=0.0)
+    return sigma * sigma if sigma > 0.0 and math.isfinite(sigma) else 0.0
 
 
 def _with_position_error(estimate: Estimate | None,
@@ -342,11 +351,9 @@ def _with_position_error(estimate: Estimate | None,
     """
     if estimate is None:
         return None
-    sigma = max((float(getattr(o, "position_error_m", 0.0)) for o in observations),
-                default=0.0)
-    if not (sigma > 0.0 and math.isfinite(sigma)):
+    var = _position_variance(observations)
+    if not var > 0.0:
         return estimate
-    var = sigma * sigma
     (cxx, cxy), (cyx, cyy) = estimate.covariance_m2
     state = [list(row) for row in estimate.state_covariance]
     state[0][0] += var

@@ -131,15 +131,16 @@ def _bias_rows(obs: list[Any]) -> FloatArray | None:
     A malformed one is NaN, so that the observation is dropped as bad input.
     """
     found = [getattr(o, "attitude_bias_m", ()) for o in obs]
-    if not any(found):
+    if all(isinstance(c, tuple) and not c for c in found):  # the usual case: none at all
         return None
     out = np.zeros((len(obs), BIASES, 2))
     for i, columns in enumerate(found):
-        if not columns:
-            continue
         try:
-            out[i] = [(float(e), float(n)) for e, n in columns]
-        except (TypeError, ValueError):
+            if len(columns) == 0:
+                continue
+            value = np.asarray(columns, dtype=np.float64)
+            out[i] = value if value.shape == (BIASES, 2) else math.nan
+        except (AttributeError, IndexError, KeyError, OverflowError, TypeError, ValueError):
             out[i] = math.nan
     return out
 
@@ -376,7 +377,8 @@ class _Fit:
 
 
 def _fit(m: FloatArray, b: FloatArray, x0: FloatArray, loss: str, f_scale: float, solver: str,
-         gate: float, shared: FloatArray | None = None, misfit: bool = False) -> _Fit | None:
+         gate: float, shared: FloatArray | None = None, misfit: float | None = None
+         ) -> _Fit | None:
     """Solve, then the covariance and the gate at the solution; None if the fit is singular.
 
     ``shared`` (``2n x k``) is the whitened displacement of every residual component for one
@@ -384,8 +386,12 @@ def _fit(m: FloatArray, b: FloatArray, x0: FloatArray, loss: str, f_scale: float
     attitude's); their effect on the solution, through the same weights, is added to the
     covariance.
 
-    With ``misfit``, a fit whose residuals plainly disagree with the model has its covariance
-    widened by how much (:func:`misfit_factor`).
+    With ``misfit`` (not None), a fit whose residuals plainly disagree with the model has its
+    covariance widened by how much (:func:`misfit_factor`). ``misfit`` is then the variance,
+    per axis, of the drone's own position error, which is not in the observations'
+    covariances (it shifts a stretch's observations alike) but wanders over a long one: the
+    residuals are weighed against it too, so that its wander is not taken for a misfit. The
+    first two columns of ``m`` are each observation's ``L_i^-1`` (both models' are).
     """
     solve = _check_solver(solver)
     # An ill-conditioned moving fit (observations a nanosecond apart) may overflow on the way:
@@ -422,8 +428,29 @@ def _fit(m: FloatArray, b: FloatArray, x0: FloatArray, loss: str, f_scale: float
     inside = d2 <= gate
     dof = 2 * int(inside.sum()) - m.shape[1]
     chi2 = float(d2[inside].sum()) / dof if dof > 0 else None
-    factor = misfit_factor(d2) if misfit else 1.0
+    factor = 1.0
+    if misfit is not None:
+        factor = misfit_factor(d2 if not misfit > 0.0 else
+                               _distances_with(m[:, :2].reshape(-1, 2, 2), f, misfit))
     return _Fit(theta, cov * factor, converged, int((~inside).sum()), chi2, factor)
+
+
+def _distances_with(linv: FloatArray, f: FloatArray, variance: float) -> FloatArray:
+    """Each observation's squared Mahalanobis distance with ``variance`` more on each axis.
+
+    ``f`` are the residuals whitened by ``linv`` (``L_i^-1``, lower triangular): the residual is
+    ``r_i = L_i f_i`` and the distance ``r_i^T (L_i L_i^T + variance I)^-1 r_i``.
+    """
+    with np.errstate(all="ignore"):
+        a, c, e = linv[:, 0, 0], linv[:, 1, 1], linv[:, 1, 0]
+        l11, l22 = 1.0 / a, 1.0 / c
+        l21 = -e * l11 * l22
+        f0, f1 = f[0::2], f[1::2]
+        rx, ry = l11 * f0, l21 * f0 + l22 * f1
+        cxx, cxy, cyy = l11 * l11 + variance, l11 * l21, l21 * l21 + l22 * l22 + variance
+        det = cxx * cyy - cxy * cxy
+        d2: FloatArray = (cyy * rx * rx - 2.0 * cxy * rx * ry + cxx * ry * ry) / det
+    return d2
 
 
 #: The median of a chi-square with 2 degrees of freedom, 2 ln 2: an observation's squared
@@ -474,11 +501,12 @@ def _with_shared_error(m: FloatArray, w: FloatArray, shared: FloatArray, normal:
     hover) keeps its whole effect; one that moves each its own way (the attitude's, circling
     the target facing it) sums to little: the estimate knows an orbit cancels it.
     """
-    middle = normal.copy()
+    middle = normal
     for column in shared.reshape(shared.shape[0], -1).T:
         rows = m * (w * column)[:, None]
         q = rows[0::2] + rows[1::2]  # per observation, its two components summed
         total = q.sum(axis=0)
-        middle += np.outer(total, total) - q.T @ q
+        # (in this order: with the altimeter's column alone, the arithmetic of one column)
+        middle = middle - q.T @ q + np.outer(total, total)
     out: FloatArray = cov @ middle @ cov
     return out

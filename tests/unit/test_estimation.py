@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import random
 from dataclasses import replace
 
 import numpy as np
@@ -12,6 +13,7 @@ from hypothesis import strategies as st
 from scipy import stats
 
 from alligatr.api import Observation
+from alligatr.sim.errors import GaussMarkov
 from alligatr.sim.scoring import STRETCH_MIN, estimate_kind
 from alligatr.tracking import (
     Estimate,
@@ -395,6 +397,60 @@ def test_a_vehicle_that_drove_straight_is_placed_from_all_its_data(seed):
     assert found is not None
     assert list(found.observations) == obs
     assert np.linalg.norm(error(found.estimate, tuple(end))) < found.estimate.two_drms_m
+
+
+def test_a_false_detection_at_the_end_does_not_cut_a_straight_drive():
+    rng = np.random.default_rng(4)
+    t = np.arange(180) / 15.0
+    x = 5.0 + 1.5 * t + rng.normal(0.0, 0.3, 180)
+    y = 5.0 + rng.normal(0.0, 0.3, 180)
+    obs = [Observation(float(x[i]), float(y[i]), ((0.09, 0.0), (0.0, 0.09)), float(t[i]),
+                       "primary", source="test") for i in range(180)]
+    end = np.array([5.0 + 1.5 * t[-1], 5.0])
+    obs[-5] = replace(obs[-5], x_m=obs[-5].x_m + 10.0)  # one false detection, 10 m off
+    found = estimate_kind(obs, [])
+    assert found is not None
+    assert list(found.observations) == obs  # the whole drive
+    assert np.linalg.norm(error(found.estimate, tuple(end))) < found.estimate.two_drms_m
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_drones_wandering_position_error_is_not_taken_for_a_turn(seed):
+    # A straight 40 s drive seen from a drone whose own position wanders by a metre over a
+    # minute (a standalone GPS): every observation moves with it, slowly, off any line.
+    rng = np.random.default_rng(seed)
+    obs, _ = observe(rng, 400, (5.0, 5.0), velocity=(0.8, 0.3), rate_hz=10.0)
+    wander = GaussMarkov(1.0, 60.0, random.Random(seed))
+    moved = []
+    for o in obs:
+        wander.step(0.1)
+        moved.append(replace(o, x_m=o.x_m + wander.x, y_m=o.y_m + wander.y,
+                             position_error_m=1.0))
+    found = estimate_kind(moved, [])
+    assert found is not None
+    assert len(found.observations) == len(moved)  # not cut
+    assert found.estimate.misfit == 1.0
+
+
+@pytest.mark.parametrize("columns", [
+    np.zeros((3, 2)),                           # an array, not a tuple
+    ((1e400, 0.0), (0.0, 0.0), (0.0, 0.0)),     # overflows to infinity
+    ((10**400, 0.0), (0.0, 0.0), (0.0, 0.0)),   # too large for a float
+    ((0.1, 0.0),),                              # one column, not three
+    ((0.1, 0.0, 0.2), (0.0, 0.1, 0.2), (0.0, 0.0, 0.1)),
+    "abc", 5, None,
+])
+def test_malformed_lasting_error_columns_drop_the_observation_never_raise(columns):
+    rng = np.random.default_rng(5)
+    obs, _ = observe(rng, 20, (3.0, 4.0))
+    bad = [*obs, replace(obs[0], x_m=30.0, attitude_bias_m=columns)]
+    for estimate in (estimate_stationary, estimate_moving):
+        est = estimate(bad)
+        assert est is not None
+        assert est.used + est.dropped == len(bad)
+    if isinstance(columns, np.ndarray) and not columns.any():
+        return  # all-zero columns are no lasting error: a usable observation
+    assert estimate_stationary(bad).dropped == 1
 
 
 def test_a_stationary_fit_of_a_moving_target_is_widened():
