@@ -234,7 +234,7 @@ class SensorPipeline:
                 placed, more = self._call(name, plugin, batch, pose, time_s)
                 observations.extend(placed)
                 faults.extend(more)
-        return _with_position_error(observations, pose), faults
+        return _with_lasting_errors(observations, pose), faults
 
     def locate_frames(self, frames: Sequence[tuple[Sequence[Detection], VehicleAttitude, float]]
                       ) -> tuple[list[Observation], list[Fault]]:
@@ -273,7 +273,7 @@ class SensorPipeline:
                 per_frame[j].extend(good)
                 faults.extend(more)
         return [o for (_, pose, _), placed in zip(frames, per_frame, strict=True)
-                for o in _with_position_error(placed, pose)], faults
+                for o in _with_lasting_errors(placed, pose)], faults
 
     def _call(self, name: str, plugin: Any, detections: Sequence[Detection],
               pose: VehicleAttitude, time_s: float) -> tuple[list[Observation], list[Fault]]:
@@ -304,7 +304,7 @@ class SensorPipeline:
         return SensorResult(tuple(detections), tuple(observations), tuple(faults + more))
 
 
-def _with_position_error(placed: list[Observation], pose: Any) -> list[Observation]:
+def _with_lasting_errors(placed: list[Observation], pose: Any) -> list[Observation]:
     """``placed`` stamped with the drone's own lasting errors at ``pose``, whatever the localizer.
 
     The position's (:attr:`~alligatr.api.Observation.position_error_m`) and the attitude's

@@ -13,7 +13,7 @@ from alligatr.flightdata.format import observation_from
 from alligatr.mission.schema import resolve_params
 from alligatr.perception.camera import PRESETS
 from alligatr.perception.localizers import PinholeLocalizer
-from alligatr.perception.pipeline import _with_position_error, attitude_bias_m
+from alligatr.perception.pipeline import _with_lasting_errors, attitude_bias_m
 from alligatr.tracking import estimate_moving, estimate_stationary
 
 DEG = math.pi / 180.0
@@ -51,9 +51,9 @@ def test_each_column_is_how_far_the_real_ray_moves_for_that_error(yaw_deg, pixel
 def test_the_pipeline_stamps_the_columns_only_when_the_vehicle_has_lasting_errors():
     obs = Observation(1.0, 2.0, ((0.01, 0.0), (0.0, 0.01)), 0.0, "primary")
     plain = VehicleAttitude(0.0, 0.0, 10.0)
-    assert _with_position_error([obs], plain) == [obs]  # a seed model's flight: untouched
+    assert _with_lasting_errors([obs], plain) == [obs]  # a seed model's flight: untouched
     biased = dataclasses.replace(plain, tilt_bias_sigma_rad=0.01, heading_bias_sigma_rad=0.03)
-    [stamped] = _with_position_error([obs], biased)
+    [stamped] = _with_lasting_errors([obs], biased)
     assert stamped.attitude_bias_m == attitude_bias_m(1.0, 2.0, biased, 0.01, 0.03)
     # its covariance is the whole error's: the lasting errors' outer products are in it
     columns = np.array(stamped.attitude_bias_m)

@@ -251,13 +251,13 @@ def test_an_estimate_counts_the_drones_own_position_error_once_fully() -> None:
 
 def test_the_pipeline_stamps_the_poses_position_error_on_whatever_a_localizer_places() -> None:
     from alligatr.api import Observation, VehicleAttitude
-    from alligatr.perception.pipeline import _with_position_error
+    from alligatr.perception.pipeline import _with_lasting_errors
 
     placed = [Observation(1.0, 2.0, ((0.1, 0.0), (0.0, 0.1)), 0.0, "primary")]
     pose = VehicleAttitude(0.0, 0.0, 10.0, position_sigma_m=0.7)
-    assert [o.position_error_m for o in _with_position_error(placed, pose)] == [0.7]
+    assert [o.position_error_m for o in _with_lasting_errors(placed, pose)] == [0.7]
     exact = VehicleAttitude(0.0, 0.0, 10.0)
-    assert _with_position_error(placed, exact) is placed
+    assert _with_lasting_errors(placed, exact) is placed
     v = _mock(errors="field")
     _hover(v, 5.0)
     state = v.state()
